@@ -1,0 +1,100 @@
+"""Airframe parameters: thesis Table 3-1 in consistent SI units, plus motor limits.
+
+The printed units of Table 3-1 are wrong (see ``docs/control.md``, "Departures");
+the values are used as printed with the units below. Motor limits and the motor
+time constant are not in the thesis; they are this project's choice, justified in
+``docs/plant.md``.
+
+Users edit a copy of ``airframe_thesis.toml`` and load it with ``load_airframe``.
+"""
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, fields, replace
+from pathlib import Path
+
+DEFAULT_AIRFRAME_FILE = Path(__file__).with_name("airframe_thesis.toml")
+
+
+@dataclass(frozen=True, slots=True)
+class Airframe:
+    """Physical parameters of the quadrotor. Every field SI, unit in the name."""
+
+    mass_kg: float = 0.486                 # m, Table 3-1 (486 g)
+    arm_m: float = 0.25                    # d, Table 3-1 (25 cm): rotor to centre of mass
+    kp_n_s2_rad2: float = 2.9842e-5        # Kp, thrust coefficient, F = Kp·ω², N/(rad/s)²
+    kd_nm_s2_rad2: float = 3.232e-7        # Kd, rotor drag-torque coefficient, N·m/(rad/s)²
+    ix_kg_m2: float = 3.8278e-3            # Ix, Table 3-1
+    iy_kg_m2: float = 3.8288e-3            # Iy, Table 3-1
+    iz_kg_m2: float = 7.6566e-3            # Iz, Table 3-1
+    jr_kg_m2: float = 2.8385e-5            # Jr, rotor inertia, Table 3-1
+    kfax_nm_s2_rad2: float = 5.567e-4      # Kfax, aerodynamic friction torque, N·m/(rad/s)²
+    kfay_nm_s2_rad2: float = 5.567e-4      # Kfay
+    kfaz_nm_s2_rad2: float = 6.354e-4      # Kfaz (Table 3-1; the MATLAB listing's 6.534e-4 is a typo)
+    kftx_n_s_m: float = 5.567e-4           # Kftx, translational drag, N/(m/s)
+    kfty_n_s_m: float = 5.567e-4           # Kfty
+    kftz_n_s_m: float = 6.354e-4           # Kftz
+    gravity_m_s2: float = 9.81             # g (the MATLAB listing uses 9.8)
+    omega_min_rad_s: float = 0.0           # lowest rotor speed the ESC holds while armed, rad/s
+    omega_max_rad_s: float = 400.0         # highest rotor speed, rad/s (thrust/weight = 4)
+    motor_tau_s: float = 0.02              # first-order motor time constant, s
+
+    @property
+    def kt_m(self) -> float:
+        """Kt = Kd/Kp, yaw torque per newton of rotor thrust, m (ERRATA eq. 3-11)."""
+        return self.kd_nm_s2_rad2 / self.kp_n_s2_rad2
+
+    @property
+    def weight_n(self) -> float:
+        return self.mass_kg * self.gravity_m_s2
+
+    @property
+    def hover_omega_rad_s(self) -> float:
+        """ω_hover = sqrt(m·g / (4·Kp)) ≈ 200 rad/s for Table 3-1."""
+        return math.sqrt(self.weight_n / (4.0 * self.kp_n_s2_rad2))
+
+    @property
+    def max_thrust_n(self) -> float:
+        return 4.0 * self.kp_n_s2_rad2 * self.omega_max_rad_s**2
+
+    def validate(self) -> "Airframe":
+        """Raise ValueError unless every field is finite and physically possible."""
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if not isinstance(v, (int, float)) or not math.isfinite(v):
+                raise ValueError(f"airframe field {f.name} must be a finite number, got {v!r}")
+        positive = ("mass_kg", "arm_m", "kp_n_s2_rad2", "kd_nm_s2_rad2", "ix_kg_m2",
+                    "iy_kg_m2", "iz_kg_m2", "gravity_m_s2", "omega_max_rad_s")
+        for name in positive:
+            if getattr(self, name) <= 0.0:
+                raise ValueError(f"airframe field {name} must be > 0, got {getattr(self, name)}")
+        for f in fields(self):
+            if getattr(self, f.name) < 0.0:
+                raise ValueError(f"airframe field {f.name} must be >= 0")
+        if self.omega_min_rad_s >= self.omega_max_rad_s:
+            raise ValueError("omega_min_rad_s must be below omega_max_rad_s")
+        if self.max_thrust_n <= self.weight_n:
+            raise ValueError("omega_max_rad_s gives less thrust than the weight: cannot hover")
+        return self
+
+
+THESIS_AIRFRAME = Airframe()
+
+
+def load_airframe(path: str | Path | None = None) -> Airframe:
+    """Read an airframe TOML file (``[airframe]`` table, field names as in ``Airframe``).
+
+    Unknown keys are an error (a typo must not silently fall back to a default).
+    """
+    if path is None:
+        path = DEFAULT_AIRFRAME_FILE
+    with open(path, "rb") as fh:
+        data = tomllib.load(fh)
+    table = data.get("airframe", data)
+    known = {f.name for f in fields(Airframe)}
+    unknown = set(table) - known
+    if unknown:
+        raise ValueError(f"{path}: unknown airframe keys {sorted(unknown)}; known: {sorted(known)}")
+    values = {k: float(v) for k, v in table.items()}
+    return replace(Airframe(), **values).validate()
