@@ -1,0 +1,189 @@
+"""The simulated vehicle: a model, an RK4 integrator, the motor limits and the ground.
+
+``Plant`` owns the plant clock and state. It is deterministic: the same commands
+and steps give the same states bit for bit. Two models (``sitl.models``):
+
+* ``"rigid_body"``: full Newton-Euler model with quaternion attitude, first-order
+  motor lag and a ground contact;
+* ``"thesis"``: the thesis's state-space model (eqs. 3-14..3-25 corrected), with
+  optional chapter-4 uncertainties and the full-model terms; no ground, no lag.
+
+Ground contact (rigid body only) is a simple kinematic model, like ArduPilot SITL's:
+the ground is the plane d = 0. After every sub-step, if d >= 0 and the vehicle is
+moving down or the vertical component of the rotor thrust does not exceed its
+weight, it is put on the ground: d = 0, velocity and body rates zeroed, roll and
+pitch levelled (yaw kept), ``on_ground = True``. It lifts off as soon as the thrust
+exceeds the weight. No bounce, no friction, no tipping over.
+"""
+from __future__ import annotations
+
+import math
+from typing import Sequence
+
+from vehicle.airframe import THESIS_AIRFRAME, Airframe
+from vehicle.frames import euler_to_quat, quat_to_euler
+from vehicle.geometry import PLUS, FrameGeometry
+from vehicle.types import Vec3, VehicleState
+
+from sitl.integrator import rk4_step
+from sitl.models import rigid_body, thesis
+from sitl.uncertainty import Uncertainty
+
+MODELS = ("rigid_body", "thesis")
+
+
+class Plant:
+    """A quadrotor plant advanced by fixed RK4 steps under a zero-order-held command.
+
+    model: ``"rigid_body"`` or ``"thesis"``.
+    airframe, geometry: parameters and rotor table (``vehicle``).
+    uncertainty: chapter-4 uncertainty terms (thesis model only).
+    full_terms: thesis model only: add drag, aerodynamic friction and gyroscopic
+        terms (the rigid body always has them all).
+    ideal_actuator: rotor speeds are signed and unbounded and act at once (no lag);
+        thrust is then Kp·ω|ω|. Otherwise commands are clipped to
+        [omega_min_rad_s, omega_max_rad_s] and (rigid body) lagged by motor_tau_s.
+    substeps: RK4 sub-steps per ``step`` call.
+    initial: starting state (default: at rest at the origin, rotors stopped; the
+        rigid body then rests on the ground). A rigid-body start with d >= 0 is put
+        on the ground.
+    """
+
+    def __init__(self, model: str = "rigid_body", airframe: Airframe = THESIS_AIRFRAME,
+                 geometry: FrameGeometry = PLUS, uncertainty: Uncertainty = Uncertainty(),
+                 full_terms: bool = False, ideal_actuator: bool = False, substeps: int = 1,
+                 initial: VehicleState | None = None) -> None:
+        if model not in MODELS:
+            raise ValueError(f"unknown plant model {model!r}; known: {MODELS}")
+        if not isinstance(substeps, int) or substeps < 1:
+            raise ValueError(f"substeps must be an integer >= 1, got {substeps!r}")
+        airframe.validate()
+        self.model = model
+        self.airframe = airframe
+        self.geometry = geometry
+        self.ideal_actuator = bool(ideal_actuator)
+        self.substeps = substeps
+        if model == "rigid_body":
+            if not uncertainty.is_zero:
+                raise ValueError("uncertainty terms belong to the thesis model, not the rigid body")
+            self.params = rigid_body.RigidBodyParams(airframe, geometry, motor_lag=not ideal_actuator)
+            self._deriv = rigid_body.state_derivative
+            self._post = rigid_body.normalize_quaternion
+        else:
+            self.params = thesis.ThesisParams(airframe, geometry, uncertainty, full_terms)
+            self._deriv = thesis.state_derivative
+            self._post = None
+        self.reset(initial if initial is not None else VehicleState(time_s=0.0))
+
+    # ------------------------------------------------------------------ state
+    def reset(self, state: VehicleState) -> None:
+        """Set the plant state and clock (state.time_s)."""
+        self._t = float(state.time_s)
+        self._cmd = [float(w) for w in state.rotor_omega_rad_s]
+        self._on_ground = False
+        if self.model == "rigid_body":
+            self._x = rigid_body.from_vehicle_state(state)
+            rigid_body.normalize_quaternion(self._x)
+            if self._x[2] >= 0.0:
+                self._put_on_ground()
+        else:
+            self._x = thesis.from_vehicle_state(state)
+
+    @property
+    def time_s(self) -> float:
+        return self._t
+
+    @property
+    def on_ground(self) -> bool:
+        return self._on_ground
+
+    @property
+    def command_rad_s(self) -> tuple[float, float, float, float]:
+        """The last command as applied (after clipping and NaN handling), rad/s."""
+        return tuple(self._cmd)
+
+    @property
+    def state(self) -> VehicleState:
+        """True vehicle state now."""
+        if self.model == "rigid_body":
+            return rigid_body.to_vehicle_state(self._x, self._t, self._on_ground)
+        return thesis.to_vehicle_state(self._x, self._cmd, self._t)
+
+    @property
+    def accel_ned_m_s2(self) -> Vec3:
+        """Acceleration of the centre of mass in NED now (for the accelerometer), m/s²."""
+        if self._on_ground:
+            return (0.0, 0.0, 0.0)
+        dx = self._deriv(self._x, self._cmd, self.params)
+        if self.model == "rigid_body":
+            return (dx[3], dx[4], dx[5])
+        return (dx[1], dx[3], dx[5])
+
+    # ------------------------------------------------------------------- step
+    def _sanitize(self, omega_cmd: Sequence[float]) -> list[float]:
+        """Clip to the motor range (unless ideal); a non-finite command becomes omega_min."""
+        if len(omega_cmd) != 4:
+            raise ValueError(f"need 4 rotor speed commands, got {len(omega_cmd)}")
+        lo, hi = self.airframe.omega_min_rad_s, self.airframe.omega_max_rad_s
+        out = []
+        for w in omega_cmd:
+            w = float(w)
+            if not math.isfinite(w):
+                w = lo
+            elif not self.ideal_actuator:
+                w = min(max(w, lo), hi)
+            out.append(w)
+        return out
+
+    def step(self, omega_cmd_rad_s: Sequence[float], dt_s: float) -> VehicleState:
+        """Advance dt_s seconds holding the rotor speed commands (rad/s, motors 1..4).
+
+        The interval is split into ``substeps`` RK4 steps; the ground contact is
+        applied after each. Returns the new state.
+        """
+        dt_s = float(dt_s)
+        if not math.isfinite(dt_s) or dt_s < 0.0:
+            raise ValueError(f"dt_s must be finite and >= 0, got {dt_s}")
+        cmd = self._sanitize(omega_cmd_rad_s)
+        self._cmd = cmd
+        if dt_s == 0.0:
+            return self.state
+        h = dt_s / self.substeps
+        deriv, params, post = self._deriv, self.params, self._post
+
+        def f(_t: float, x: Sequence[float]) -> list[float]:
+            return deriv(x, cmd, params)
+
+        rigid = self.model == "rigid_body"
+        lagged = rigid and params.has_lag
+        t0 = self._t
+        for i in range(self.substeps):
+            if rigid and not lagged:
+                self._x[13:17] = cmd  # no lag: the rotor speed is the command
+            self._x = rk4_step(f, t0 + i * h, self._x, h, post)
+            if rigid:
+                self._ground_contact()
+        self._t = t0 + dt_s
+        return self.state
+
+    # ----------------------------------------------------------------- ground
+    def _ground_contact(self) -> None:
+        x = self._x
+        if x[2] < 0.0:
+            self._on_ground = False
+            return
+        lift = rigid_body.vertical_thrust_n(x, self.params)
+        if x[5] > 0.0 or lift <= self.airframe.weight_n:
+            self._put_on_ground()
+        else:  # at the ground plane, climbing with thrust > weight: lifting off
+            x[2] = 0.0
+            self._on_ground = False
+
+    def _put_on_ground(self) -> None:
+        x = self._x
+        yaw = quat_to_euler(x[6], x[7], x[8], x[9])[2]
+        x[2] = 0.0
+        x[3] = x[4] = x[5] = 0.0
+        x[6:10] = euler_to_quat(0.0, 0.0, yaw)
+        x[10] = x[11] = x[12] = 0.0
+        self._on_ground = True
