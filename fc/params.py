@@ -1,0 +1,176 @@
+"""Every tunable of the flight controller in one table: name, default, range, unit, meaning.
+
+The table is what the MAVLink parameter protocol serves (names ≤ 16 characters).
+Where ArduCopter has the same parameter its name, unit and meaning are used, so a
+script that sets it behaves the same on a real vehicle (e.g. ANGLE_MAX in
+centidegrees, WPNAV_SPEED in cm/s); the backstepping laws and the thesis's
+adaptation get the prefix ``ABS_``. Values are stored in the table's unit and
+converted to SI exactly once, in ``controller_gains``.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from fc.altitude import AltitudeGains
+from fc.attitude import AngleGains
+
+
+@dataclass(frozen=True, slots=True)
+class ParamSpec:
+    name: str
+    default: float
+    minimum: float
+    maximum: float
+    unit: str
+    description: str
+    integer: bool = False
+
+
+PARAM_SPECS: tuple[ParamSpec, ...] = (
+    # --- adaptive backstepping (thesis ch. 4; gains are not given in the thesis) ---
+    ParamSpec("ABS_C1", 20.0, 0.1, 500.0, "1/s", "altitude step-1 gain c1 (eq. 4-6)"),
+    ParamSpec("ABS_C2", 60.0, 0.1, 500.0, "1/s", "altitude step-2 gain c2 (eq. 4-10)"),
+    ParamSpec("ABS_C3", 20.0, 0.1, 500.0, "1/s", "yaw step-1 gain c3 (eq. 4-17)"),
+    ParamSpec("ABS_C4", 60.0, 0.1, 500.0, "1/s", "yaw step-2 gain c4 (eq. 4-20)"),
+    ParamSpec("ABS_C5", 20.0, 0.1, 500.0, "1/s", "roll step-1 gain c5 (eq. 4-25)"),
+    ParamSpec("ABS_C6", 60.0, 0.1, 500.0, "1/s", "roll step-2 gain c6 (eq. 4-21)"),
+    ParamSpec("ABS_C7", 20.0, 0.1, 500.0, "1/s", "pitch step-1 gain c7 (eq. 4-30)"),
+    ParamSpec("ABS_C8", 60.0, 0.1, 500.0, "1/s", "pitch step-2 gain c8 (eq. 4-26)"),
+    ParamSpec("ABS_LAM1", 1.0, 1e-5, 1e3, "-", "altitude inverse adaptation gain λ1 (thesis value)"),
+    ParamSpec("ABS_LAM2", 1.0, 1e-6, 1e3, "-", "yaw inverse adaptation gain λ2 (thesis value)"),
+    ParamSpec("ABS_LAM3", 1.0, 1e-6, 1e3, "-", "roll inverse adaptation gain λ3 (thesis value)"),
+    ParamSpec("ABS_LAM4", 1.0, 1e-6, 1e3, "-", "pitch inverse adaptation gain λ4 (thesis value)"),
+    ParamSpec("ABS_ALT_LAW", 1, 0, 1, "-", "altitude update law: 0 thesis (ε̂, ε̂2), 1 tuning function", True),
+    ParamSpec("ABS_ALT_NORM", 1.0, 0.0, 100.0, "1/m^2", "tuning-law regressor normalisation ν"),
+    ParamSpec("ABS_ADAPT", 1, 0, 1, "-", "adaptation on (1) or off (0)", True),
+    ParamSpec("ABS_EPS_MAX", 20.0, 0.0, 1e3, "1/s", "projection bound on |ε̂|, |ε̂2|"),
+    ParamSpec("ABS_ANG_EST_MAX", 50.0, 0.0, 1e4, "1/s^2", "projection bound on |ρ̂2|, |η̂2|, |μ̂2|"),
+    ParamSpec("ABS_ATT_WN", 25.0, 1.0, 200.0, "rad/s", "attitude command-filter natural frequency"),
+    ParamSpec("ABS_ALT_WN", 4.0, 0.5, 200.0, "rad/s", "altitude command-filter natural frequency"),
+    ParamSpec("ABS_YAW_WN", 4.0, 0.5, 200.0, "rad/s", "yaw command-filter natural frequency"),
+    # --- position loop (ArduCopter names and units) ---
+    ParamSpec("PSC_POSXY_P", 1.0, 0.0, 10.0, "1/s", "horizontal position P gain (pos error -> velocity)"),
+    ParamSpec("PSC_VELXY_P", 2.0, 0.0, 20.0, "1/s", "horizontal velocity P gain (velocity error -> accel)"),
+    ParamSpec("PSC_VELXY_I", 0.5, 0.0, 20.0, "1/s^2", "horizontal velocity I gain"),
+    ParamSpec("PSC_VELXY_IMAX", 300.0, 0.0, 1000.0, "cm/s/s", "horizontal velocity integrator limit"),
+    ParamSpec("PSC_POSZ_P", 1.0, 0.0, 10.0, "1/s", "altitude P gain used for climb-rate limiting"),
+    ParamSpec("ANGLE_MAX", 3000.0, 1000.0, 8000.0, "cdeg", "maximum lean angle"),
+    ParamSpec("WPNAV_SPEED", 500.0, 10.0, 2000.0, "cm/s", "horizontal speed target"),
+    ParamSpec("WPNAV_ACCEL", 250.0, 50.0, 500.0, "cm/s/s", "horizontal acceleration limit"),
+    ParamSpec("WPNAV_SPEED_UP", 250.0, 10.0, 1000.0, "cm/s", "climb speed target"),
+    ParamSpec("WPNAV_SPEED_DN", 150.0, 10.0, 500.0, "cm/s", "descent speed target"),
+)
+
+SPEC_BY_NAME: dict[str, ParamSpec] = {s.name: s for s in PARAM_SPECS}
+
+
+class ParamError(ValueError):
+    """A parameter set was refused; the stored value is unchanged."""
+
+
+class ParamStore:
+    """Current values of the parameter table. ``set`` validates; a refused set changes nothing."""
+
+    def __init__(self, specs: tuple[ParamSpec, ...] = PARAM_SPECS,
+                 overrides: dict[str, float] | None = None) -> None:
+        self._specs = specs
+        self._by_name = {s.name: s for s in specs}
+        self._values = {s.name: float(s.default) for s in specs}
+        for name, value in (overrides or {}).items():
+            self.set(name, value)
+
+    @property
+    def names(self) -> list[str]:
+        return [s.name for s in self._specs]
+
+    def spec(self, name: str) -> ParamSpec:
+        try:
+            return self._by_name[name]
+        except KeyError:
+            raise ParamError(f"unknown parameter {name!r}") from None
+
+    def get(self, name: str) -> float:
+        self.spec(name)
+        return self._values[name]
+
+    def index(self, name: str) -> int:
+        self.spec(name)
+        return self.names.index(name)
+
+    def set(self, name: str, value: float) -> float:
+        spec = self.spec(name)
+        try:
+            value = float(value)
+        except (TypeError, ValueError):
+            raise ParamError(f"{name}: {value!r} is not a number") from None
+        if not math.isfinite(value):
+            raise ParamError(f"{name}: {value} is not finite")
+        if not spec.minimum <= value <= spec.maximum:
+            raise ParamError(f"{name}: {value} outside [{spec.minimum}, {spec.maximum}] {spec.unit}")
+        if spec.integer and value != round(value):
+            raise ParamError(f"{name}: {value} must be an integer")
+        self._values[name] = value
+        return value
+
+    def as_dict(self) -> dict[str, float]:
+        return dict(self._values)
+
+
+@dataclass(frozen=True, slots=True)
+class PositionGains:
+    pos_p_1_s: float = 1.0
+    vel_p_1_s: float = 2.0
+    vel_i_1_s2: float = 0.5
+    vel_i_max_m_s2: float = 3.0
+    max_tilt_rad: float = math.radians(30.0)
+    max_speed_xy_m_s: float = 5.0
+    max_accel_xy_m_s2: float = 2.5
+    climb_max_m_s: float = 2.5
+    descent_max_m_s: float = 1.5
+    pos_z_p_1_s: float = 1.0
+
+
+@dataclass(frozen=True, slots=True)
+class ControllerGains:
+    """All gains of ``fc.controller`` in SI, built from a ParamStore."""
+
+    altitude: AltitudeGains = AltitudeGains()
+    yaw: AngleGains = AngleGains()
+    roll: AngleGains = AngleGains()
+    pitch: AngleGains = AngleGains()
+    position: PositionGains = PositionGains()
+    att_filter_wn_rad_s: float = 25.0
+    alt_filter_wn_rad_s: float = 4.0
+    yaw_filter_wn_rad_s: float = 4.0
+
+
+def controller_gains(store: ParamStore) -> ControllerGains:
+    """Convert the parameter table (its units) into SI gains for the laws."""
+    g = store.get
+    adapt = g("ABS_ADAPT") >= 0.5
+    ang_bound = g("ABS_ANG_EST_MAX")
+
+    def angle(ca: str, cb: str, lam: str) -> AngleGains:
+        return AngleGains(g(ca), g(cb), g(lam), adapt, ang_bound)
+
+    return ControllerGains(
+        altitude=AltitudeGains(g("ABS_C1"), g("ABS_C2"), g("ABS_LAM1"),
+                               "tuning" if g("ABS_ALT_LAW") >= 0.5 else "thesis",
+                               g("ABS_ALT_NORM"), adapt, g("ABS_EPS_MAX")),
+        yaw=angle("ABS_C3", "ABS_C4", "ABS_LAM2"),
+        roll=angle("ABS_C5", "ABS_C6", "ABS_LAM3"),
+        pitch=angle("ABS_C7", "ABS_C8", "ABS_LAM4"),
+        position=PositionGains(
+            pos_p_1_s=g("PSC_POSXY_P"), vel_p_1_s=g("PSC_VELXY_P"), vel_i_1_s2=g("PSC_VELXY_I"),
+            vel_i_max_m_s2=g("PSC_VELXY_IMAX") / 100.0,
+            max_tilt_rad=math.radians(g("ANGLE_MAX") / 100.0),
+            max_speed_xy_m_s=g("WPNAV_SPEED") / 100.0,
+            max_accel_xy_m_s2=g("WPNAV_ACCEL") / 100.0,
+            climb_max_m_s=g("WPNAV_SPEED_UP") / 100.0,
+            descent_max_m_s=g("WPNAV_SPEED_DN") / 100.0,
+            pos_z_p_1_s=g("PSC_POSZ_P")),
+        att_filter_wn_rad_s=g("ABS_ATT_WN"),
+        alt_filter_wn_rad_s=g("ABS_ALT_WN"),
+        yaw_filter_wn_rad_s=g("ABS_YAW_WN"),
+    )
