@@ -5,11 +5,18 @@ reference that comes from the position loop or from a ground station would
 amplify noise and produce impulses at steps; instead the reference passes
 through a critically damped second-order filter whose states *are* the value,
 rate and acceleration handed to the law (the "command filter" of command-filtered
-backstepping, Farrell et al. 2009).
+backstepping, Farrell et al. 2009). Unlimited, it is
 
-    rate_cmd = clamp(ωn/(2ζ)·(target - value), ±rate_limit)
-    accel    = 2ζωn·(rate_cmd - rate)                     # = ωn²(target-value) - 2ζωn·rate unlimited
+    ẍ_f = ωn²·(target - x_f) - 2ζωn·ẋ_f
 
+written as a rate command followed by a rate loop:
+
+    rate_cmd = sqrt_controller(target - value, k = ωn/(2ζ), accel_limit)  (|rate_cmd| ≤ rate_limit)
+    accel    = 2ζωn·(rate_cmd - rate)                                     (|accel| ≤ accel_limit)
+
+``sqrt_controller`` is ArduPilot's (AC_PosControl): linear k·e near the target and
+sqrt(2·a·|e|) far from it, so that an acceleration-limited reference still stops
+on the target without overshoot. With no limits it is exactly the linear filter.
 Discretised by semi-implicit Euler (stable for ωn·dt < 1).
 """
 from __future__ import annotations
@@ -30,18 +37,34 @@ class FilterState:
         return Reference(self.value, self.rate, self.accel)
 
 
+def sqrt_controller(error: float, k: float, accel_limit: float) -> float:
+    """Rate command for a position-like error: k·e, or sqrt-shaped beyond a/k² (ArduPilot)."""
+    if not math.isfinite(accel_limit) or accel_limit <= 0.0 or k <= 0.0:
+        return k * error
+    linear = accel_limit / (k * k)
+    if abs(error) <= linear:
+        return k * error
+    return math.copysign(math.sqrt(2.0 * accel_limit * (abs(error) - 0.5 * linear)), error)
+
+
 def command_filter_step(state: FilterState, target: float, omega_n_rad_s: float, dt_s: float,
-                        rate_limit: float = math.inf, zeta: float = 1.0) -> FilterState:
+                        rate_limit: float = math.inf, zeta: float = 1.0,
+                        accel_limit: float = math.inf) -> FilterState:
     """Advance the filter one step of dt_s towards ``target``.
 
-    omega_n_rad_s: natural frequency, rad/s; rate_limit: largest |rate| (units of value/s).
+    omega_n_rad_s: natural frequency, rad/s; rate_limit, accel_limit: largest |rate|
+    and |accel| of the reference (units of value/s, value/s²).
     """
-    rate_cmd = omega_n_rad_s / (2.0 * zeta) * (target - state.value)
+    rate_cmd = sqrt_controller(target - state.value, omega_n_rad_s / (2.0 * zeta), accel_limit)
     if rate_cmd > rate_limit:
         rate_cmd = rate_limit
     elif rate_cmd < -rate_limit:
         rate_cmd = -rate_limit
     accel = 2.0 * zeta * omega_n_rad_s * (rate_cmd - state.rate)
+    if accel > accel_limit:
+        accel = accel_limit
+    elif accel < -accel_limit:
+        accel = -accel_limit
     rate = state.rate + accel * dt_s
     value = state.value + rate * dt_s
     return FilterState(value, rate, accel)

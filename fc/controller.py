@@ -17,6 +17,7 @@ a saturated axis is frozen.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, replace
 
 from fc.altitude import altitude_law
@@ -91,16 +92,18 @@ def shape_references(raw_alt_m: float, raw_roll: float, raw_pitch: float, raw_ya
 
     alt_rate_limits: (climb, descent) m/s limits on the altitude reference, or None.
     """
-    if alt_rate_limits is None:
-        alt = command_filter_step(f.alt, raw_alt_m, gains.alt_filter_wn_rad_s, dt_s)
-    else:
+    rate_lim = math.inf
+    if alt_rate_limits is not None:
         climb, descent = alt_rate_limits
-        lim = climb if raw_alt_m >= f.alt.value else descent
-        alt = command_filter_step(f.alt, raw_alt_m, gains.alt_filter_wn_rad_s, dt_s, lim)
-    roll = command_filter_step(f.roll, raw_roll, gains.att_filter_wn_rad_s, dt_s)
-    pitch = command_filter_step(f.pitch, raw_pitch, gains.att_filter_wn_rad_s, dt_s)
+        rate_lim = climb if raw_alt_m >= f.alt.value else descent
+    alt = command_filter_step(f.alt, raw_alt_m, gains.alt_filter_wn_rad_s, dt_s, rate_lim,
+                              accel_limit=gains.alt_accel_limit_m_s2)
+    att_wn, att_acc = gains.att_filter_wn_rad_s, gains.att_accel_limit_rad_s2
+    roll = command_filter_step(f.roll, raw_roll, att_wn, dt_s, accel_limit=att_acc)
+    pitch = command_filter_step(f.pitch, raw_pitch, att_wn, dt_s, accel_limit=att_acc)
     yaw_target = f.yaw.value + wrap_pi(raw_yaw - f.yaw.value)
-    yaw = command_filter_step(f.yaw, yaw_target, gains.yaw_filter_wn_rad_s, dt_s)
+    yaw = command_filter_step(f.yaw, yaw_target, gains.yaw_filter_wn_rad_s, dt_s,
+                              accel_limit=gains.yaw_accel_limit_rad_s2)
     if abs(yaw.value) > 4.0:  # keep the filter state near (-π, π] without a jump in the output
         yaw = replace(yaw, value=wrap_pi(yaw.value))
     target = AttitudeAltitudeTarget(alt.as_reference(), roll.as_reference(),

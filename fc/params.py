@@ -10,10 +10,11 @@ converted to SI exactly once, in ``controller_gains``.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from fc.altitude import AltitudeGains
 from fc.attitude import AngleGains
+from vehicle.airframe import Airframe
 
 
 @dataclass(frozen=True, slots=True)
@@ -143,6 +144,10 @@ class ControllerGains:
     att_filter_wn_rad_s: float = 25.0
     alt_filter_wn_rad_s: float = 4.0
     yaw_filter_wn_rad_s: float = 4.0
+    # acceleration limits of the shaped references (inf: unlimited), units/s²
+    alt_accel_limit_m_s2: float = math.inf
+    att_accel_limit_rad_s2: float = math.inf
+    yaw_accel_limit_rad_s2: float = math.inf
 
 
 def controller_gains(store: ParamStore) -> ControllerGains:
@@ -174,3 +179,22 @@ def controller_gains(store: ParamStore) -> ControllerGains:
         alt_filter_wn_rad_s=g("ABS_ALT_WN"),
         yaw_filter_wn_rad_s=g("ABS_YAW_WN"),
     )
+
+
+def with_feasible_accel_limits(gains: ControllerGains, airframe: Airframe,
+                               margin: float = 0.5) -> ControllerGains:
+    """Limit the shaped references' accelerations to ``margin`` × what the motors can give.
+
+    Altitude: min(g, T_max/m - g) (zero thrust gives at most g down). Roll/pitch:
+    d·2·F_hover / I (one rotor of the pair at zero, the other at twice hover).
+    Yaw: Kt·4·F_hover / Iz (one spin direction at zero). This is command-filtered
+    backstepping's answer to saturation: ask only for what can be realised, so the
+    law's error coordinates stay small and the estimates do not wind up.
+    """
+    a = airframe
+    f_hover = a.weight_n / 4.0
+    alt = margin * min(a.gravity_m_s2, a.max_thrust_n / a.mass_kg - a.gravity_m_s2)
+    att = margin * a.arm_m * 2.0 * f_hover / max(a.ix_kg_m2, a.iy_kg_m2)
+    yaw = margin * a.kt_m * 4.0 * f_hover / a.iz_kg_m2
+    return replace(gains, alt_accel_limit_m_s2=alt, att_accel_limit_rad_s2=att,
+                   yaw_accel_limit_rad_s2=yaw)
