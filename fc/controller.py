@@ -111,6 +111,19 @@ def shape_references(raw_alt_m: float, raw_roll: float, raw_pitch: float, raw_ya
     return target, ReferenceFilters(alt, roll, pitch, yaw)
 
 
+BRAKE_AND_HOLD = PositionSetpoint(None)  # zero velocity, hold altitude and heading
+
+
+def setpoint_is_finite(sp: PositionSetpoint) -> bool:
+    """True if every number in the setpoint is finite (None fields are allowed)."""
+    values = list(sp.vel_ned_m_s) + list(sp.acc_ned_m_s2)
+    if sp.pos_ned_m is not None:
+        values += list(sp.pos_ned_m)
+    if sp.yaw_rad is not None:
+        values.append(sp.yaw_rad)
+    return all(math.isfinite(v) for v in values)
+
+
 @dataclass(frozen=True, slots=True)
 class FlightMemory:
     """Everything the controller remembers between ticks."""
@@ -134,6 +147,8 @@ def position_control_step(sample: SensorSample, sp: PositionSetpoint, mem: Fligh
     target (for logging).
     """
     pg = gains.position
+    if not setpoint_is_finite(sp):  # defence in depth: the command layer refuses these first
+        sp = BRAKE_AND_HOLD
     an, ae, pos_mem = horizontal_accel(sample, sp, mem.position, pg, dt_s,
                                        freeze=limits.any)
     yaw_sp = sample.euler_rad[2] if sp.yaw_rad is None else sp.yaw_rad
