@@ -15,8 +15,10 @@ written as a rate command followed by a rate loop:
     accel    = 2ζωn·(rate_cmd - rate)                                     (|accel| ≤ accel_limit)
 
 ``sqrt_controller`` is ArduPilot's (AC_PosControl): linear k·e near the target and
-sqrt(2·a·|e|) far from it, so that an acceleration-limited reference still stops
-on the target without overshoot. With no limits it is exactly the linear filter.
+sqrt(2·a·|e|) far from it. Its braking curve is built with half the acceleration
+limit, so that the rate stage (clipped at the full limit) can follow it and an
+acceleration-limited reference stops on the target without overshoot. With no
+limits it is exactly the linear filter.
 Discretised by semi-implicit Euler (stable for ωn·dt < 1).
 """
 from __future__ import annotations
@@ -55,7 +57,10 @@ def command_filter_step(state: FilterState, target: float, omega_n_rad_s: float,
     omega_n_rad_s: natural frequency, rad/s; rate_limit, accel_limit: largest |rate|
     and |accel| of the reference (units of value/s, value/s²).
     """
-    rate_cmd = sqrt_controller(target - state.value, omega_n_rad_s / (2.0 * zeta), accel_limit)
+    # the braking curve uses half the limit so the rate loop, itself clipped at the
+    # full limit, can keep up with it and the value stops without overshoot
+    rate_cmd = sqrt_controller(target - state.value, omega_n_rad_s / (2.0 * zeta),
+                               0.5 * accel_limit)
     if rate_cmd > rate_limit:
         rate_cmd = rate_limit
     elif rate_cmd < -rate_limit:

@@ -57,7 +57,9 @@ def horizontal_accel(sample: SensorSample, sp: PositionSetpoint, mem: PositionMe
     an = sp.acc_ned_m_s2[0] + gains.vel_p_1_s * en + in_
     ae = sp.acc_ned_m_s2[1] + gains.vel_p_1_s * ee + ie
     an, ae, limited = _clamp_norm(an, ae, gains.max_accel_xy_m_s2)
-    if not (freeze or limited):  # conditional integration: no wind-up while limited
+    if gains.vel_i_max_m_s2 <= 0.0:  # IMAX = 0 switches the integrator off (ArduCopter)
+        in_ = ie = 0.0
+    elif not (freeze or limited):  # conditional integration: no wind-up while limited
         in_, ie, _ = _clamp_norm(in_ + gains.vel_i_1_s2 * en * dt_s,
                                  ie + gains.vel_i_1_s2 * ee * dt_s, gains.vel_i_max_m_s2)
     return an, ae, PositionMemory(in_, ie)

@@ -1,0 +1,90 @@
+"""What the flight controller reports each tick: the snapshot the MAVLink bridge encodes.
+
+Plain SI types; the bridge converts to MAVLink units (degE7, mm, cm/s, cdeg, PWM).
+"""
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass, field
+
+from fc.commands import FlightMode
+from fc.estimates import AdaptiveEstimates
+from vehicle.types import ControlOutput, MixerLimits, SensorSample, Vec3, Vec4
+
+
+class LandedState(enum.IntEnum):
+    """MAV_LANDED_STATE numbers."""
+
+    UNDEFINED = 0
+    ON_GROUND = 1
+    IN_AIR = 2
+    TAKEOFF = 3
+    LANDING = 4
+
+
+class SystemStatus(enum.IntEnum):
+    """MAV_STATE numbers."""
+
+    BOOT = 1
+    CALIBRATING = 2
+    STANDBY = 3
+    ACTIVE = 4
+    CRITICAL = 5
+    EMERGENCY = 6
+    POWEROFF = 7
+
+
+class Severity(enum.IntEnum):
+    """MAV_SEVERITY numbers."""
+
+    EMERGENCY = 0
+    ALERT = 1
+    CRITICAL = 2
+    ERROR = 3
+    WARNING = 4
+    NOTICE = 5
+    INFO = 6
+    DEBUG = 7
+
+
+@dataclass(frozen=True, slots=True)
+class StatusText:
+    severity: Severity
+    text: str
+
+
+@dataclass(frozen=True, slots=True)
+class LoopTiming:
+    """Timing of the fixed-rate loop (wall clock), measured by the runner."""
+
+    ticks: int = 0
+    missed_deadlines: int = 0        # ticks that started more than one period late
+    period_mean_s: float = 0.0       # mean wall time between tick starts
+    lateness_median_s: float = 0.0
+    lateness_p99_s: float = 0.0
+    lateness_max_s: float = 0.0
+    plant_retransmits: int = 0
+
+
+@dataclass(frozen=True, slots=True)
+class FlightStatus:
+    """One tick's snapshot for telemetry."""
+
+    time_s: float                      # simulation time of the sample, s
+    armed: bool
+    mode: FlightMode
+    landed: LandedState
+    system_status: SystemStatus
+    sample: SensorSample               # the state estimate the controller used
+    home_ned_m: Vec3
+    control: ControlOutput
+    motor_omega_rad_s: Vec4            # commanded rotor speeds, rad/s
+    limits: MixerLimits
+    prearm_ok: bool
+    prearm_reason: str
+    plant_link_ok: bool
+    target_pos_ned_m: Vec3 | None = None
+    target_yaw_rad: float | None = None
+    estimates: AdaptiveEstimates = field(default_factory=AdaptiveEstimates)
+    timing: LoopTiming = field(default_factory=LoopTiming)
+    speed_m_s: float = 5.0             # current horizontal speed target
