@@ -29,12 +29,14 @@ class PidAxisGains:
 
 @dataclass(frozen=True, slots=True)
 class PidGains:
-    """Defaults: ωn ≈ 20 rad/s, ζ ≈ 0.6 per axis, a PD-dominated design like ref. [25]."""
+    """Defaults: ωn = 20 rad/s, ζ = 0.6 per axis and a small integral, a PD-dominated design
+    tuned so that its nominal step response (0.30 s 2 % settling, 10 % overshoot on the
+    ideal actuator) is what Table 5-1 quotes for the PID of ref. [25] (0.3 s, 10 %)."""
 
-    alt: PidAxisGains = PidAxisGains(400.0, 400.0, 24.0)
-    roll: PidAxisGains = PidAxisGains(400.0, 400.0, 24.0)
-    pitch: PidAxisGains = PidAxisGains(400.0, 400.0, 24.0)
-    yaw: PidAxisGains = PidAxisGains(400.0, 400.0, 24.0)
+    alt: PidAxisGains = PidAxisGains(400.0, 40.0, 24.0)
+    roll: PidAxisGains = PidAxisGains(400.0, 40.0, 24.0)
+    pitch: PidAxisGains = PidAxisGains(400.0, 40.0, 24.0)
+    yaw: PidAxisGains = PidAxisGains(400.0, 40.0, 24.0)
     integrator_limit: float = 50.0  # |∫e| limit, units of the error·s
 
 
