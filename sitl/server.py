@@ -1,0 +1,254 @@
+"""``sitl-plant``: the plant as its own process, in lockstep with an FC over loopback UDP.
+
+The wire format and the lockstep rules are specified in ``docs/plant_link.md``; the
+codec is ``vehicle.plant_link``. This is the only module of ``sitl`` that touches
+sockets, signals or the wall clock, and the clock only for the idle timeout: the
+plant advances by the dt_s of each SERVO, never by wall time.
+
+``Lockstep`` holds the rules (no socket, testable in-process); ``serve`` is the
+socket loop; ``main`` is the click command.
+"""
+from __future__ import annotations
+
+import ipaddress
+import math
+import random
+import signal
+import socket
+import threading
+from dataclasses import dataclass, fields
+from typing import Any
+
+import click
+
+from vehicle.airframe import THESIS_AIRFRAME, Airframe, load_airframe
+from vehicle.geometry import FRAMES, frame_by_name
+from vehicle.plant_link import (MAX_DATAGRAM, ByeFrame, HelloFrame, LinkError, ServoFrame,
+                                decode, encode_state)
+from vehicle.types import VehicleState
+
+from sitl.plant import MODELS, Plant
+from sitl.sensors import NO_NOISE, SensorNoise, sense
+
+DEFAULT_BIND = "127.0.0.1:9810"
+FIRST_DATAGRAM_TIMEOUT_S = 30.0  # idle limit before anything has arrived
+MAX_DT_S = 1.0                   # a SERVO dt_s must lie in (0, MAX_DT_S]
+
+# --noise: standard deviations of a small-multirotor sensor suite (GPS/EKF-like
+# position and velocity, AHRS attitude, MEMS gyro and accelerometer).
+DEFAULT_NOISE = SensorNoise(pos_m=0.01, vel_m_s=0.02, attitude_rad=0.002, gyro_rad_s=0.01,
+                            accel_m_s2=0.05)
+
+
+@dataclass(slots=True)
+class LinkCounters:
+    """What the plant saw on the link; printed when the server exits."""
+
+    stepped: int = 0       # SERVO frames that stepped the plant
+    resent: int = 0        # retransmitted SERVO (frame == last_frame): cached STATE resent
+    stale: int = 0         # SERVO with frame < last_frame: dropped
+    gaps: int = 0          # SERVO with frame > last_frame + 1: stepped once, counter jumped
+    frames_lost: int = 0   # SERVO frames skipped over by those gaps
+    bad_dt: int = 0        # SERVO with dt_s outside (0, 1] s: dropped
+    malformed: int = 0     # datagrams that failed to decode (LinkError): dropped
+    unexpected: int = 0    # well-formed but not for the plant (a STATE): dropped
+    plant_errors: int = 0  # steps the plant refused (ValueError/ArithmeticError): dropped
+    hellos: int = 0        # HELLO answered
+
+    def line(self) -> str:
+        return " ".join(f"{f.name}={getattr(self, f.name)}" for f in fields(self))
+
+
+class Lockstep:
+    """The plant side of the lockstep rules, without a socket.
+
+    plant: the ``Plant`` to step. noise, rng: sensor noise and its seeded generator
+    (``sitl.sensors.sense``). ``last_frame`` starts at 0 and the cached STATE
+    (frame 0) holds the initial state.
+    """
+
+    def __init__(self, plant: Plant, noise: SensorNoise = NO_NOISE, rng: Any = None) -> None:
+        self.plant = plant
+        self.noise = noise
+        self.rng = rng
+        self.counters = LinkCounters()
+        self.last_frame = 0
+        self.cached_state = self._state_datagram(0)
+
+    def _state_datagram(self, frame: int) -> bytes:
+        p = self.plant
+        state = p.state
+        return encode_state(frame, state, sense(state, p.airframe, self.noise, self.rng,
+                                                p.accel_ned_m_s2))
+
+    def handle(self, data: bytes) -> tuple[bytes | None, bool]:
+        """Apply one datagram. Returns (reply datagram or None, True if it was a BYE)."""
+        c = self.counters
+        try:
+            msg = decode(data)
+        except LinkError:
+            c.malformed += 1
+            return None, False
+        if type(msg) is ServoFrame:
+            return self._servo(msg), False
+        if type(msg) is HelloFrame:
+            c.hellos += 1
+            return self.cached_state, False
+        if type(msg) is ByeFrame:
+            return None, True
+        c.unexpected += 1
+        return None, False
+
+    def _servo(self, msg: ServoFrame) -> bytes | None:
+        c = self.counters
+        dt_s = msg.dt_s
+        if not (0.0 < dt_s <= MAX_DT_S):  # finite: the codec rejects NaN/inf
+            c.bad_dt += 1
+            return None
+        frame, last = msg.frame, self.last_frame
+        if frame == last:
+            c.resent += 1
+            return self.cached_state
+        if frame < last:
+            c.stale += 1
+            return None
+        try:
+            self.plant.step(msg.omega_rad_s, dt_s)
+            reply = self._state_datagram(frame)
+        except (ValueError, ArithmeticError, LinkError):
+            c.plant_errors += 1
+            return None
+        if frame > last + 1:
+            c.gaps += 1
+            c.frames_lost += frame - last - 1
+        c.stepped += 1
+        self.last_frame = frame
+        self.cached_state = reply
+        return reply
+
+
+class _Stop(Exception):
+    def __init__(self, signum: int) -> None:
+        super().__init__(signal.Signals(signum).name)
+
+
+def _raise_stop(signum: int, _frame: Any) -> None:
+    signal.signal(signum, signal.SIG_IGN)  # a second signal must not interrupt the shutdown
+    raise _Stop(signum)
+
+
+def serve(sock: socket.socket, lockstep: Lockstep, idle_timeout_s: float) -> str:
+    """Answer datagrams on ``sock`` until BYE, idle timeout or SIGTERM/SIGINT.
+
+    Replies go to the sender's address. Returns why it stopped.
+    """
+    handle, recvfrom, sendto = lockstep.handle, sock.recvfrom, sock.sendto
+    old = {}
+    if threading.current_thread() is threading.main_thread():  # signals: main thread only
+        old = {s: signal.signal(s, _raise_stop) for s in (signal.SIGTERM, signal.SIGINT)}
+    try:
+        sock.settimeout(max(idle_timeout_s, FIRST_DATAGRAM_TIMEOUT_S))
+        first = True
+        while True:
+            try:
+                data, addr = recvfrom(MAX_DATAGRAM)
+            except socket.timeout:
+                return "idle timeout"
+            except ConnectionError:  # ICMP error from an earlier reply (FC gone): keep serving
+                continue
+            if first:
+                sock.settimeout(idle_timeout_s)
+                first = False
+            reply, bye = handle(data)
+            if bye:
+                return "bye"
+            if reply is not None:
+                try:
+                    sendto(reply, addr)
+                except OSError:
+                    pass  # the FC retransmits; never die on a send error
+    except _Stop as stop:
+        return str(stop)
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+
+
+def parse_bind(text: str) -> tuple[str, int]:
+    """'HOST:PORT' -> (host, port). The link is loopback-only (no authentication)."""
+    host, sep, port_text = text.rpartition(":")
+    if not sep or not host:
+        raise ValueError(f"--bind must be HOST:PORT, got {text!r}")
+    if host == "localhost":
+        host = "127.0.0.1"
+    try:
+        loopback = ipaddress.ip_address(host).is_loopback and ":" not in host
+        port = int(port_text)
+    except ValueError:
+        raise ValueError(f"--bind must be an IPv4 loopback HOST:PORT, got {text!r}") from None
+    if not loopback:
+        raise ValueError(f"the plant link is loopback-only; refusing to bind {host}")
+    if not 0 <= port <= 65535:
+        raise ValueError(f"port {port} out of range")
+    return host, port
+
+
+def make_plant(model: str, airframe: Airframe, frame: str, substeps: int,
+               initial_alt_m: float | None) -> Plant:
+    """The plant the server steps: at rest on the ground, or airborne at hover speed."""
+    initial = None
+    if initial_alt_m is not None:
+        w = airframe.hover_omega_rad_s
+        initial = VehicleState(time_s=0.0, pos_ned_m=(0.0, 0.0, -initial_alt_m),
+                               rotor_omega_rad_s=(w, w, w, w))
+    return Plant(model, airframe, frame_by_name(frame), substeps=substeps, initial=initial)
+
+
+@click.command(context_settings={"help_option_names": ["-h", "--help"]})
+@click.option("--bind", default=DEFAULT_BIND, show_default=True,
+              help="HOST:PORT to listen on (loopback only; port 0 = ephemeral).")
+@click.option("--model", type=click.Choice(MODELS), default="rigid_body", show_default=True)
+@click.option("--airframe", "airframe_file", type=click.Path(exists=True, dir_okay=False),
+              default=None, help="Airframe TOML (default: thesis Table 3-1).")
+@click.option("--frame", type=click.Choice(sorted(FRAMES)), default="plus", show_default=True)
+@click.option("--substeps", type=click.IntRange(min=1), default=1, show_default=True,
+              help="RK4 sub-steps per SERVO.")
+@click.option("--noise", is_flag=True, default=False, help="Add Gaussian sensor noise.")
+@click.option("--noise-seed", type=int, default=0, show_default=True)
+@click.option("--idle-timeout", "idle_timeout_s", type=click.FloatRange(min=0.0, min_open=True),
+              default=10.0, show_default=True,
+              help="Exit after this many seconds without a datagram "
+                   f"(at least {FIRST_DATAGRAM_TIMEOUT_S:g} s before the first).")
+@click.option("--initial-alt", "initial_alt_m", type=click.FloatRange(min=0.0), default=None,
+              help="Start airborne this high (m, up), rotors at hover speed.")
+def main(bind: str, model: str, airframe_file: str | None, frame: str, substeps: int,
+         noise: bool, noise_seed: int, idle_timeout_s: float, initial_alt_m: float | None) -> None:
+    """Run the plant as a UDP lockstep server (spec: docs/plant_link.md)."""
+    try:
+        host, port = parse_bind(bind)
+        airframe = load_airframe(airframe_file) if airframe_file else THESIS_AIRFRAME
+        if initial_alt_m is not None and not math.isfinite(initial_alt_m):
+            raise ValueError("--initial-alt must be finite")
+        plant = make_plant(model, airframe, frame, substeps, initial_alt_m)
+    except (ValueError, OSError) as exc:
+        raise click.UsageError(str(exc)) from None
+    lockstep = Lockstep(plant, DEFAULT_NOISE if noise else NO_NOISE, random.Random(noise_seed))
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        try:
+            sock.bind((host, port))
+        except OSError as exc:
+            raise click.ClickException(f"cannot bind {host}:{port}: {exc}") from None
+        bound_host, bound_port = sock.getsockname()
+        print(f"sitl-plant listening on {bound_host}:{bound_port}", flush=True)
+        reason = serve(sock, lockstep, idle_timeout_s)
+    finally:
+        sock.close()
+    for s in (signal.SIGTERM, signal.SIGINT):  # finish the report even if signalled again
+        signal.signal(s, signal.SIG_IGN)
+    print(f"sitl-plant stopped ({reason}): last_frame={lockstep.last_frame} "
+          f"{lockstep.counters.line()}", flush=True)
+
+
+if __name__ == "__main__":
+    main(prog_name="sitl-plant")

@@ -1,0 +1,125 @@
+"""Plant-link codec: round trips, the documented byte layout, and every rejection."""
+from __future__ import annotations
+
+import math
+import struct
+
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from vehicle.plant_link import (MAGIC, STATE_SIZE, SERVO_SIZE, ByeFrame, HelloFrame, LinkError,
+                                ServoFrame, StateFrame, decode, encode_bye, encode_hello,
+                                encode_servo, encode_state)
+from vehicle.types import SensorSample, VehicleState
+
+finite = st.floats(allow_nan=False, allow_infinity=False)
+vec3 = st.tuples(finite, finite, finite)
+vec4 = st.tuples(finite, finite, finite, finite)
+u64 = st.integers(min_value=0, max_value=2**64 - 1)
+
+# The layout, written out again from docs/plant_link.md (independent of the codec).
+HEADER = "<IHHQ"
+SERVO = "<IHHQdddddI"
+STATE = "<IHHQ" + "d" * 32 + "I"
+
+
+def _servo_raw(dt_s: float, omega: tuple, magic: int = MAGIC, version: int = 1,
+               msg_type: int = 1, frame: int = 7) -> bytes:
+    return struct.pack(SERVO, magic, version, msg_type, frame, dt_s, *omega, 0)
+
+
+@given(u64, finite, vec4)
+def test_servo_round_trip(frame, dt_s, omega):
+    data = encode_servo(frame, dt_s, omega)
+    assert len(data) == SERVO_SIZE == struct.calcsize(SERVO) == 60
+    assert decode(data) == ServoFrame(frame, dt_s, omega, 0)
+    assert struct.unpack(SERVO, data) == (MAGIC, 1, 1, frame, dt_s, *omega, 0)
+
+
+@given(u64, finite, vec3, vec3, vec3, vec3, vec4, st.booleans(), vec3, vec3, vec3, vec3, vec3)
+def test_state_round_trip(frame, t, pos, vel, eul, rates, rotor, on_ground,
+                          s_pos, s_vel, s_eul, s_gyro, s_acc):
+    state = VehicleState(t, pos, vel, eul, rates, rotor, on_ground)
+    sample = SensorSample(t, s_pos, s_vel, s_eul, s_gyro, s_acc, rotor, on_ground)
+    data = encode_state(frame, state, sample)
+    assert len(data) == STATE_SIZE == struct.calcsize(STATE) == 276
+    msg = decode(data)
+    assert msg == StateFrame(frame, state, sample)
+    # bit-exact, including the sign of zero
+    assert struct.pack("<17d", msg.state.time_s, *msg.state.pos_ned_m, *msg.state.vel_ned_m_s,
+                       *msg.state.euler_rad, *msg.state.rates_b_rad_s,
+                       *msg.state.rotor_omega_rad_s) == data[16:16 + 17 * 8]
+    assert struct.unpack(STATE, data)[-1] == (1 if on_ground else 0)
+
+
+def test_state_field_order_matches_the_spec():
+    state = VehicleState(1.0, (2.0, 3.0, 4.0), (5.0, 6.0, 7.0), (8.0, 9.0, 10.0),
+                         (11.0, 12.0, 13.0), (14.0, 15.0, 16.0, 17.0), True)
+    sample = SensorSample(1.0, (18.0, 19.0, 20.0), (21.0, 22.0, 23.0), (24.0, 25.0, 26.0),
+                          (27.0, 28.0, 29.0), (30.0, 31.0, 32.0), state.rotor_omega_rad_s, True)
+    v = struct.unpack(STATE, encode_state(9, state, sample))
+    assert v[:4] == (MAGIC, 1, 2, 9)
+    assert v[4:36] == tuple(float(i) for i in range(1, 33)) and v[36] == 1
+
+
+def test_hello_and_bye():
+    assert decode(encode_hello()) == HelloFrame(0)
+    assert decode(encode_bye()) == ByeFrame(0)
+    assert encode_hello() == struct.pack(HEADER, MAGIC, 1, 3, 0)
+    assert encode_bye() == struct.pack(HEADER, MAGIC, 1, 5, 0)
+    assert decode(struct.pack(HEADER, MAGIC, 1, 3, 42)) == HelloFrame(42)  # frame carried, ignored
+
+
+@pytest.mark.parametrize("data, match", [
+    (b"", "shorter"),
+    (b"\x54\x53\x44\x51", "shorter"),
+    (_servo_raw(0.002, (1.0,) * 4, magic=0x12345678), "magic"),
+    (_servo_raw(0.002, (1.0,) * 4, version=2), "version"),
+    (_servo_raw(0.002, (1.0,) * 4, msg_type=4), "unknown"),
+    (_servo_raw(0.002, (1.0,) * 4, msg_type=99), "unknown"),
+    (_servo_raw(0.002, (1.0,) * 4)[:-1], "60 bytes"),
+    (_servo_raw(0.002, (1.0,) * 4) + b"\0", "60 bytes"),
+    (_servo_raw(0.002, (1.0,) * 4, msg_type=2), "276 bytes"),  # a SERVO-sized STATE
+    (struct.pack(HEADER, MAGIC, 1, 3, 0) + b"\0", "HELLO"),
+    (struct.pack(HEADER, MAGIC, 1, 5, 0)[:-1], "shorter"),
+])
+def test_malformed_datagrams_raise_link_error(data, match):
+    with pytest.raises(LinkError, match=match):
+        decode(data)
+
+
+@pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf])
+def test_non_finite_servo_is_rejected(bad):
+    with pytest.raises(LinkError, match="non-finite"):
+        decode(_servo_raw(bad, (200.0,) * 4))
+    for i in range(4):
+        omega = [200.0] * 4
+        omega[i] = bad
+        with pytest.raises(LinkError, match="non-finite"):
+            decode(_servo_raw(0.002, tuple(omega)))
+        with pytest.raises(LinkError):  # and the FC side refuses to send it
+            encode_servo(1, 0.002, tuple(omega))
+    with pytest.raises(LinkError):
+        encode_servo(1, bad, (200.0,) * 4)
+
+
+def test_encode_rejects_out_of_range_and_wrong_shape():
+    assert issubclass(LinkError, ValueError)
+    with pytest.raises(LinkError):
+        encode_servo(-1, 0.002, (0.0,) * 4)
+    with pytest.raises(LinkError):
+        encode_servo(2**64, 0.002, (0.0,) * 4)
+    with pytest.raises(LinkError):
+        encode_servo(1, 0.002, (0.0,) * 3)
+    with pytest.raises(LinkError):
+        encode_state(1, VehicleState(0.0, pos_ned_m=(0.0, 0.0)),
+                     SensorSample(0.0, (0.0,) * 3, (0.0,) * 3, (0.0,) * 3, (0.0,) * 3))
+
+
+@given(st.binary(max_size=300))
+def test_decode_never_raises_anything_but_link_error(data):
+    try:
+        decode(data)
+    except LinkError:
+        pass

@@ -1,0 +1,173 @@
+"""Wire codec of the flight-controller <-> plant lockstep link (spec: ``docs/plant_link.md``).
+
+Pure functions, no sockets: ``fc.plant_port`` (FC side) and ``sitl.server`` (plant
+side) both use them, so the two ends share one layout and neither imports the other.
+
+Every datagram is a fixed little-endian ``struct`` layout::
+
+    header  magic u32 = 0x51445354, version u16 = 1, msg_type u16, frame u64   (16 bytes)
+    SERVO   header + dt_s f64 + omega_rad_s 4×f64 + flags u32                  (60 bytes)
+    STATE   header + 32×f64 (true VehicleState, then SensorSample) + flags u32 (276 bytes)
+    HELLO   header                                                              (16 bytes)
+    BYE     header                                                              (16 bytes)
+
+Frames: NED world, FRD body, ZYX Euler angles (``vehicle.types``). Rotor speeds in
+rad/s in the motor order of ``vehicle.geometry``.
+"""
+from __future__ import annotations
+
+import math
+import struct
+from dataclasses import dataclass
+
+from vehicle.types import SensorSample, Vec4, VehicleState
+
+MAGIC = 0x51445354          # b"TSDQ" little-endian: "QDST", quadrotor state
+VERSION = 1
+
+MSG_SERVO = 1               # FC -> plant
+MSG_STATE = 2               # plant -> FC
+MSG_HELLO = 3               # FC -> plant
+MSG_BYE = 5                 # FC -> plant (4 is reserved)
+
+STATE_FLAG_ON_GROUND = 0x1  # STATE flags bit 0
+
+_HEADER = struct.Struct("<IHHQ")
+_SERVO = struct.Struct("<IHHQ5dI")
+_STATE = struct.Struct("<IHHQ32dI")
+
+HEADER_SIZE = _HEADER.size  # 16
+SERVO_SIZE = _SERVO.size    # 60
+STATE_SIZE = _STATE.size    # 276
+MAX_DATAGRAM = 512          # receive buffer large enough for every message
+
+_HELLO_BYTES = _HEADER.pack(MAGIC, VERSION, MSG_HELLO, 0)
+_BYE_BYTES = _HEADER.pack(MAGIC, VERSION, MSG_BYE, 0)
+_isfinite = math.isfinite
+
+
+class LinkError(ValueError):
+    """A datagram (or a value to encode) that does not follow the plant-link spec."""
+
+
+@dataclass(frozen=True, slots=True)
+class ServoFrame:
+    """SERVO: step the plant once by dt_s (s) holding omega_rad_s (rad/s, motors 1..4)."""
+
+    frame: int
+    dt_s: float
+    omega_rad_s: Vec4
+    flags: int = 0
+
+
+@dataclass(frozen=True, slots=True)
+class StateFrame:
+    """STATE: the plant's true state and sensor sample after the SERVO numbered ``frame``."""
+
+    frame: int
+    state: VehicleState
+    sample: SensorSample
+
+
+@dataclass(frozen=True, slots=True)
+class HelloFrame:
+    """HELLO: ask the plant for its current state and frame counter."""
+
+    frame: int = 0
+
+
+@dataclass(frozen=True, slots=True)
+class ByeFrame:
+    """BYE: tell the plant process to exit."""
+
+    frame: int = 0
+
+
+Frame = ServoFrame | StateFrame | HelloFrame | ByeFrame
+
+
+def encode_servo(frame: int, dt_s: float, omega: tuple[float, float, float, float]) -> bytes:
+    """SERVO datagram. frame: u64 counter; dt_s: step, s; omega: 4 rotor speed commands, rad/s.
+
+    Raises LinkError for a non-finite dt_s or command (NaN is never an in-band signal)
+    or a frame outside u64.
+    """
+    if len(omega) != 4:
+        raise LinkError(f"need 4 rotor speed commands, got {len(omega)}")
+    w1, w2, w3, w4 = omega
+    try:
+        data = _SERVO.pack(MAGIC, VERSION, MSG_SERVO, frame, dt_s, w1, w2, w3, w4, 0)
+    except struct.error as exc:
+        raise LinkError(f"cannot encode SERVO: {exc}") from None
+    if not (_isfinite(dt_s) and _isfinite(w1) and _isfinite(w2) and _isfinite(w3) and _isfinite(w4)):
+        raise LinkError(f"SERVO values must be finite: dt_s={dt_s}, omega={tuple(omega)}")
+    return data
+
+
+def encode_state(frame: int, state: VehicleState, sample: SensorSample) -> bytes:
+    """STATE datagram answering SERVO ``frame``: true state, then the sensor sample.
+
+    The sample's time, rotor speeds and on_ground are not sent separately: they are
+    the state's (as ``sitl.sensors.sense`` makes them).
+    """
+    s, m = state, sample
+    try:
+        return _STATE.pack(
+            MAGIC, VERSION, MSG_STATE, frame,
+            s.time_s, *s.pos_ned_m, *s.vel_ned_m_s, *s.euler_rad, *s.rates_b_rad_s,
+            *s.rotor_omega_rad_s,
+            *m.pos_ned_m, *m.vel_ned_m_s, *m.euler_rad, *m.gyro_b_rad_s, *m.accel_b_m_s2,
+            STATE_FLAG_ON_GROUND if s.on_ground else 0)
+    except struct.error as exc:
+        raise LinkError(f"cannot encode STATE: {exc}") from None
+
+
+def encode_hello() -> bytes:
+    """HELLO datagram (frame 0; the plant ignores it)."""
+    return _HELLO_BYTES
+
+
+def encode_bye() -> bytes:
+    """BYE datagram (frame 0)."""
+    return _BYE_BYTES
+
+
+def decode(data: bytes) -> Frame:
+    """Decode one datagram. Raises LinkError for a wrong size, magic, version or type,
+    or a SERVO carrying a non-finite dt_s or command."""
+    n = len(data)
+    if n < HEADER_SIZE:
+        raise LinkError(f"datagram of {n} bytes is shorter than the {HEADER_SIZE}-byte header")
+    magic, version, msg_type, frame = _HEADER.unpack_from(data)
+    if magic != MAGIC:
+        raise LinkError(f"bad magic 0x{magic:08x} (expected 0x{MAGIC:08x})")
+    if version != VERSION:
+        raise LinkError(f"unsupported version {version} (expected {VERSION})")
+    if msg_type == MSG_SERVO:
+        _check_size(n, SERVO_SIZE, "SERVO")
+        _, _, _, _, dt_s, w1, w2, w3, w4, flags = _SERVO.unpack(data)
+        if not (_isfinite(dt_s) and _isfinite(w1) and _isfinite(w2) and _isfinite(w3)
+                and _isfinite(w4)):
+            raise LinkError(f"SERVO frame {frame} carries non-finite values")
+        return ServoFrame(frame, dt_s, (w1, w2, w3, w4), flags)
+    if msg_type == MSG_STATE:
+        _check_size(n, STATE_SIZE, "STATE")
+        v = _STATE.unpack(data)
+        on_ground = bool(v[36] & STATE_FLAG_ON_GROUND)
+        t = v[4]
+        rotor = v[17:21]
+        state = VehicleState(t, v[5:8], v[8:11], v[11:14], v[14:17], rotor, on_ground)
+        sample = SensorSample(t, v[21:24], v[24:27], v[27:30], v[30:33], v[33:36], rotor, on_ground)
+        return StateFrame(frame, state, sample)
+    if msg_type == MSG_HELLO:
+        _check_size(n, HEADER_SIZE, "HELLO")
+        return HelloFrame(frame)
+    if msg_type == MSG_BYE:
+        _check_size(n, HEADER_SIZE, "BYE")
+        return ByeFrame(frame)
+    raise LinkError(f"unknown message type {msg_type}")
+
+
+def _check_size(n: int, expected: int, name: str) -> None:
+    if n != expected:
+        raise LinkError(f"{name} datagram must be {expected} bytes, got {n}")
