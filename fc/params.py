@@ -61,6 +61,19 @@ PARAM_SPECS: tuple[ParamSpec, ...] = (
     ParamSpec("WPNAV_ACCEL", 250.0, 50.0, 500.0, "cm/s/s", "horizontal acceleration limit"),
     ParamSpec("WPNAV_SPEED_UP", 250.0, 10.0, 1000.0, "cm/s", "climb speed target"),
     ParamSpec("WPNAV_SPEED_DN", 150.0, 10.0, 500.0, "cm/s", "descent speed target"),
+    # --- flight modes and arming (ArduCopter names, units and meanings) ---
+    ParamSpec("SYSID_THISMAV", 1, 1, 255, "-", "MAVLink system id of this vehicle", True),
+    ParamSpec("RTL_ALT", 1500.0, 200.0, 300000.0, "cm", "RTL return altitude above home (0: current)"),
+    ParamSpec("RTL_LOIT_TIME", 5000.0, 0.0, 60000.0, "ms", "RTL loiter time above home before landing"),
+    ParamSpec("LAND_SPEED", 50.0, 30.0, 200.0, "cm/s", "final descent speed"),
+    ParamSpec("PILOT_SPEED_UP", 250.0, 50.0, 500.0, "cm/s", "pilot maximum climb rate"),
+    ParamSpec("PILOT_SPEED_DN", 150.0, 0.0, 500.0, "cm/s", "pilot maximum descent rate (0: PILOT_SPEED_UP)"),
+    ParamSpec("LOIT_SPEED", 1250.0, 20.0, 3500.0, "cm/s", "LOITER maximum horizontal speed"),
+    ParamSpec("ACRO_Y_RATE", 90.0, 1.0, 500.0, "deg/s", "pilot yaw rate at full stick"),
+    ParamSpec("DISARM_DELAY", 10.0, 0.0, 127.0, "s", "auto-disarm on the ground after this (0: never)", True),
+    ParamSpec("GUID_TIMEOUT", 3.0, 0.1, 5.0, "s", "GUIDED velocity/attitude target timeout"),
+    ParamSpec("MOT_SPIN_ARM", 0.10, 0.0, 0.2, "-", "armed idle rotor speed, fraction of the speed range"),
+    ParamSpec("FS_PLANT_ACTION", 1, 0, 1, "-", "plant link lost: 0 cut motors and disarm, 1 land", True),
 )
 
 SPEC_BY_NAME: dict[str, ParamSpec] = {s.name: s for s in PARAM_SPECS}

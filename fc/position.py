@@ -4,7 +4,7 @@ The thesis controls z, φ, θ, ψ only (ch. 4). To fly to a position the x-y mot
 is closed around the attitude loops, using the under-actuated coupling of the
 translational equations (3-15, 3-17) through U1 and ψ:
 
-    v_cmd  = v_ff + Kp_pos·(p_sp - p)                   (|v_cmd| ≤ max speed)
+    v_cmd  = v_ff + sqrt_controller(p_sp - p, Kp_pos, a/2) (|v_cmd| ≤ max speed)
     a_cmd  = a_ff + Kp_vel·(v_cmd - v) + Ki_vel·∫(v_cmd - v) dt   (|a_cmd| ≤ max accel)
 
 NED with thrust along -z_b: m·a = -U1·R_nb·e3 + m·g·e3. Rotated into the heading
@@ -21,8 +21,13 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from fc.command_filter import sqrt_controller
 from fc.params import PositionGains
 from vehicle.types import PositionSetpoint, SensorSample
+
+
+HOLD_RADIUS_M = 0.2  # the velocity integrator runs only this close to a position target,
+HOLD_SPEED_M_S = 0.2  # and this slow (it trims steady disturbances, it must not wind up in transit)
 
 
 @dataclass(frozen=True, slots=True)
@@ -46,11 +51,19 @@ def horizontal_accel(sample: SensorSample, sp: PositionSetpoint, mem: PositionMe
     pn, pe, _ = sample.pos_ned_m
     vn, ve, _ = sample.vel_ned_m_s
     vff_n, vff_e, _ = sp.vel_ned_m_s
+    dist = 0.0
     if sp.pos_ned_m is not None:
-        vcn = vff_n + gains.pos_p_1_s * (sp.pos_ned_m[0] - pn)
-        vce = vff_e + gains.pos_p_1_s * (sp.pos_ned_m[1] - pe)
+        en_p, ee_p = sp.pos_ned_m[0] - pn, sp.pos_ned_m[1] - pe
+        dist = math.hypot(en_p, ee_p)
+        # ArduPilot's sqrt controller: k·e near the target, sqrt(2·a·e) far away, so the
+        # velocity command can be stopped within the acceleration limit (no wind-up)
+        speed = sqrt_controller(dist, gains.pos_p_1_s, 0.5 * gains.max_accel_xy_m_s2)
+        scale = speed / dist if dist > 1e-9 else gains.pos_p_1_s
+        vcn = vff_n + scale * en_p
+        vce = vff_e + scale * ee_p
     else:
         vcn, vce = vff_n, vff_e
+    holding = sp.pos_ned_m is None or (dist < HOLD_RADIUS_M and math.hypot(vn, ve) < HOLD_SPEED_M_S)
     vcn, vce, _ = _clamp_norm(vcn, vce, gains.max_speed_xy_m_s)
     en, ee = vcn - vn, vce - ve
     in_, ie = mem.vel_int_n_m_s2, mem.vel_int_e_m_s2
@@ -59,7 +72,7 @@ def horizontal_accel(sample: SensorSample, sp: PositionSetpoint, mem: PositionMe
     an, ae, limited = _clamp_norm(an, ae, gains.max_accel_xy_m_s2)
     if gains.vel_i_max_m_s2 <= 0.0:  # IMAX = 0 switches the integrator off (ArduCopter)
         in_ = ie = 0.0
-    elif not (freeze or limited):  # conditional integration: no wind-up while limited
+    elif holding and not (freeze or limited):  # conditional integration: no wind-up in transit
         in_, ie, _ = _clamp_norm(in_ + gains.vel_i_1_s2 * en * dt_s,
                                  ie + gains.vel_i_1_s2 * ee * dt_s, gains.vel_i_max_m_s2)
     return an, ae, PositionMemory(in_, ie)

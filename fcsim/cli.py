@@ -1,11 +1,14 @@
-"""``fc-sim``: the command-line entry point. Wires fc, mixer and sitl; nothing imports it.
+"""``fc-sim``: the command-line entry point. Wires fc, mixer, sitl and mavlink_bridge; nothing imports it.
 
-Until the MAVLink bridge flies it, the default action is the in-process closed
-loop: take off from the ground, step north, turn, hover, and print what happened.
+Default: start the plant process, run the flight-controller loop at 500 Hz in real
+time, and serve MAVLink 2 on udpout:127.0.0.1:14550 (where QGroundControl
+listens) until Ctrl-C. ``--in-process`` instead flies the built-in take-off/step/
+hover scenario in one process, with no sockets, and prints what happened.
 """
 from __future__ import annotations
 
 import math
+import signal
 import sys
 import time
 
@@ -18,9 +21,11 @@ from fcsim.scenarios import setpoint_at, takeoff_step_hover
 from vehicle.airframe import load_airframe
 from vehicle.geometry import FRAMES, frame_by_name
 
+DEFAULT_HOME = (-35.363261, 149.165230, 584.0)  # ArduPilot SITL's default (CMAC), deg, deg, m AMSL
+DEFAULT_GCS = "udpout:127.0.0.1:14550"
 
-def _parse_params(items: tuple[str, ...]) -> ParamStore:
-    store = ParamStore()
+
+def _parse_params(items: tuple[str, ...], store: ParamStore) -> ParamStore:
     for item in items:
         name, sep, value = item.partition("=")
         if not sep:
@@ -32,33 +37,100 @@ def _parse_params(items: tuple[str, ...]) -> ParamStore:
     return store
 
 
+def _parse_home(text: str) -> tuple[float, float, float]:
+    try:
+        lat, lon, alt = (float(x) for x in text.split(","))
+    except ValueError:
+        raise click.BadParameter(f"{text!r}: expected LAT,LON,ALT (deg, deg, m)",
+                                 param_hint="--home") from None
+    if not (math.isfinite(lat) and math.isfinite(lon) and math.isfinite(alt)) or abs(lat) > 90 \
+            or abs(lon) > 180 or not -500 <= alt <= 10000:
+        raise click.BadParameter(f"{text!r}: out of range", param_hint="--home")
+    return lat, lon, alt
+
+
+def _parse_addr(text: str) -> tuple[str, int]:
+    host, _, port = text.rpartition(":")
+    if host not in ("127.0.0.1", "localhost") or not port.isdigit() or not 0 < int(port) < 65536:
+        raise click.BadParameter(f"{text!r}: expected 127.0.0.1:PORT", param_hint="--plant-addr")
+    return "127.0.0.1", int(port)
+
+
 @click.command(context_settings={"help_option_names": ["-h", "--help"]})
-@click.option("--rate", "rate_hz", type=click.FloatRange(50.0, 5000.0), default=500.0,
+@click.option("--rate", "rate_hz", type=click.FloatRange(50.0, 2000.0), default=500.0,
               show_default=True, help="Controller rate, Hz.")
+@click.option("--speedup", type=click.FloatRange(0.0, 1000.0), default=1.0, show_default=True,
+              help="1 = real time, N = N times faster, 0 = as fast as lockstep allows.")
 @click.option("--plant", type=click.Choice(["rigid_body", "thesis"]), default="rigid_body",
               show_default=True, help="Plant model.")
 @click.option("--frame", type=click.Choice(sorted(FRAMES)), default="plus", show_default=True,
               help="Rotor layout.")
-@click.option("--duration", "duration_s", type=click.FloatRange(0.1, 3600.0), default=20.0,
-              show_default=True, help="Simulated seconds.")
+@click.option("--params", "parm_file", type=click.Path(exists=True, dir_okay=False), default=None,
+              help="ArduPilot .parm file loaded at start.")
+@click.option("--param", "params", multiple=True, metavar="NAME=VALUE",
+              help="Set one parameter (repeatable; after --params).")
 @click.option("--airframe", "airframe_file", type=click.Path(exists=True, dir_okay=False),
               default=None, help="Airframe TOML (default: thesis Table 3-1).")
-@click.option("--param", "params", multiple=True, metavar="NAME=VALUE",
-              help="Set a flight-controller parameter (repeatable).")
-@click.option("--alt", "alt_m", type=click.FloatRange(0.5, 100.0), default=2.0, show_default=True,
-              help="Take-off altitude, m.")
-def main(rate_hz: float, plant: str, frame: str, duration_s: float, airframe_file: str | None,
-         params: tuple[str, ...], alt_m: float) -> None:
-    """Fly the thesis's adaptive backstepping controller in the closed loop and report."""
-    store = _parse_params(params)
+@click.option("--home", "home_text", default=",".join(map(str, DEFAULT_HOME)), show_default=True,
+              metavar="LAT,LON,ALT", help="Home / local origin, deg, deg, m AMSL.")
+@click.option("--gcs", "gcs", multiple=True, metavar="CONNECTION",
+              help=f"MAVLink endpoint, pymavlink syntax (repeatable). Default {DEFAULT_GCS}.")
+@click.option("--sysid", type=click.IntRange(1, 255), default=None,
+              help="MAVLink system id (default: SYSID_THISMAV, 1).")
+@click.option("--duration", "duration_s", type=click.FloatRange(0.0, 1e7, min_open=True),
+              default=None, help="Simulated seconds to fly (default: until Ctrl-C).")
+@click.option("--log", "log_dir", type=click.Path(file_okay=False), default=None,
+              help="Write a per-tick flight log (flight.csv) to this folder.")
+@click.option("--plant-addr", "plant_addr", default=None, metavar="127.0.0.1:PORT",
+              help="Attach to a plant already running (sitl-plant) instead of starting one.")
+@click.option("--scenario", "scenario_file", type=click.Path(exists=True, dir_okay=False),
+              default=None, help="JSON commands applied at simulation times (see fcsim/scenario.py).")
+@click.option("--in-process", "in_process", is_flag=True,
+              help="Fly the built-in take-off/step/hover demo in one process and report.")
+def main(rate_hz, speedup, plant, frame, parm_file, params, airframe_file, home_text, gcs, sysid,
+         duration_s, log_dir, plant_addr, scenario_file, in_process) -> None:
+    """Fly the thesis's adaptive backstepping controller, reachable over MAVLink like an ArduCopter."""
+    store = ParamStore()
+    if parm_file:
+        from fcsim.parm_file import load_parm_file
+        try:
+            unknown = load_parm_file(parm_file, store)
+        except (OSError, ValueError) as exc:
+            raise click.BadParameter(str(exc), param_hint="--params") from None
+        if unknown:
+            click.echo(f"--params: skipped {len(unknown)} parameters this vehicle does not have: "
+                       f"{', '.join(unknown[:10])}{' ...' if len(unknown) > 10 else ''}", err=True)
+    _parse_params(params, store)
     try:
         airframe = load_airframe(airframe_file)
     except (OSError, ValueError) as exc:
         raise click.BadParameter(str(exc), param_hint="--airframe") from None
+    home = _parse_home(home_text)
+    if in_process:
+        _in_process_demo(store, airframe, plant, frame, rate_hz, duration_s or 20.0)
+        return
+    addr = _parse_addr(plant_addr) if plant_addr else None
+    scenario = None
+    if scenario_file:
+        from fcsim.scenario import load_scenario
+        try:
+            scenario = load_scenario(scenario_file)
+        except (OSError, ValueError) as exc:
+            raise click.BadParameter(str(exc), param_hint="--scenario") from None
+    if sysid is not None:
+        store.set("SYSID_THISMAV", sysid)
+    endpoints = list(gcs) if gcs else ([] if scenario else [DEFAULT_GCS])
+    from fcsim.sitl_run import run_sitl
+    sys.exit(run_sitl(store, airframe, plant, frame, airframe_file, rate_hz, speedup, home,
+                      endpoints, duration_s, log_dir, addr, scenario))
+
+
+def _in_process_demo(store: ParamStore, airframe, plant: str, frame: str, rate_hz: float,
+                     duration_s: float) -> None:
     gains = controller_gains(store)
     cfg = SimConfig(plant_model=plant, rate_hz=rate_hz, airframe=airframe,
                     geometry=frame_by_name(frame))
-    legs = takeoff_step_hover(alt_m)
+    legs = takeoff_step_hover(2.0)
     if plant == "thesis":
         click.echo("note: the thesis plant has no ground; the flight starts at 0 m in the air")
     click.echo(f"fc-sim: {plant} plant, {frame} frame, controller {rate_hz:g} Hz, "
@@ -81,11 +153,14 @@ def main(rate_hz: float, plant: str, frame: str, duration_s: float, airframe_fil
     click.echo(f"  rotor speeds {omega.min():.0f}..{omega.max():.0f} rad/s "
                f"(limits {airframe.omega_min_rad_s:g}..{airframe.omega_max_rad_s:g}); "
                f"mixer saturated {100 * log['sat'].mean():.1f} % of ticks")
-    click.echo(f"  altitude estimate eps1 {log['eps1'][-1]:.3f} 1/s; "
-               f"wall time {wall:.2f} s = {duration_s / wall:.1f}x real time")
-    if not np.all(np.isfinite(omega)):
-        click.echo("error: non-finite rotor speeds", err=True)
-        sys.exit(1)
+    click.echo(f"  wall time {wall:.2f} s = {duration_s / wall:.1f}x real time")
+
+
+def install_stop_handlers(stop) -> None:
+    def handler(_signum, _frame):
+        stop()
+    signal.signal(signal.SIGINT, handler)
+    signal.signal(signal.SIGTERM, handler)
 
 
 if __name__ == "__main__":

@@ -77,15 +77,35 @@ GAINS = PositionGains(pos_p_1_s=1.5, vel_p_1_s=2.0, vel_i_1_s2=0.5, vel_i_max_m_
                       max_speed_xy_m_s=5.0, max_accel_xy_m_s2=4.0)
 
 
-def test_p_on_position_and_velocity():
+def _sqrt_speed(dist, k, accel):
+    """ArduPilot's sqrt_controller, written out again: linear k·d up to a/k², sqrt beyond."""
+    a = 0.5 * accel  # the position loop brakes with half the acceleration limit
+    if dist <= a / k**2:
+        return k * dist
+    return math.sqrt(2.0 * a * (dist - 0.5 * a / k**2))
+
+
+def test_sqrt_controller_on_position_and_p_on_velocity():
     s = sample(pos=(1.0, 2.0, -5.0), vel=(0.2, -0.1, 0.0))
     sp = PositionSetpoint((1.5, 1.0, -5.0))
     an, ae, mem = horizontal_accel(s, sp, PositionMemory(), GAINS, 0.01)
-    vcn, vce = 1.5 * 0.5, 1.5 * -1.0
+    d = math.hypot(0.5, -1.0)
+    speed = _sqrt_speed(d, GAINS.pos_p_1_s, GAINS.max_accel_xy_m_s2)
+    vcn, vce = speed * 0.5 / d, speed * -1.0 / d
     en, ee = vcn - 0.2, vce + 0.1
     assert an == pytest.approx(2.0 * en) and ae == pytest.approx(2.0 * ee)
-    assert mem.vel_int_n_m_s2 == pytest.approx(0.5 * en * 0.01)
-    assert mem.vel_int_e_m_s2 == pytest.approx(0.5 * ee * 0.01)
+    # 1.1 m from the target: in transit, the integrator does not run
+    assert (mem.vel_int_n_m_s2, mem.vel_int_e_m_s2) == (0.0, 0.0)
+
+
+def test_integrator_runs_while_holding():
+    s = sample(pos=(1.0, 2.0, -5.0), vel=(0.05, -0.02, 0.0))
+    sp = PositionSetpoint((1.1, 2.0, -5.0))
+    _, _, mem = horizontal_accel(s, sp, PositionMemory(), GAINS, 0.01)
+    speed = _sqrt_speed(0.1, GAINS.pos_p_1_s, GAINS.max_accel_xy_m_s2)
+    en, ee = speed - 0.05, 0.0 + 0.02
+    assert mem.vel_int_n_m_s2 == pytest.approx(GAINS.vel_i_1_s2 * en * 0.01)
+    assert mem.vel_int_e_m_s2 == pytest.approx(GAINS.vel_i_1_s2 * ee * 0.01)
 
 
 def test_integrator_and_feedforward_enter_the_accel():
@@ -121,8 +141,9 @@ def test_accel_clamp_and_integrator_frozen_while_limited():
     sp = PositionSetpoint((3.0, -4.0, -5.0))
     mem = PositionMemory(0.2, 0.1)
     an, ae, new = horizontal_accel(s, sp, mem, GAINS, 0.01)
-    # v_cmd = 1.5·(3, -4) = (4.5, -6), |.| = 7.5 -> clamped to 5 m/s; accel clamped to norm 4
-    v_cmd = np.array([4.5, -6.0]) * (5.0 / 7.5)
+    # 5 m away: sqrt-controller speed, clamped to 5 m/s; accel clamped to norm 4
+    speed = min(_sqrt_speed(5.0, GAINS.pos_p_1_s, GAINS.max_accel_xy_m_s2), 5.0)
+    v_cmd = np.array([3.0, -4.0]) / 5.0 * speed
     raw = 2.0 * v_cmd + np.array([0.2, 0.1])
     expected = raw / np.linalg.norm(raw) * 4.0
     assert (an, ae) == pytest.approx(tuple(expected))
@@ -141,7 +162,7 @@ def test_freeze_holds_integrator():
 def test_integrator_is_clamped():
     gains = PositionGains(vel_i_1_s2=10.0, vel_i_max_m_s2=1.0, max_accel_xy_m_s2=50.0)
     s = sample()
-    sp = PositionSetpoint((2.0, 0.0, -5.0))
+    sp = PositionSetpoint((0.15, 0.0, -5.0))  # holding: within the hold radius, at rest
     mem = PositionMemory(0.99, 0.0)
     _, _, new = horizontal_accel(s, sp, mem, gains, 0.1)
     assert math.hypot(new.vel_int_n_m_s2, new.vel_int_e_m_s2) == pytest.approx(1.0)

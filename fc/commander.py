@@ -1,0 +1,519 @@
+"""Flight modes, arming and the take-off/land/RTL logic: what the controller should do.
+
+The commander decides *what* runs; the laws in ``fc.controller`` decide *how*.
+It owns no clock: time is the ``time_s`` of each SensorSample (simulation time).
+Behaviour follows ArduCopter's documented modes so that scripts carry over:
+
+- arming: pre-arm checks (plant link, finite state, level, on the ground,
+  armable mode, throttle low in manual modes) unless forced; disarming in flight
+  needs force; auto-disarm after DISARM_DELAY on the ground;
+- STABILIZE (sticks -> lean angles, throttle -> thrust), ALT_HOLD (sticks ->
+  lean angles, throttle -> climb rate), LOITER (sticks -> velocity, holds position),
+  GUIDED (position/velocity/attitude targets, NAV_TAKEOFF), LAND (descend at
+  LAND_SPEED, disarm when landed), RTL (climb to RTL_ALT, return, loiter
+  RTL_LOIT_TIME, land), BRAKE (stop and hold); AUTO needs a mission (not yet).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from fc.commands import (ACCEPTED, Arm, AttitudeTarget, ChangeSpeed, Command, CommandResult,
+                         ConditionYaw, Disarm, FlightMode, GuidedTarget, Land, ManualControl,
+                         Result, ReturnToLaunch, SetHome, SetMode, Takeoff)
+from fc.params import ParamStore
+from fc.status import LandedState, Severity, StatusText
+from vehicle.frames import wrap_pi
+from vehicle.types import PositionSetpoint, SensorSample, Vec3, ZERO3
+
+ARMABLE_MODES = {FlightMode.STABILIZE, FlightMode.ALT_HOLD, FlightMode.GUIDED, FlightMode.LOITER}
+MANUAL_THROTTLE_MODES = {FlightMode.STABILIZE, FlightMode.ALT_HOLD}
+MAX_PREARM_TILT_RAD = math.radians(25.0)
+LANDED_CONFIRM_S = 1.0
+TAKEOFF_DONE_M = 0.1
+MANUAL_STALE_S = 0.5
+ATTITUDE_TIMEOUT_S = 1.0
+
+
+# --- what the commander asks of the control laws each tick --------------------------
+@dataclass(frozen=True, slots=True)
+class MotorsOff:
+    """Disarmed: rotors stopped."""
+
+
+@dataclass(frozen=True, slots=True)
+class MotorsIdle:
+    """Armed on the ground, waiting: rotors at MOT_SPIN_ARM, laws reset."""
+
+
+@dataclass(frozen=True, slots=True)
+class FlyPosition:
+    """Fly the position loop; speed_m_s limits horizontal speed, descent_m_s (if set) the descent."""
+
+    setpoint: PositionSetpoint
+    speed_m_s: float
+    descent_m_s: float | None = None
+
+
+@dataclass(frozen=True, slots=True)
+class FlyAttitude:
+    """Lean angles and heading (rad); altitude held at alt_m (up, m) or thrust_frac given."""
+
+    roll_rad: float
+    pitch_rad: float
+    yaw_rad: float
+    alt_m: float | None
+    thrust_frac: float | None = None
+
+
+Demand = MotorsOff | MotorsIdle | FlyPosition | FlyAttitude
+
+
+def _finite(*values: float) -> bool:
+    return all(math.isfinite(v) for v in values)
+
+
+def _rejected(result: Result, reason: str) -> CommandResult:
+    return CommandResult(result, reason)
+
+
+class Commander:
+    """The flight-mode state machine. Mutable, but with no clock, socket or global."""
+
+    def __init__(self, params: ParamStore, home_ned_m: Vec3 = ZERO3) -> None:
+        self.params = params
+        self.armed = False
+        self.mode = FlightMode.STABILIZE
+        self.landed = LandedState.ON_GROUND
+        self.home_ned_m = home_ned_m
+        self.plant_link_ok = True
+        self.speed_m_s = params.get("WPNAV_SPEED") / 100.0
+        self.events: list[StatusText] = []
+        self._now = 0.0
+        self._sample: SensorSample | None = None
+        self._target_pos: Vec3 | None = None
+        self._target_vel: Vec3 = ZERO3
+        self._target_yaw: float = 0.0
+        self._vel_until_s = -math.inf
+        self._attitude: AttitudeTarget | None = None
+        self._attitude_until_s = -math.inf
+        self._alt_hold_m = 0.0
+        self._manual: ManualControl | None = None
+        self._manual_s = -math.inf
+        self._landed_since_s: float | None = None
+        self._armed_idle_since_s = 0.0
+        self._rtl_phase = ""
+        self._rtl_phase_since_s = 0.0
+        self._last_thrust_n = 0.0
+        self._yaw_rate = 0.0
+        self._tick_dt_s = 0.0
+
+    # ------------------------------------------------------------------ reporting
+    def say(self, text: str, severity: Severity = Severity.INFO) -> None:
+        self.events.append(StatusText(severity, text))
+
+    def drain_events(self) -> list[StatusText]:
+        out, self.events = self.events, []
+        return out
+
+    @property
+    def target_pos_ned_m(self) -> Vec3 | None:
+        return self._target_pos if self.armed and self.landed != LandedState.ON_GROUND else None
+
+    @property
+    def target_yaw_rad(self) -> float:
+        return self._target_yaw
+
+    def prearm_check(self, sample: SensorSample | None = None) -> tuple[bool, str]:
+        """ArduCopter-style pre-arm checks; returns (ok, first failing reason)."""
+        s = sample or self._sample
+        if not self.plant_link_ok or s is None:
+            return False, "no sensor data (plant link down)"
+        values = (*s.pos_ned_m, *s.vel_ned_m_s, *s.euler_rad, *s.gyro_b_rad_s)
+        if not _finite(*values):
+            return False, "state estimate not finite"
+        if max(abs(s.euler_rad[0]), abs(s.euler_rad[1])) > MAX_PREARM_TILT_RAD:
+            return False, "leaning"
+        if self.landed != LandedState.ON_GROUND:
+            return False, "not landed"
+        if self.mode not in ARMABLE_MODES:
+            return False, f"mode {self.mode.name} not armable"
+        if self.mode in MANUAL_THROTTLE_MODES and self._manual is not None and self._manual.z > 0.05:
+            return False, "throttle too high"
+        return True, ""
+
+    # ------------------------------------------------------------------ commands
+    def handle(self, cmd: Command) -> CommandResult:
+        """Apply one command from a ground station. A refused command changes nothing."""
+        handler = getattr(self, "_on_" + type(cmd).__name__, None)
+        if handler is None:
+            return _rejected(Result.UNSUPPORTED, f"{type(cmd).__name__} not supported")
+        return handler(cmd)
+
+    def _on_Arm(self, cmd: Arm) -> CommandResult:
+        if self.armed:
+            return ACCEPTED
+        ok, reason = self.prearm_check()
+        if not ok and not cmd.force:
+            self.say(f"PreArm: {reason}", Severity.CRITICAL)
+            return _rejected(Result.FAILED, reason)
+        self.armed = True
+        self._armed_idle_since_s = self._now
+        self._hold_here()
+        self.say("Arming motors" + (" (forced)" if cmd.force and not ok else ""))
+        return ACCEPTED
+
+    def _on_Disarm(self, cmd: Disarm) -> CommandResult:
+        if not self.armed:
+            return ACCEPTED
+        if self.landed != LandedState.ON_GROUND and not cmd.force:
+            self.say("Disarm refused: in flight (use force)", Severity.WARNING)
+            return _rejected(Result.DENIED, "in flight")
+        self._disarm("Disarming motors")
+        return ACCEPTED
+
+    def _on_SetMode(self, cmd: SetMode) -> CommandResult:
+        try:
+            mode = FlightMode(cmd.mode)
+        except ValueError:
+            return _rejected(Result.UNSUPPORTED, f"unknown mode {cmd.mode}")
+        if mode == FlightMode.AUTO:
+            self.say("Flight mode change failed: no mission", Severity.WARNING)
+            return _rejected(Result.FAILED, "no mission loaded")
+        if mode in (FlightMode.RTL, FlightMode.LAND) and not self.armed:
+            return _rejected(Result.FAILED, f"{mode.name} needs an armed vehicle")
+        self._enter(mode)
+        return ACCEPTED
+
+    def _on_Takeoff(self, cmd: Takeoff) -> CommandResult:
+        if not _finite(cmd.alt_m) or not 0.1 <= cmd.alt_m <= 1000.0:
+            return _rejected(Result.DENIED, f"takeoff altitude {cmd.alt_m} out of range")
+        if self.mode != FlightMode.GUIDED:
+            return _rejected(Result.FAILED, "takeoff needs GUIDED")
+        if not self.armed:
+            return _rejected(Result.FAILED, "not armed")
+        if self.landed != LandedState.ON_GROUND:
+            return _rejected(Result.FAILED, "already flying")
+        s = self._sample
+        n, e = (s.pos_ned_m[0], s.pos_ned_m[1]) if s else (0.0, 0.0)
+        self._target_pos = (n, e, self.home_ned_m[2] - cmd.alt_m)
+        self._target_vel = ZERO3
+        self.landed = LandedState.TAKEOFF
+        self._landed_since_s = None
+        self.say(f"Takeoff to {cmd.alt_m:.1f} m")
+        return ACCEPTED
+
+    def _on_Land(self, _cmd: Land) -> CommandResult:
+        return self._on_SetMode(SetMode(FlightMode.LAND))
+
+    def _on_ReturnToLaunch(self, _cmd: ReturnToLaunch) -> CommandResult:
+        return self._on_SetMode(SetMode(FlightMode.RTL))
+
+    def _on_GuidedTarget(self, cmd: GuidedTarget) -> CommandResult:
+        parts = [v for v in (cmd.pos_ned_m, cmd.vel_ned_m_s, cmd.acc_ned_m_s2) if v is not None]
+        values = [x for v in parts for x in v]
+        values += [v for v in (cmd.yaw_rad, cmd.yaw_rate_rad_s) if v is not None]
+        if not _finite(*values):
+            return _rejected(Result.DENIED, "non-finite setpoint")
+        if cmd.pos_ned_m is not None and max(abs(x) for x in cmd.pos_ned_m) > 1e5:
+            return _rejected(Result.DENIED, "position setpoint out of range")
+        if cmd.vel_ned_m_s is not None and max(abs(x) for x in cmd.vel_ned_m_s) > 50.0:
+            return _rejected(Result.DENIED, "velocity setpoint out of range")
+        if self.mode != FlightMode.GUIDED:
+            return _rejected(Result.TEMPORARILY_REJECTED, "not in GUIDED")
+        if not self.armed or self.landed in (LandedState.ON_GROUND,):
+            return _rejected(Result.TEMPORARILY_REJECTED, "take off first")
+        if cmd.pos_ned_m is not None:
+            self._target_pos = cmd.pos_ned_m
+            self._target_vel = cmd.vel_ned_m_s or ZERO3
+            self._vel_until_s = -math.inf
+        elif cmd.vel_ned_m_s is not None:
+            self._target_pos = None
+            self._target_vel = cmd.vel_ned_m_s
+            self._vel_until_s = self._now + self.params.get("GUID_TIMEOUT")
+        if cmd.yaw_rad is not None:
+            self._target_yaw = wrap_pi(cmd.yaw_rad)
+            self._yaw_rate = 0.0
+        elif cmd.yaw_rate_rad_s is not None:
+            self._yaw_rate = cmd.yaw_rate_rad_s
+        self._attitude = None
+        if self.landed == LandedState.TAKEOFF:
+            self.landed = LandedState.IN_AIR
+        return ACCEPTED
+
+    def _on_AttitudeTarget(self, cmd: AttitudeTarget) -> CommandResult:
+        values = [cmd.roll_rad, cmd.pitch_rad, cmd.yaw_rate_rad_s, cmd.thrust_frac]
+        if cmd.yaw_rad is not None:
+            values.append(cmd.yaw_rad)
+        if not _finite(*values) or not 0.0 <= cmd.thrust_frac <= 1.0:
+            return _rejected(Result.DENIED, "attitude target not finite or thrust outside 0..1")
+        if self.mode != FlightMode.GUIDED:
+            return _rejected(Result.TEMPORARILY_REJECTED, "not in GUIDED")
+        if not self.armed or self.landed == LandedState.ON_GROUND:
+            return _rejected(Result.TEMPORARILY_REJECTED, "take off first")
+        self._attitude = cmd
+        self._attitude_until_s = self._now + ATTITUDE_TIMEOUT_S
+        if self._sample is not None and self._target_pos is not None:
+            self._alt_hold_m = -self._sample.pos_ned_m[2]
+        self._target_pos = None
+        return ACCEPTED
+
+    def _on_ManualControl(self, cmd: ManualControl) -> CommandResult:
+        if not _finite(cmd.x, cmd.y, cmd.z, cmd.r) or max(abs(cmd.x), abs(cmd.y), abs(cmd.r)) > 1.0 \
+                or not 0.0 <= cmd.z <= 1.0:
+            return _rejected(Result.DENIED, "stick values out of range")
+        self._manual = cmd
+        self._manual_s = self._now
+        return ACCEPTED
+
+    def _on_ChangeSpeed(self, cmd: ChangeSpeed) -> CommandResult:
+        if not _finite(cmd.speed_m_s) or cmd.speed_m_s > 20.0:
+            return _rejected(Result.DENIED, f"speed {cmd.speed_m_s} out of range")
+        if cmd.speed_m_s < 0.0:
+            return ACCEPTED  # -1: no change (MAVLink)
+        if cmd.kind in (0, 1):
+            self.speed_m_s = max(0.1, cmd.speed_m_s)
+        return ACCEPTED
+
+    def _on_SetHome(self, cmd: SetHome) -> CommandResult:
+        if not _finite(*cmd.home_ned_m) or max(abs(x) for x in cmd.home_ned_m) > 1e5:
+            return _rejected(Result.DENIED, "home not finite or too far")
+        self.home_ned_m = cmd.home_ned_m
+        self.say("Home set")
+        return ACCEPTED
+
+    def _on_ConditionYaw(self, cmd: ConditionYaw) -> CommandResult:
+        if not _finite(cmd.angle_rad, cmd.rate_rad_s) or abs(cmd.angle_rad) > 2 * math.pi + 1e-9:
+            return _rejected(Result.DENIED, "yaw angle out of range")
+        if self.mode not in (FlightMode.GUIDED, FlightMode.AUTO):
+            return _rejected(Result.TEMPORARILY_REJECTED, "CONDITION_YAW needs GUIDED or AUTO")
+        if cmd.relative:
+            sign = -1.0 if cmd.direction < 0 else 1.0
+            self._target_yaw = wrap_pi(self._target_yaw + sign * cmd.angle_rad)
+        else:
+            self._target_yaw = wrap_pi(cmd.angle_rad)
+        return ACCEPTED
+
+    # ------------------------------------------------------------------ modes
+    def _enter(self, mode: FlightMode) -> None:
+        if mode == self.mode:
+            return
+        self.mode = mode
+        self._attitude = None
+        self._hold_here()
+        if mode == FlightMode.RTL:
+            self._rtl_phase = "start"
+            self._rtl_phase_since_s = self._now
+        if mode == FlightMode.LAND and self.landed == LandedState.IN_AIR:
+            self.landed = LandedState.LANDING
+        self.say(f"Mode {mode.name}")
+
+    def _hold_here(self) -> None:
+        s = self._sample
+        if s is None:
+            return
+        self._target_pos = s.pos_ned_m
+        self._target_vel = ZERO3
+        self._target_yaw = s.euler_rad[2]
+        self._alt_hold_m = -s.pos_ned_m[2]
+        self._vel_until_s = -math.inf
+        self._yaw_rate = 0.0
+
+    def _disarm(self, text: str) -> None:
+        self.armed = False
+        self.landed = LandedState.ON_GROUND
+        self._target_pos = None
+        self.say(text)
+
+    def plant_lost(self) -> None:
+        """The plant stopped answering: fail safe per FS_PLANT_ACTION."""
+        self.plant_link_ok = False
+        self.say("Plant link lost", Severity.CRITICAL)
+        if self.armed and self.params.get("FS_PLANT_ACTION") < 0.5:
+            self._disarm("Failsafe: motors cut")
+        elif self.armed:
+            self._enter(FlightMode.LAND)
+
+    # ------------------------------------------------------------------ per tick
+    def step(self, sample: SensorSample, last_thrust_n: float, weight_n: float) -> Demand:
+        """Decide this tick's demand from the current sample (simulation time)."""
+        self._tick_dt_s = max(0.0, sample.time_s - self._now) if self._sample else 0.0
+        self._now = sample.time_s
+        self._sample = sample
+        self._last_thrust_n = last_thrust_n
+        if not self.armed:
+            self._hold_here()
+            return MotorsOff()
+        self._update_landed(sample, last_thrust_n, weight_n)
+        if not self.armed:
+            return MotorsOff()
+        if self.landed == LandedState.ON_GROUND:
+            delay = self.params.get("DISARM_DELAY")
+            if delay > 0 and self._now - self._armed_idle_since_s > delay:
+                self._disarm("Auto-disarm: landed")
+                return MotorsOff()
+            if self.mode in MANUAL_THROTTLE_MODES or self.mode == FlightMode.LOITER:
+                throttle = self._sticks().z
+                if throttle > 0.55 or (self.mode == FlightMode.STABILIZE and throttle > 0.05):
+                    self.landed = LandedState.TAKEOFF  # pilot takes off
+                    self._alt_hold_m = -sample.pos_ned_m[2]
+                else:
+                    return MotorsIdle()
+            else:
+                self._hold_here()
+                return MotorsIdle()
+        return getattr(self, "_fly_" + self.mode.name)(sample)
+
+    def _update_landed(self, s: SensorSample, thrust_n: float, weight_n: float) -> None:
+        if self.landed == LandedState.ON_GROUND:
+            self._landed_since_s = None
+            return
+        if self.landed == LandedState.TAKEOFF and self._target_pos is not None:
+            if abs(s.pos_ned_m[2] - self._target_pos[2]) < TAKEOFF_DONE_M:
+                self.landed = LandedState.IN_AIR
+        descending_mode = self.mode == FlightMode.LAND or (
+            self.mode == FlightMode.RTL and self._rtl_phase == "land")
+        still = abs(s.vel_ned_m_s[2]) < 0.15 and math.hypot(s.vel_ned_m_s[0], s.vel_ned_m_s[1]) < 0.3
+        low_thrust = thrust_n < 0.75 * weight_n
+        if still and low_thrust and self.landed != LandedState.TAKEOFF:
+            if self._landed_since_s is None:
+                self._landed_since_s = self._now
+            elif self._now - self._landed_since_s >= LANDED_CONFIRM_S:
+                self.landed = LandedState.ON_GROUND
+                self._armed_idle_since_s = self._now
+                if descending_mode:
+                    self._disarm("Land complete: disarming")
+                else:
+                    self.say("Landed")
+        else:
+            self._landed_since_s = None
+
+    def _sticks(self) -> ManualControl:
+        if self._manual is None or self._now - self._manual_s > MANUAL_STALE_S:
+            return ManualControl(0.0, 0.0, 0.5 if self.mode != FlightMode.STABILIZE else 0.0, 0.0)
+        return self._manual
+
+    def _climb_from_throttle(self, z: float) -> float:
+        up = self.params.get("PILOT_SPEED_UP") / 100.0
+        dn = self.params.get("PILOT_SPEED_DN") / 100.0 or up
+        dead = 0.1
+        if z > 0.5 + dead:
+            return up * (z - 0.5 - dead) / (0.5 - dead)
+        if z < 0.5 - dead:
+            return -dn * (0.5 - dead - z) / (0.5 - dead)
+        return 0.0
+
+    def _stick_attitude(self, sticks: ManualControl) -> tuple[float, float]:
+        max_tilt = math.radians(self.params.get("ANGLE_MAX") / 100.0)
+        return sticks.y * max_tilt, -sticks.x * max_tilt
+
+    def _stick_yaw(self, sticks: ManualControl, dt_s: float) -> float:
+        rate = sticks.r * math.radians(self.params.get("ACRO_Y_RATE"))
+        if rate:
+            self._target_yaw = wrap_pi(self._target_yaw + rate * dt_s)
+        return self._target_yaw
+
+    def _fly_STABILIZE(self, s: SensorSample) -> Demand:
+        sticks = self._sticks()
+        roll, pitch = self._stick_attitude(sticks)
+        yaw = self._stick_yaw(sticks, self._dt(s))
+        return FlyAttitude(roll, pitch, yaw, None, thrust_frac=sticks.z)
+
+    def _fly_ALT_HOLD(self, s: SensorSample) -> Demand:
+        sticks = self._sticks()
+        roll, pitch = self._stick_attitude(sticks)
+        yaw = self._stick_yaw(sticks, self._dt(s))
+        self._alt_hold_m += self._climb_from_throttle(sticks.z) * self._dt(s)
+        if self.landed == LandedState.TAKEOFF and -s.pos_ned_m[2] > 0.5:
+            self.landed = LandedState.IN_AIR
+        return FlyAttitude(roll, pitch, yaw, self._alt_hold_m)
+
+    def _fly_LOITER(self, s: SensorSample) -> Demand:
+        sticks = self._sticks()
+        dt = self._dt(s)
+        yaw = self._stick_yaw(sticks, dt)
+        vmax = self.params.get("LOIT_SPEED") / 100.0
+        fwd, right = sticks.x * vmax, sticks.y * vmax
+        vn = math.cos(yaw) * fwd - math.sin(yaw) * right
+        ve = math.sin(yaw) * fwd + math.cos(yaw) * right
+        self._alt_hold_m += self._climb_from_throttle(sticks.z) * dt
+        if self._target_pos is None:
+            self._hold_here()
+        n, e, _ = self._target_pos
+        if fwd or right:  # sticks move the target; released, it stays where the vehicle is
+            n, e = s.pos_ned_m[0] + vn * 0.5, s.pos_ned_m[1] + ve * 0.5
+        self._target_pos = (n, e, -self._alt_hold_m)
+        if self.landed == LandedState.TAKEOFF and -s.pos_ned_m[2] > 0.5:
+            self.landed = LandedState.IN_AIR
+        return FlyPosition(PositionSetpoint(self._target_pos, (vn, ve, 0.0), yaw_rad=yaw), vmax)
+
+    def _fly_GUIDED(self, s: SensorSample) -> Demand:
+        if self._attitude is not None:
+            if self._now > self._attitude_until_s:
+                self._attitude = None
+                self._hold_here()
+            else:
+                a = self._attitude
+                self._alt_hold_m += self._climb_from_throttle(a.thrust_frac) * self._dt(s)
+                if a.yaw_rad is not None:
+                    self._target_yaw = wrap_pi(a.yaw_rad)
+                else:
+                    self._target_yaw = wrap_pi(self._target_yaw + a.yaw_rate_rad_s * self._dt(s))
+                return FlyAttitude(a.roll_rad, a.pitch_rad, self._target_yaw, self._alt_hold_m)
+        if self._target_pos is None and self._now > self._vel_until_s:
+            self._hold_here()  # velocity target timed out: stop (GUID_TIMEOUT)
+        if self._yaw_rate:
+            self._target_yaw = wrap_pi(self._target_yaw + self._yaw_rate * self._dt(s))
+        sp = PositionSetpoint(self._target_pos, self._target_vel if self._target_pos is None
+                              else ZERO3, yaw_rad=self._target_yaw)
+        return FlyPosition(sp, self.speed_m_s)
+
+    def _fly_BRAKE(self, s: SensorSample) -> Demand:
+        return FlyPosition(PositionSetpoint(self._target_pos, yaw_rad=self._target_yaw),
+                           self.speed_m_s)
+
+    def _descend(self, s: SensorSample) -> Demand:
+        """Hold the horizontal position and descend at LAND_SPEED until the ground stops us."""
+        n, e = (self._target_pos[0], self._target_pos[1]) if self._target_pos else s.pos_ned_m[:2]
+        self._target_pos = (n, e, s.pos_ned_m[2])
+        below = (n, e, s.pos_ned_m[2] + 50.0)  # far below: the descent limit sets the rate
+        return FlyPosition(PositionSetpoint(below, yaw_rad=self._target_yaw), self.speed_m_s,
+                           descent_m_s=self.params.get("LAND_SPEED") / 100.0)
+
+    def _fly_LAND(self, s: SensorSample) -> Demand:
+        if self.landed == LandedState.IN_AIR:
+            self.landed = LandedState.LANDING
+        return self._descend(s)
+
+    def _fly_RTL(self, s: SensorSample) -> Demand:
+        home = self.home_ned_m
+        rtl_alt = self.params.get("RTL_ALT") / 100.0
+        phase = self._rtl_phase
+        if phase == "start":  # climb to RTL_ALT above home where we are; never descend
+            cruise_d = min(s.pos_ned_m[2], home[2] - rtl_alt)
+            self._target_pos = (s.pos_ned_m[0], s.pos_ned_m[1], cruise_d)
+            self._rtl_phase = phase = "climb"
+        if phase == "climb":
+            if abs(s.pos_ned_m[2] - self._target_pos[2]) < 0.2:
+                self._rtl_next("return")
+        elif phase == "return":
+            self._target_pos = (home[0], home[1], self._target_pos[2])
+            if math.hypot(s.pos_ned_m[0] - home[0], s.pos_ned_m[1] - home[1]) < 0.3 and \
+                    math.hypot(s.vel_ned_m_s[0], s.vel_ned_m_s[1]) < 0.3:
+                self._rtl_next("loiter")
+        elif phase == "loiter":
+            if self._now - self._rtl_phase_since_s >= self.params.get("RTL_LOIT_TIME") / 1000.0:
+                self._rtl_next("land")
+        else:  # land
+            self.landed = LandedState.LANDING
+            return self._descend(s)
+        return FlyPosition(PositionSetpoint(self._target_pos, yaw_rad=self._target_yaw),
+                           self.speed_m_s)
+
+    def _rtl_next(self, phase: str) -> None:
+        self._rtl_phase = phase
+        self._rtl_phase_since_s = self._now
+        self.say(f"RTL: {phase}")
+
+    def _dt(self, _s: SensorSample) -> float:
+        return self._tick_dt_s

@@ -1,0 +1,158 @@
+"""The fixed-rate loop: the only flight-controller code that owns a (wall) clock.
+
+Each tick k (simulation time t = k·dt):
+
+    1. wait for the absolute deadline t0 + k·dt/speedup (speedup > 0); no drift:
+       a late tick does not move later deadlines, and its lateness is counted;
+    2. lockstep exchange with the plant: send the rotor commands of tick k-1,
+       receive the state after the plant advanced exactly dt;
+    3. FlightController.tick(sample) -> rotor commands for tick k;
+    4. ground links: poll their input (commands are applied at this tick
+       boundary, so a flight depends only on simulation time), send telemetry that
+       is due in simulation time, and forward status texts.
+
+Sleep-then-spin pacing: sleep until ~1 ms before the deadline, then spin.
+If the plant stops answering (``PlantLostError`` after the port's timeout), the
+loop reports the loss, fails safe (``Commander.plant_lost``) and keeps serving the
+ground links on the wall clock until it is stopped; it does not reattach.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from typing import Callable, Protocol
+
+from fc.flight_controller import FlightController
+from fc.plant_port import PlantLostError, PlantPort
+from fc.status import FlightStatus, LoopTiming, Severity, StatusText
+
+SPIN_MARGIN_S = 0.001
+LATENESS_WINDOW = 100_000  # ticks kept for the median and p99
+
+
+class GroundLink(Protocol):
+    def poll(self, now_s: float, status: FlightStatus) -> int: ...
+    def send_telemetry(self, now_s: float, status: FlightStatus) -> None: ...
+    def send_statustext(self, st: StatusText) -> None: ...
+
+
+@dataclass
+class TimingMeter:
+    """Lateness of tick starts against their deadlines (wall clock, s)."""
+
+    period_s: float
+    ticks: int = 0
+    missed: int = 0
+    max_late_s: float = 0.0
+    _first_start: float | None = None
+    _last_start: float = 0.0
+
+    def __post_init__(self) -> None:
+        self._late: list[float] = []
+
+    def record(self, start_s: float, lateness_s: float) -> None:
+        if self._first_start is None:
+            self._first_start = start_s
+        self._last_start = start_s
+        self.ticks += 1
+        if lateness_s > self.period_s:
+            self.missed += 1
+        if lateness_s > self.max_late_s:
+            self.max_late_s = lateness_s
+        late = self._late
+        if len(late) >= LATENESS_WINDOW:
+            del late[: LATENESS_WINDOW // 2]
+        late.append(lateness_s)
+
+    def snapshot(self, retransmits: int = 0) -> LoopTiming:
+        late = sorted(self._late)
+        n = len(late)
+        mean = ((self._last_start - self._first_start) / (self.ticks - 1)
+                if self.ticks > 1 and self._first_start is not None else 0.0)
+        return LoopTiming(self.ticks, self.missed, mean,
+                          late[n // 2] if n else 0.0,
+                          late[min(n - 1, int(0.99 * n))] if n else 0.0,
+                          self.max_late_s, retransmits)
+
+
+class FlightLoop:
+    """Pace FlightController ticks against the plant and serve the ground links."""
+
+    def __init__(self, fc: FlightController, port: PlantPort, links: list[GroundLink],
+                 speedup: float = 1.0, on_tick: Callable[[float, object, object], None] | None = None
+                 ) -> None:
+        if not math.isfinite(speedup) or speedup < 0:
+            raise ValueError("speedup must be >= 0 (0 = as fast as lockstep allows)")
+        self.fc = fc
+        self.port = port
+        self.links = links
+        self.speedup = speedup
+        self.on_tick = on_tick
+        self.meter = TimingMeter(fc.dt_s / speedup if speedup > 0 else fc.dt_s)
+        self.plant_ok = True
+        self.stop_requested = False
+
+    def _emit(self) -> None:
+        for st in self.fc.commander.drain_events():
+            for link in self.links:
+                link.send_statustext(st)
+
+    def _serve_links(self, now_s: float) -> None:
+        status = self.fc.status(self.meter.snapshot(getattr(self.port, "retransmissions", 0)),
+                                self.plant_ok)
+        for link in self.links:
+            link.poll(now_s, status)
+        self._emit()
+        for link in self.links:
+            link.send_telemetry(now_s, status)
+
+    def run(self, duration_s: float | None = None) -> LoopTiming:
+        """Fly until duration_s of simulation time has passed or stop() is called."""
+        dt = self.fc.dt_s
+        frame, _state, sample = self.port.hello()
+        sim_t = sample.time_s
+        t_end = None if duration_s is None else sim_t + duration_s
+        cmd = self.fc.tick(sample)
+        wall_dt = dt / self.speedup if self.speedup > 0 else 0.0
+        t0 = time.perf_counter()
+        k = 0
+        lost_since = lost_sim_t = 0.0
+        while not self.stop_requested and (t_end is None or sim_t < t_end - 0.5 * dt):
+            k += 1
+            if self.speedup > 0:
+                deadline = t0 + k * wall_dt
+                now = time.perf_counter()
+                if deadline - now > SPIN_MARGIN_S:
+                    time.sleep(deadline - now - SPIN_MARGIN_S)
+                while time.perf_counter() < deadline:
+                    pass
+                start = time.perf_counter()
+                self.meter.record(start, start - deadline)
+            else:
+                self.meter.record(time.perf_counter(), 0.0)
+            if not self.plant_ok:  # keep serving the ground links on the wall clock
+                now = time.perf_counter()
+                virtual_t = lost_sim_t + (now - lost_since) * max(self.speedup, 1.0)
+                self._serve_links(virtual_t)
+                sim_t = virtual_t
+                time.sleep(0.005)
+                continue
+            frame += 1
+            try:
+                state, sample = self.port.exchange(frame, dt, cmd.omega_rad_s)
+            except PlantLostError:
+                self.plant_ok = False
+                lost_since, lost_sim_t = time.perf_counter(), sim_t
+                self.fc.commander.plant_lost()
+                self._emit()
+                continue
+            sim_t = sample.time_s
+            cmd = self.fc.tick(sample)
+            if self.on_tick is not None:
+                self.on_tick(sim_t, state, cmd)
+            self._serve_links(sim_t)
+        return self.meter.snapshot(getattr(self.port, "retransmissions", 0))
+
+    def stop(self) -> None:
+        self.stop_requested = True
