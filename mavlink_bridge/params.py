@@ -1,0 +1,110 @@
+"""The MAVLink parameter protocol over a ``fc.params.ParamStore``.
+
+PARAM_REQUEST_LIST -> every parameter as PARAM_VALUE (sent in bursts by the
+bridge), PARAM_REQUEST_READ by name or index, PARAM_SET -> validate, store, echo.
+Values travel as float32 whatever the type; param_type is REAL32, or INT32 for
+integer parameters (as ArduPilot does, the value is still the float).
+"""
+from __future__ import annotations
+
+import math
+import struct
+from dataclasses import dataclass, field
+from typing import Callable
+
+from fc.params import ParamError, ParamStore
+from fc.status import Severity, StatusText
+from mavlink_bridge.dialect import mavlink as ml
+
+PARAM_ID_LEN = 16
+BURST = 25                    # PARAM_VALUEs per link per poll while a list is streaming
+
+
+@dataclass
+class ParamReply:
+    """What answering one request produced: messages to send and a STATUSTEXT to announce."""
+
+    messages: list = field(default_factory=list)
+    text: StatusText | None = None
+    broadcast: bool = False   # a changed value goes to every link
+
+
+class ParamServer:
+    def __init__(self, store: ParamStore,
+                 on_param_set: Callable[[str, float], None] | None = None) -> None:
+        self.store = store
+        self.on_param_set = on_param_set
+        for name in store.names:
+            if len(name) > PARAM_ID_LEN:
+                raise ValueError(f"parameter name {name!r} longer than {PARAM_ID_LEN} characters")
+
+    @property
+    def count(self) -> int:
+        return len(self.store.names)
+
+    def param_type(self, name: str) -> int:
+        return ml.MAV_PARAM_TYPE_INT32 if self.store.spec(name).integer else ml.MAV_PARAM_TYPE_REAL32
+
+    def value_message(self, mav, name: str):
+        return mav.param_value_encode(name.encode("ascii"), float(self.store.get(name)),
+                                      self.param_type(name), self.count, self.store.index(name))
+
+    def burst(self, mav, cursor: int, n: int = BURST) -> tuple[list, int | None]:
+        """PARAM_VALUEs for indices cursor..cursor+n-1; the next cursor or None when done."""
+        names = self.store.names
+        out = [self.value_message(mav, names[i]) for i in range(cursor, min(cursor + n, len(names)))]
+        nxt = cursor + n
+        return out, (nxt if nxt < len(names) else None)
+
+    def read(self, mav, msg) -> ParamReply:
+        """PARAM_REQUEST_READ: param_index >= 0 selects by index, -1 by name."""
+        names = self.store.names
+        if msg.param_index >= 0:
+            if msg.param_index >= len(names):
+                return ParamReply()
+            return ParamReply([self.value_message(mav, names[msg.param_index])])
+        name = _name(msg.param_id)
+        if name not in names:
+            return ParamReply()
+        return ParamReply([self.value_message(mav, name)])
+
+    def _snap_to_bounds(self, name: str, value: float) -> float:
+        """A bound sent as float32 (e.g. 1e-5 -> 9.99999975e-06) is taken as the bound itself."""
+        spec = self.store.spec(name)
+        if math.isfinite(value):
+            for bound in (spec.minimum, spec.maximum):
+                if _f32(value) == _f32(bound):
+                    return float(bound)
+        return value
+
+    def set(self, mav, msg) -> ParamReply:
+        """PARAM_SET: stored and echoed to every link, or refused with a reason.
+
+        Refused for a known name: the unchanged value is echoed (so the GCS sees the
+        set did not take) and a STATUSTEXT gives the reason. Unknown name: only the
+        STATUSTEXT.
+        """
+        name = _name(msg.param_id)
+        if name not in self.store.names:
+            return ParamReply(text=StatusText(Severity.WARNING, f"Param {name} unknown"))
+        value = self._snap_to_bounds(name, float(msg.param_value))
+        try:
+            if not math.isfinite(value):
+                raise ParamError(f"{name}: {value} is not finite")
+            stored = self.store.set(name, value)
+        except ParamError as exc:
+            return ParamReply([self.value_message(mav, name)],
+                              StatusText(Severity.WARNING, f"Param refused: {exc}"))
+        if self.on_param_set is not None:
+            self.on_param_set(name, stored)
+        return ParamReply([self.value_message(mav, name)], broadcast=True)
+
+
+def _f32(x: float) -> float:
+    return struct.unpack("<f", struct.pack("<f", x))[0]
+
+
+def _name(param_id) -> str:
+    if isinstance(param_id, bytes):
+        param_id = param_id.decode("ascii", errors="replace")
+    return param_id.split("\x00", 1)[0][:PARAM_ID_LEN]

@@ -1,0 +1,129 @@
+"""Message intervals in simulation time: defaults, SET_MESSAGE_INTERVAL and ArduPilot's stream groups.
+
+One ``StreamScheduler`` per link (ArduPilot also keeps rates per channel). Times
+are simulation seconds; the scheduler never reads a clock.
+"""
+from __future__ import annotations
+
+import math
+
+from mavlink_bridge.dialect import mavlink as ml
+
+# Default rates (Hz) of what is sent without being asked. HOME_POSITION is not
+# streamed by ArduCopter (it is sent when home changes and on request); it is
+# streamable here on request through SET_MESSAGE_INTERVAL, default off.
+DEFAULT_RATES_HZ: dict[int, float] = {
+    ml.MAVLINK_MSG_ID_HEARTBEAT: 1.0,
+    ml.MAVLINK_MSG_ID_SYS_STATUS: 1.0,
+    ml.MAVLINK_MSG_ID_ATTITUDE: 10.0,
+    ml.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 10.0,
+    ml.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 10.0,
+    ml.MAVLINK_MSG_ID_GPS_RAW_INT: 5.0,
+    ml.MAVLINK_MSG_ID_VFR_HUD: 4.0,
+    ml.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 1.0,
+    ml.MAVLINK_MSG_ID_BATTERY_STATUS: 1.0,
+    ml.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW: 4.0,
+    ml.MAVLINK_MSG_ID_SYSTEM_TIME: 1.0,
+    ml.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED: 4.0,
+    ml.MAVLINK_MSG_ID_HOME_POSITION: 0.0,
+    ml.MAVLINK_MSG_ID_RAW_IMU: 0.0,
+}
+
+# REQUEST_DATA_STREAM groups: ArduCopter's GCS_Mavlink.cpp STREAM_*_msgs lists,
+# restricted to the messages this bridge can produce. EXTENDED_SYS_STATE and
+# POSITION_TARGET_LOCAL_NED sit with the status group (ArduCopter puts
+# POSITION_TARGET_GLOBAL_INT there). HEARTBEAT belongs to no group.
+STREAM_GROUPS: dict[int, tuple[int, ...]] = {
+    ml.MAV_DATA_STREAM_RAW_SENSORS: (ml.MAVLINK_MSG_ID_RAW_IMU,),
+    ml.MAV_DATA_STREAM_EXTENDED_STATUS: (ml.MAVLINK_MSG_ID_SYS_STATUS,
+                                         ml.MAVLINK_MSG_ID_GPS_RAW_INT,
+                                         ml.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED,
+                                         ml.MAVLINK_MSG_ID_EXTENDED_SYS_STATE),
+    ml.MAV_DATA_STREAM_RC_CHANNELS: (ml.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW,),
+    ml.MAV_DATA_STREAM_POSITION: (ml.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
+                                  ml.MAVLINK_MSG_ID_LOCAL_POSITION_NED),
+    ml.MAV_DATA_STREAM_EXTRA1: (ml.MAVLINK_MSG_ID_ATTITUDE,),
+    ml.MAV_DATA_STREAM_EXTRA2: (ml.MAVLINK_MSG_ID_VFR_HUD,),
+    ml.MAV_DATA_STREAM_EXTRA3: (ml.MAVLINK_MSG_ID_SYSTEM_TIME,
+                                ml.MAVLINK_MSG_ID_BATTERY_STATUS),
+}
+STREAM_GROUPS[ml.MAV_DATA_STREAM_ALL] = tuple(
+    m for group in list(STREAM_GROUPS.values()) for m in group)
+
+MAX_RATE_HZ = 400.0           # faster requests are clamped (one message per 2.5 ms)
+
+
+class StreamScheduler:
+    """Which periodic messages are due at a simulation time.
+
+    interval None = disabled. A changed interval restarts that stream at the next
+    ``due`` call. If time goes backwards (a reset), the schedule restarts.
+    """
+
+    def __init__(self, defaults_hz: dict[int, float] | None = None) -> None:
+        self._defaults = dict(DEFAULT_RATES_HZ if defaults_hz is None else defaults_hz)
+        self._interval_s: dict[int, float | None] = {
+            m: self._hz_to_interval(hz) for m, hz in self._defaults.items()}
+        self._next_s: dict[int, float | None] = {m: None for m in self._defaults}
+        self._last_now_s: float | None = None
+
+    @staticmethod
+    def _hz_to_interval(hz: float) -> float | None:
+        if not math.isfinite(hz) or hz <= 0.0:
+            return None
+        return 1.0 / min(hz, MAX_RATE_HZ)
+
+    def available(self, msg_id: int) -> bool:
+        return msg_id in self._defaults
+
+    def set_interval_us(self, msg_id: int, interval_us: float) -> bool:
+        """SET_MESSAGE_INTERVAL semantics: -1 disable, 0 default rate, > 0 interval in µs.
+
+        Returns False for a message this link cannot stream or a bad interval.
+        """
+        if not self.available(msg_id) or not math.isfinite(interval_us):
+            return False
+        if interval_us == -1:
+            iv = None
+        elif interval_us == 0:
+            iv = self._hz_to_interval(self._defaults[msg_id])
+        elif interval_us > 0:
+            iv = max(interval_us * 1e-6, 1.0 / MAX_RATE_HZ)
+        else:
+            return False
+        self._interval_s[msg_id] = iv
+        self._next_s[msg_id] = None
+        return True
+
+    def set_rate_hz(self, msg_id: int, rate_hz: float) -> None:
+        """REQUEST_DATA_STREAM semantics: rate in Hz, 0 = stop."""
+        if self.available(msg_id):
+            self._interval_s[msg_id] = self._hz_to_interval(rate_hz)
+            self._next_s[msg_id] = None
+
+    def interval_us(self, msg_id: int) -> int:
+        """MESSAGE_INTERVAL semantics: -1 disabled, 0 not available, else the interval in µs."""
+        if not self.available(msg_id):
+            return 0
+        iv = self._interval_s[msg_id]
+        return -1 if iv is None else int(round(iv * 1e6))
+
+    def due(self, now_s: float) -> list[int]:
+        """Message ids to send now; advances each stream by its interval (missed slots are dropped)."""
+        if self._last_now_s is not None and now_s < self._last_now_s:
+            self._next_s = {m: None for m in self._next_s}
+        self._last_now_s = now_s
+        out = []
+        for msg_id, iv in self._interval_s.items():
+            if iv is None:
+                continue
+            nxt = self._next_s[msg_id]
+            if nxt is None:
+                nxt = now_s
+            if now_s + 1e-9 >= nxt:
+                out.append(msg_id)
+                nxt += iv
+                if nxt <= now_s:          # fell behind by more than one interval
+                    nxt = now_s + iv
+            self._next_s[msg_id] = nxt
+        return out

@@ -1,0 +1,279 @@
+"""Pure encoders: (MAVLink packer, FlightStatus, context) -> one MAVLink message.
+
+Each encoder only builds a message with the packer's ``*_encode`` method; the
+bridge decides when and where it is sent. time_boot_ms is simulation time.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Callable
+
+from fc.commands import FlightMode
+from fc.status import FlightStatus, Severity, SystemStatus
+from mavlink_bridge import units as u
+from mavlink_bridge.dialect import mavlink as ml
+from vehicle.frames import euler_to_quat
+
+STATUSTEXT_LEN = 50           # characters (bytes) per STATUSTEXT message
+
+# Modes in which ArduCopter runs its horizontal position controller and therefore
+# reports MAV_MODE_FLAG_GUIDED_ENABLED (ArduCopter GCS_Mavlink.cpp base_mode():
+# "pos_control->is_active_xy()"; older versions listed AUTO, RTL, LOITER,
+# GUIDED, CIRCLE, POSHOLD, BRAKE explicitly).
+POSITION_CONTROLLED_MODES = frozenset({FlightMode.AUTO, FlightMode.GUIDED, FlightMode.LOITER,
+                                       FlightMode.RTL, FlightMode.LAND, FlightMode.BRAKE})
+ALTITUDE_CONTROLLED_MODES = POSITION_CONTROLLED_MODES | {FlightMode.ALT_HOLD}
+
+S = ml  # short alias for the sensor bit names below
+SENSORS_PRESENT = (S.MAV_SYS_STATUS_SENSOR_3D_GYRO | S.MAV_SYS_STATUS_SENSOR_3D_ACCEL
+                   | S.MAV_SYS_STATUS_SENSOR_3D_MAG | S.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
+                   | S.MAV_SYS_STATUS_SENSOR_GPS | S.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL
+                   | S.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION
+                   | S.MAV_SYS_STATUS_SENSOR_YAW_POSITION
+                   | S.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL
+                   | S.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL
+                   | S.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS | S.MAV_SYS_STATUS_AHRS
+                   | S.MAV_SYS_STATUS_PREARM_CHECK)
+SENSOR_BITS = (S.MAV_SYS_STATUS_SENSOR_3D_GYRO | S.MAV_SYS_STATUS_SENSOR_3D_ACCEL
+               | S.MAV_SYS_STATUS_SENSOR_3D_MAG | S.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
+               | S.MAV_SYS_STATUS_SENSOR_GPS | S.MAV_SYS_STATUS_AHRS)
+
+CAPABILITIES = (ml.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | ml.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
+                | ml.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+                | ml.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
+                | ml.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT
+                | ml.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET)
+
+
+@dataclass(frozen=True, slots=True)
+class TelemetryContext:
+    """What encoders need besides the status.
+
+    home_lla: (lat deg, lon deg, alt m AMSL) of the local NED origin.
+    omega_range_rad_s: rotor speeds mapped to PWM 1000 and 2000.
+    unix_at_zero_s: wall-clock unix time corresponding to simulation time 0.
+    version: (major, minor, patch) of the flight software.
+    """
+
+    home_lla: u.LatLonAlt
+    omega_range_rad_s: tuple[float, float] = (0.0, 400.0)
+    unix_at_zero_s: float = 0.0
+    version: tuple[int, int, int] = (0, 1, 0)
+
+
+def base_mode(status: FlightStatus) -> int:
+    """HEARTBEAT.base_mode as ArduCopter computes it."""
+    mode = (ml.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | ml.MAV_MODE_FLAG_STABILIZE_ENABLED
+            | ml.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED)
+    if status.mode in POSITION_CONTROLLED_MODES:
+        mode |= ml.MAV_MODE_FLAG_GUIDED_ENABLED
+    if status.armed:
+        mode |= ml.MAV_MODE_FLAG_SAFETY_ARMED
+    return mode
+
+
+def encode_heartbeat(mav: ml.MAVLink, status: FlightStatus, ctx: TelemetryContext | None = None):
+    return mav.heartbeat_encode(ml.MAV_TYPE_QUADROTOR, ml.MAV_AUTOPILOT_ARDUPILOTMEGA,
+                                base_mode(status), int(status.mode),
+                                int(SystemStatus(status.system_status)), 3)
+
+
+def sensor_bits(status: FlightStatus) -> tuple[int, int, int]:
+    """(present, enabled, health) of SYS_STATUS."""
+    present = SENSORS_PRESENT
+    enabled = (SENSOR_BITS | S.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL
+               | S.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION
+               | S.MAV_SYS_STATUS_SENSOR_YAW_POSITION | S.MAV_SYS_STATUS_PREARM_CHECK)
+    if status.mode in ALTITUDE_CONTROLLED_MODES:
+        enabled |= S.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL
+    if status.mode in POSITION_CONTROLLED_MODES:
+        enabled |= S.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL
+    if status.armed:
+        enabled |= S.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
+    health = present & ~S.MAV_SYS_STATUS_PREARM_CHECK
+    if not status.plant_link_ok:           # no samples: sensors and estimate are stale
+        health &= ~SENSOR_BITS
+    if status.prearm_ok:
+        health |= S.MAV_SYS_STATUS_PREARM_CHECK
+    return present, enabled, health
+
+
+def encode_sys_status(mav, status: FlightStatus, ctx=None):
+    present, enabled, health = sensor_bits(status)
+    # load: not measured (0). No battery model yet: voltage UINT16_MAX, current -1,
+    # remaining -1 are the spec's "not sent by autopilot" values.
+    return mav.sys_status_encode(present, enabled, health, 0, u.UINT16_MAX, -1, -1,
+                                 0, 0, 0, 0, 0, 0)
+
+
+def encode_attitude(mav, status: FlightStatus, ctx=None):
+    s = status.sample
+    roll, pitch, yaw = s.euler_rad
+    p, q, r = s.gyro_b_rad_s
+    return mav.attitude_encode(u.s_to_ms_u32(status.time_s), roll, pitch, yaw, p, q, r)
+
+
+def encode_local_position_ned(mav, status: FlightStatus, ctx=None):
+    x, y, z = status.sample.pos_ned_m
+    vx, vy, vz = status.sample.vel_ned_m_s
+    return mav.local_position_ned_encode(u.s_to_ms_u32(status.time_s), x, y, z, vx, vy, vz)
+
+
+def _alt_above_home_m(status: FlightStatus) -> float:
+    return status.home_ned_m[2] - status.sample.pos_ned_m[2]
+
+
+def encode_global_position_int(mav, status: FlightStatus, ctx: TelemetryContext):
+    lat, lon, alt = u.ned_to_lla(status.sample.pos_ned_m, ctx.home_lla)
+    vn, ve, vd = status.sample.vel_ned_m_s
+    return mav.global_position_int_encode(
+        u.s_to_ms_u32(status.time_s), u.deg_to_e7(lat), u.deg_to_e7(lon), u.m_to_mm(alt),
+        u.m_to_mm(_alt_above_home_m(status)), u.m_s_to_cm_s(vn), u.m_s_to_cm_s(ve),
+        u.m_s_to_cm_s(vd), u.heading_cdeg(status.sample.euler_rad[2]))
+
+
+def _ground_speed(status: FlightStatus) -> float:
+    vn, ve, _ = status.sample.vel_ned_m_s
+    return math.hypot(vn, ve)
+
+
+def encode_gps_raw_int(mav, status: FlightStatus, ctx: TelemetryContext):
+    lat, lon, alt = u.ned_to_lla(status.sample.pos_ned_m, ctx.home_lla)
+    vn, ve, _ = status.sample.vel_ned_m_s
+    cog = u.heading_cdeg(math.atan2(ve, vn)) if _ground_speed(status) > 0.01 else 0
+    # eph/epv: HDOP/VDOP x100; the simulated receiver reports 1.0.
+    return mav.gps_raw_int_encode(u.s_to_us(status.time_s), ml.GPS_FIX_TYPE_3D_FIX,
+                                  u.deg_to_e7(lat), u.deg_to_e7(lon), u.m_to_mm(alt), 100, 100,
+                                  u.m_s_to_cm_s_u16(_ground_speed(status)), cog, 12)
+
+
+def _throttle_frac(status: FlightStatus, ctx: TelemetryContext) -> float:
+    pwms = servo_pwms(status, ctx)
+    return sum(u.pwm_fraction(p) for p in pwms) / len(pwms)
+
+
+def encode_vfr_hud(mav, status: FlightStatus, ctx: TelemetryContext):
+    _, _, alt = u.ned_to_lla(status.sample.pos_ned_m, ctx.home_lla)
+    gs = _ground_speed(status)
+    # No wind model: airspeed = ground speed.
+    return mav.vfr_hud_encode(gs, gs, u.heading_deg(status.sample.euler_rad[2]),
+                              u.clamp_int(100.0 * _throttle_frac(status, ctx), 0, 100),
+                              alt, -status.sample.vel_ned_m_s[2])
+
+
+def encode_extended_sys_state(mav, status: FlightStatus, ctx=None):
+    return mav.extended_sys_state_encode(ml.MAV_VTOL_STATE_UNDEFINED, int(status.landed))
+
+
+def encode_battery_status(mav, status: FlightStatus, ctx=None):
+    # No battery model yet: every value is the spec's "unknown".
+    return mav.battery_status_encode(0, ml.MAV_BATTERY_FUNCTION_UNKNOWN, ml.MAV_BATTERY_TYPE_UNKNOWN,
+                                     u.INT16_MAX, [u.UINT16_MAX] * 10, -1, -1, -1, -1)
+
+
+def servo_pwms(status: FlightStatus, ctx: TelemetryContext) -> list[int]:
+    lo, hi = ctx.omega_range_rad_s
+    return [u.omega_to_pwm(w, lo, hi, status.armed) for w in status.motor_omega_rad_s]
+
+
+def encode_servo_output_raw(mav, status: FlightStatus, ctx: TelemetryContext):
+    pwms = servo_pwms(status, ctx)
+    return mav.servo_output_raw_encode(u.s_to_us_u32(status.time_s), 0, *pwms, 0, 0, 0, 0)
+
+
+def encode_system_time(mav, status: FlightStatus, ctx: TelemetryContext):
+    return mav.system_time_encode(u.s_to_us(ctx.unix_at_zero_s + status.time_s),
+                                  u.s_to_ms_u32(status.time_s))
+
+
+def encode_raw_imu(mav, status: FlightStatus, ctx=None):
+    """RAW_IMU as ArduPilot fills it: accel in mG, gyro in mrad/s; no magnetometer model (0)."""
+    ax, ay, az = (u.clamp_int(a / 9.80665 * 1000.0, -u.INT16_MAX, u.INT16_MAX)
+                  for a in status.sample.accel_b_m_s2)
+    gx, gy, gz = (u.clamp_int(g * 1000.0, -u.INT16_MAX, u.INT16_MAX)
+                  for g in status.sample.gyro_b_rad_s)
+    return mav.raw_imu_encode(u.s_to_us(status.time_s), ax, ay, az, gx, gy, gz, 0, 0, 0)
+
+
+def encode_home_position(mav, status: FlightStatus, ctx: TelemetryContext):
+    lat, lon, alt = u.ned_to_lla(status.home_ned_m, ctx.home_lla)
+    x, y, z = status.home_ned_m
+    return mav.home_position_encode(u.deg_to_e7(lat), u.deg_to_e7(lon), u.m_to_mm(alt),
+                                    x, y, z, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0,
+                                    u.s_to_us(status.time_s))
+
+
+def encode_position_target_local_ned(mav, status: FlightStatus, ctx=None):
+    """The position target being flown; None (nothing sent) when there is none."""
+    if status.target_pos_ned_m is None:
+        return None
+    mask = (ml.POSITION_TARGET_TYPEMASK_VX_IGNORE | ml.POSITION_TARGET_TYPEMASK_VY_IGNORE
+            | ml.POSITION_TARGET_TYPEMASK_VZ_IGNORE | ml.POSITION_TARGET_TYPEMASK_AX_IGNORE
+            | ml.POSITION_TARGET_TYPEMASK_AY_IGNORE | ml.POSITION_TARGET_TYPEMASK_AZ_IGNORE
+            | ml.POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE)
+    yaw = status.target_yaw_rad
+    if yaw is None:
+        mask |= ml.POSITION_TARGET_TYPEMASK_YAW_IGNORE
+    x, y, z = status.target_pos_ned_m
+    return mav.position_target_local_ned_encode(u.s_to_ms_u32(status.time_s), ml.MAV_FRAME_LOCAL_NED,
+                                                mask, x, y, z, 0, 0, 0, 0, 0, 0,
+                                                0.0 if yaw is None else yaw, 0)
+
+
+def encode_autopilot_version(mav, status: FlightStatus | None, ctx: TelemetryContext):
+    major, minor, patch = ctx.version
+    sw = ((major & 0xFF) << 24) | ((minor & 0xFF) << 16) | ((patch & 0xFF) << 8) \
+        | ml.FIRMWARE_VERSION_TYPE_DEV
+    return mav.autopilot_version_encode(CAPABILITIES, sw, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8,
+                                        0, 0, 0)
+
+
+def attitude_quaternion(status: FlightStatus) -> tuple[float, float, float, float]:
+    """q_nb of the estimate (FRD body to NED), as MAVLink's ATTITUDE_QUATERNION would carry it."""
+    return euler_to_quat(*status.sample.euler_rad)
+
+
+Encoder = Callable[[ml.MAVLink, FlightStatus, TelemetryContext], object]
+
+ENCODERS: dict[int, Encoder] = {
+    ml.MAVLINK_MSG_ID_HEARTBEAT: encode_heartbeat,
+    ml.MAVLINK_MSG_ID_SYS_STATUS: encode_sys_status,
+    ml.MAVLINK_MSG_ID_ATTITUDE: encode_attitude,
+    ml.MAVLINK_MSG_ID_LOCAL_POSITION_NED: encode_local_position_ned,
+    ml.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: encode_global_position_int,
+    ml.MAVLINK_MSG_ID_GPS_RAW_INT: encode_gps_raw_int,
+    ml.MAVLINK_MSG_ID_VFR_HUD: encode_vfr_hud,
+    ml.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: encode_extended_sys_state,
+    ml.MAVLINK_MSG_ID_BATTERY_STATUS: encode_battery_status,
+    ml.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW: encode_servo_output_raw,
+    ml.MAVLINK_MSG_ID_SYSTEM_TIME: encode_system_time,
+    ml.MAVLINK_MSG_ID_RAW_IMU: encode_raw_imu,
+    ml.MAVLINK_MSG_ID_HOME_POSITION: encode_home_position,
+    ml.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED: encode_position_target_local_ned,
+    ml.MAVLINK_MSG_ID_AUTOPILOT_VERSION: encode_autopilot_version,
+}
+
+
+def encode_statustext(mav, severity: Severity, text: str, chunk_id: int) -> list:
+    """STATUSTEXT messages for one text: one message if ≤ 50 bytes, else MAVLink 2 chunks.
+
+    Chunks share ``id`` = chunk_id (1..65535) and count ``chunk_seq`` from 0; the
+    text ends at the first chunk shorter than 50 bytes (an empty chunk is added when
+    the length is a multiple of 50). Chunks never split a UTF-8 character.
+    """
+    data = text.encode("utf-8", errors="replace")
+    if len(data) <= STATUSTEXT_LEN:
+        return [mav.statustext_encode(int(severity), data, 0, 0)]
+    chunks: list[bytes] = []
+    cur = b""
+    for ch in text:
+        b = ch.encode("utf-8", errors="replace")
+        if len(cur) + len(b) > STATUSTEXT_LEN:
+            chunks.append(cur)
+            cur = b""
+        cur += b
+    chunks.append(cur)
+    if len(chunks[-1]) == STATUSTEXT_LEN:
+        chunks.append(b"")
+    return [mav.statustext_encode(int(severity), c, chunk_id, i) for i, c in enumerate(chunks[:256])]

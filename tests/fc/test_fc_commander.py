@@ -1,0 +1,142 @@
+"""Commander: arming, modes, refusals (ArduCopter semantics), with no plant."""
+import math
+
+import pytest
+
+from fc.commander import Commander, FlyPosition, MotorsIdle, MotorsOff
+from fc.commands import (Arm, ConditionYaw, Disarm, FlightMode, GuidedTarget, ManualControl,
+                         Result, SetMode, Takeoff)
+from fc.params import ParamStore
+from fc.status import LandedState
+from vehicle.types import SensorSample
+
+W = 0.486 * 9.81
+
+
+def sample(t=0.0, pos=(0.0, 0.0, 0.0), vel=(0.0, 0.0, 0.0), euler=(0.0, 0.0, 0.0)):
+    return SensorSample(t, pos, vel, euler, (0.0, 0.0, 0.0))
+
+
+def ready(mode=FlightMode.GUIDED):
+    c = Commander(ParamStore())
+    c.step(sample(), 0.0, W)
+    assert c.handle(SetMode(mode)).ok
+    return c
+
+
+def test_boots_disarmed_in_stabilize_with_motors_off():
+    c = Commander(ParamStore())
+    assert c.mode == FlightMode.STABILIZE and not c.armed
+    assert isinstance(c.step(sample(), 0.0, W), MotorsOff)
+
+
+def test_arm_in_guided_idles_on_ground():
+    c = ready()
+    assert c.handle(Arm()).ok and c.armed
+    assert isinstance(c.step(sample(0.002), 0.0, W), MotorsIdle)
+    assert any("Arming" in e.text for e in c.drain_events())
+
+
+@pytest.mark.parametrize("mode", [FlightMode.LAND, FlightMode.RTL])
+def test_modes_needing_armed_vehicle_refused_when_disarmed(mode):
+    c = ready()
+    r = c.handle(SetMode(mode))
+    assert r.result == Result.FAILED and c.mode == FlightMode.GUIDED
+
+
+def test_unknown_mode_unsupported_and_auto_without_mission_fails():
+    c = ready()
+    assert c.handle(SetMode(42)).result == Result.UNSUPPORTED
+    assert c.handle(SetMode(FlightMode.AUTO)).result == Result.FAILED
+    assert c.mode == FlightMode.GUIDED
+
+
+def test_prearm_refuses_leaning_vehicle_unless_forced():
+    c = Commander(ParamStore())
+    c.step(sample(euler=(0.6, 0.0, 0.0)), 0.0, W)
+    c.handle(SetMode(FlightMode.GUIDED))
+    r = c.handle(Arm())
+    assert r.result == Result.FAILED and "leaning" in r.reason and not c.armed
+    assert any(e.text.startswith("PreArm") for e in c.drain_events())
+    assert c.handle(Arm(force=True)).ok and c.armed
+
+
+def test_throttle_high_blocks_arming_in_stabilize():
+    c = ready(FlightMode.STABILIZE)
+    c.handle(ManualControl(0.0, 0.0, 0.8, 0.0))
+    r = c.handle(Arm())
+    assert r.result == Result.FAILED and "throttle" in r.reason
+
+
+@pytest.mark.parametrize("alt", [math.nan, math.inf, -1.0, 0.0, 5000.0])
+def test_bad_takeoff_altitude_denied_and_nothing_moves(alt):
+    c = ready()
+    c.handle(Arm())
+    r = c.handle(Takeoff(alt))
+    assert r.result == Result.DENIED and c.landed == LandedState.ON_GROUND
+
+
+def test_takeoff_needs_arming_and_guided():
+    c = ready()
+    assert c.handle(Takeoff(3.0)).result == Result.FAILED
+    c.handle(Arm())
+    assert c.handle(Takeoff(3.0)).ok and c.landed == LandedState.TAKEOFF
+    d = c.step(sample(0.01), 0.0, W)
+    assert isinstance(d, FlyPosition) and d.setpoint.pos_ned_m == (0.0, 0.0, -3.0)
+
+
+def test_disarm_in_flight_needs_force():
+    c = ready()
+    c.handle(Arm())
+    c.handle(Takeoff(3.0))
+    c.step(sample(0.01, pos=(0, 0, -3.0)), W, W)
+    r = c.handle(Disarm())
+    assert r.result == Result.DENIED and c.armed
+    assert c.handle(Disarm(force=True)).ok and not c.armed
+
+
+def test_nan_setpoint_denied_and_target_kept():
+    c = ready()
+    c.handle(Arm())
+    c.handle(Takeoff(3.0))
+    c.step(sample(0.01, pos=(0, 0, -3.0)), W, W)
+    assert c.handle(GuidedTarget(pos_ned_m=(5.0, 0.0, -3.0))).ok
+    r = c.handle(GuidedTarget(pos_ned_m=(math.nan, 0.0, -3.0)))
+    assert r.result == Result.DENIED
+    d = c.step(sample(0.02, pos=(0, 0, -3.0)), W, W)
+    assert d.setpoint.pos_ned_m == (5.0, 0.0, -3.0)
+
+
+def test_setpoint_outside_guided_rejected():
+    c = ready(FlightMode.LOITER)
+    assert c.handle(GuidedTarget(pos_ned_m=(1.0, 0.0, -1.0))).result == Result.TEMPORARILY_REJECTED
+
+
+def test_velocity_target_times_out_to_hold():
+    c = ready()
+    c.handle(Arm())
+    c.handle(Takeoff(3.0))
+    c.step(sample(0.01, pos=(0, 0, -3.0)), W, W)
+    assert c.handle(GuidedTarget(vel_ned_m_s=(1.0, 0.0, 0.0))).ok
+    d = c.step(sample(1.0, pos=(1, 0, -3.0)), W, W)
+    assert d.setpoint.pos_ned_m is None and d.setpoint.vel_ned_m_s == (1.0, 0.0, 0.0)
+    d = c.step(sample(3.5, pos=(3, 0, -3.0)), W, W)  # GUID_TIMEOUT = 3 s
+    assert d.setpoint.pos_ned_m == (3, 0, -3.0)
+
+
+def test_condition_yaw_relative_and_absolute():
+    c = ready()
+    assert c.handle(ConditionYaw(math.radians(90))).ok
+    assert c.target_yaw_rad == pytest.approx(math.pi / 2)
+    assert c.handle(ConditionYaw(math.radians(30), direction=-1, relative=True)).ok
+    assert c.target_yaw_rad == pytest.approx(math.radians(60))
+    assert c.handle(ConditionYaw(math.nan)).result == Result.DENIED
+
+
+def test_auto_disarm_after_delay_on_ground():
+    c = ready()
+    c.handle(Arm())
+    c.step(sample(0.1), 0.0, W)
+    assert c.armed
+    c.step(sample(10.2), 0.0, W)
+    assert not c.armed
