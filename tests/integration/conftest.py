@@ -1,0 +1,74 @@
+"""Helpers for tests that start fc-sim as a real process and talk MAVLink to it over 127.0.0.1."""
+import os
+import re
+import signal
+import socket
+import subprocess
+import sys
+import time
+
+import pytest
+
+os.environ["MAVLINK20"] = "1"  # pymavlink reads this at import: speak MAVLink 2 like the vehicle
+from pymavlink import mavutil  # noqa: E402
+
+
+def free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+class Sitl:
+    """fc-sim started with its own plant; stopped by PID (terminate, then kill)."""
+
+    def __init__(self, *args: str):
+        self.proc = subprocess.Popen([sys.executable, "-m", "fcsim.cli", *args],
+                                     stderr=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+        line = self.proc.stderr.readline()
+        m = re.search(r"\(pid (\d+)\)", line)
+        self.banner = line
+        self.plant_pid = int(m.group(1)) if m else None
+
+    def stop(self) -> str:
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGTERM)
+            try:
+                self.proc.wait(10)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait()
+        err = self.proc.stderr.read()
+        if self.plant_pid is not None:
+            try:
+                os.kill(self.plant_pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+        return err
+
+
+@pytest.fixture
+def sitl_factory():
+    started = []
+
+    def start(*args):
+        s = Sitl(*args)
+        started.append(s)
+        return s
+    yield start
+    for s in started:
+        s.stop()
+
+
+def client(port: int) -> "mavutil.mavfile":
+    return mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=255)
+
+
+def wait_for(conn, predicate, msg_type, timeout_s=30.0):
+    """Receive msg_type until predicate(msg) is true; fail after timeout_s of wall time."""
+    deadline = time.time() + timeout_s
+    while time.time() < deadline:
+        msg = conn.recv_match(type=msg_type, blocking=True, timeout=1.0)
+        if msg is not None and predicate(msg):
+            return msg
+    raise AssertionError(f"no {msg_type} satisfying the condition within {timeout_s} s")
