@@ -107,6 +107,7 @@ class Commander:
         self._last_thrust_n = 0.0
         self._yaw_rate = 0.0
         self._tick_dt_s = 0.0
+        self._loiter_moving = False
 
     # ------------------------------------------------------------------ reporting
     def say(self, text: str, severity: Severity = Severity.INFO) -> None:
@@ -440,8 +441,16 @@ class Commander:
         if self._target_pos is None:
             self._hold_here()
         n, e, _ = self._target_pos
-        if fwd or right:  # sticks move the target; released, it stays where the vehicle is
+        if fwd or right:  # sticks fly a velocity; the target leads the vehicle
             n, e = s.pos_ned_m[0] + vn * 0.5, s.pos_ned_m[1] + ve * 0.5
+            self._loiter_moving = True
+        elif self._loiter_moving:  # released: stop where braking at WPNAV_ACCEL/2 ends
+            self._loiter_moving = False
+            a = 0.5 * self.params.get("WPNAV_ACCEL") / 100.0
+            v_n, v_e = s.vel_ned_m_s[0], s.vel_ned_m_s[1]
+            speed = math.hypot(v_n, v_e)
+            n = s.pos_ned_m[0] + v_n * speed / (2.0 * a)
+            e = s.pos_ned_m[1] + v_e * speed / (2.0 * a)
         self._target_pos = (n, e, -self._alt_hold_m)
         if self.landed == LandedState.TAKEOFF and -s.pos_ned_m[2] > 0.5:
             self.landed = LandedState.IN_AIR

@@ -27,6 +27,7 @@ DEFAULT_RATES_HZ: dict[int, float] = {
     ml.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED: 4.0,
     ml.MAVLINK_MSG_ID_HOME_POSITION: 0.0,
     ml.MAVLINK_MSG_ID_RAW_IMU: 0.0,
+    ml.MAVLINK_MSG_ID_DEBUG_VECT: 1.0,   # the loop's timing (telemetry.encode_loop_timing)
 }
 
 # REQUEST_DATA_STREAM groups: ArduCopter's GCS_Mavlink.cpp STREAM_*_msgs lists,

@@ -187,6 +187,15 @@ def encode_system_time(mav, status: FlightStatus, ctx: TelemetryContext):
                                   u.s_to_ms_u32(status.time_s))
 
 
+def encode_loop_timing(mav, status: FlightStatus, ctx=None):
+    """The fixed-rate loop's own timing as DEBUG_VECT "LOOP_US": x = lateness p99 (µs),
+    y = worst lateness (µs), z = missed deadlines (count); time_usec = simulation time."""
+    t = status.timing
+    return mav.debug_vect_encode(b"LOOP_US", u.s_to_us(status.time_s),
+                                 t.lateness_p99_s * 1e6, t.lateness_max_s * 1e6,
+                                 float(t.missed_deadlines))
+
+
 def encode_raw_imu(mav, status: FlightStatus, ctx=None):
     """RAW_IMU as ArduPilot fills it: accel in mG, gyro in mrad/s; no magnetometer model (0)."""
     ax, ay, az = (u.clamp_int(a / 9.80665 * 1000.0, -u.INT16_MAX, u.INT16_MAX)
@@ -252,6 +261,7 @@ ENCODERS: dict[int, Encoder] = {
     ml.MAVLINK_MSG_ID_HOME_POSITION: encode_home_position,
     ml.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED: encode_position_target_local_ned,
     ml.MAVLINK_MSG_ID_AUTOPILOT_VERSION: encode_autopilot_version,
+    ml.MAVLINK_MSG_ID_DEBUG_VECT: encode_loop_timing,
 }
 
 

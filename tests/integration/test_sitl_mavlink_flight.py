@@ -112,3 +112,12 @@ def test_plant_killed_gives_failsafe_not_a_hang(sitl_factory):
     t0 = time.time()
     wait_for(m, lambda h: True, "HEARTBEAT", 5)
     assert time.time() - t0 < 3 and sitl.proc.poll() is None
+
+
+def test_loop_timing_in_telemetry_in_real_time(sitl_factory):
+    port = free_udp_port()
+    sitl_factory("--speedup", "1", "--gcs", f"udpout:127.0.0.1:{port}")
+    m = client(port)
+    m.wait_heartbeat(timeout=20)
+    v = wait_for(m, lambda d: d.name == "LOOP_US" and d.time_usec > 2_000_000, "DEBUG_VECT", 10)
+    assert 0.0 <= v.x <= v.y and v.z >= 0.0
