@@ -25,7 +25,8 @@ def run_sitl(store: ParamStore, airframe: Airframe, plant: str, frame: str,
     fc = FlightController(store, airframe, frame_by_name(frame), rate_hz)
     proc = None
     if plant_addr is None:
-        proc = PlantProcess.start(plant, frame, airframe_file)
+        # the child plant exits by itself 3 s after the FC stops sending (even if the FC is killed)
+        proc = PlantProcess.start(plant, frame, airframe_file, extra=("--idle-timeout", "3"))
         plant_addr = proc.address
     port = UdpPlantPort(plant_addr)
     links = []

@@ -121,3 +121,31 @@ def test_loop_timing_in_telemetry_in_real_time(sitl_factory):
     m.wait_heartbeat(timeout=20)
     v = wait_for(m, lambda d: d.name == "LOOP_US" and d.time_usec > 2_000_000, "DEBUG_VECT", 10)
     assert 0.0 <= v.x <= v.y and v.z >= 0.0
+
+
+def test_global_int_setpoint_and_condition_yaw(sitl_factory):
+    import pymap3d
+    port = free_udp_port()
+    sitl_factory("--speedup", "0", "--gcs", f"udpout:127.0.0.1:{port}", "--home", "47.0,8.0,500")
+    m = client(port)
+    m.wait_heartbeat(timeout=20)
+    m.set_mode("GUIDED")
+    ack(m, MAV.MAV_CMD_DO_SET_MODE)
+    m.arducopter_arm()
+    m.motors_armed_wait()
+    m.mav.command_long_send(m.target_system, m.target_component, MAV.MAV_CMD_NAV_TAKEOFF,
+                            0, 0, 0, 0, 0, 0, 0, 4.0)
+    wait_for(m, lambda s: abs(s.z + 4.0) < 0.1, "LOCAL_POSITION_NED")
+    lat, lon, _ = pymap3d.ned2geodetic(6.0, -3.0, 0.0, 47.0, 8.0, 500.0)
+    m.mav.set_position_target_global_int_send(
+        0, m.target_system, m.target_component, MAV.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+        0b110111111000, int(round(lat * 1e7)), int(round(lon * 1e7)), 6.0, 0, 0, 0, 0, 0, 0, 0, 0)
+    wait_for(m, lambda s: abs(s.x - 6.0) < 0.1 and abs(s.y + 3.0) < 0.1 and abs(s.z + 6.0) < 0.1
+             and abs(s.vx) < 0.05, "LOCAL_POSITION_NED", 60)
+    m.mav.command_long_send(m.target_system, m.target_component, MAV.MAV_CMD_CONDITION_YAW,
+                            0, 90.0, 0, 1, 0, 0, 0, 0)
+    assert ack(m, MAV.MAV_CMD_CONDITION_YAW).result == MAV.MAV_RESULT_ACCEPTED
+    a = wait_for(m, lambda a: abs(a.yaw - math.pi / 2) < 0.02, "ATTITUDE", 60)
+    g = wait_for(m, lambda _g: True, "GLOBAL_POSITION_INT")
+    assert abs(g.lat - lat * 1e7) < 20 and abs(g.lon - lon * 1e7) < 20
+    assert abs(g.hdg - 9000) < 150

@@ -1,0 +1,91 @@
+"""Process life cycle: the plant on its own, the plant stopping with the FC, .parm files."""
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+
+from conftest import Sitl, client, free_udp_port, mavutil, wait_for
+
+MAV = mavutil.mavlink
+
+
+def _alive(pid):
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    # a zombie child of a dead parent is reaped by init; treat "exists" as alive
+    return True
+
+
+def _wait_gone(pid, timeout_s):
+    deadline = time.time() + timeout_s
+    while time.time() < deadline:
+        if not _alive(pid):
+            return True
+        time.sleep(0.1)
+    return False
+
+
+def test_plant_stops_when_fc_is_terminated(sitl_factory):
+    port = free_udp_port()
+    sitl = sitl_factory("--speedup", "1", "--gcs", f"udpout:127.0.0.1:{port}")
+    client(port).wait_heartbeat(timeout=20)
+    err = sitl.stop()
+    assert sitl.proc.returncode == 0, err
+    assert "ticks" in err and "missed deadlines" in err  # timing report at exit
+    assert _wait_gone(sitl.plant_pid, 5)
+
+
+def test_plant_stops_by_itself_when_fc_is_killed(sitl_factory):
+    port = free_udp_port()
+    sitl = sitl_factory("--speedup", "1", "--gcs", f"udpout:127.0.0.1:{port}")
+    client(port).wait_heartbeat(timeout=20)
+    sitl.proc.kill()
+    sitl.proc.wait()
+    assert _wait_gone(sitl.plant_pid, 10)
+
+
+def test_fc_attaches_to_a_plant_started_elsewhere(sitl_factory):
+    plant = subprocess.Popen([sys.executable, "-m", "sitl.server", "--bind", "127.0.0.1:0",
+                              "--idle-timeout", "5"], stdout=subprocess.PIPE, text=True)
+    try:
+        line = plant.stdout.readline()
+        addr = re.search(r"listening on (127\.0\.0\.1:\d+)", line).group(1)
+        port = free_udp_port()
+        sitl = sitl_factory("--speedup", "0", "--plant-addr", addr, "--gcs",
+                            f"udpout:127.0.0.1:{port}", "--duration", "3")
+        m = client(port)
+        m.wait_heartbeat(timeout=20)
+        sitl.proc.wait(30)
+        assert sitl.proc.returncode == 0
+        assert plant.wait(10) == 0  # the FC said BYE
+    finally:
+        if plant.poll() is None:
+            plant.kill()
+            plant.wait()
+
+
+def test_parm_file_loads_and_bad_one_is_refused(tmp_path, sitl_factory):
+    good = tmp_path / "good.parm"
+    good.write_text("# ArduPilot style\nRTL_ALT 2500\nWPNAV_SPEED,800\nSERIAL0_BAUD 115\n")
+    port = free_udp_port()
+    sitl_factory("--speedup", "5", "--params", str(good), "--gcs", f"udpout:127.0.0.1:{port}")
+    m = client(port)
+    m.wait_heartbeat(timeout=20)
+    m.mav.param_request_read_send(m.target_system, m.target_component, b"RTL_ALT", -1)
+    p = wait_for(m, lambda p: p.param_id == "RTL_ALT", "PARAM_VALUE", 10)
+    assert p.param_value == 2500.0
+    bad = tmp_path / "bad.parm"
+    bad.write_text("RTL_ALT 1\n")  # below the 200 cm minimum
+    r = subprocess.run([sys.executable, "-m", "fcsim.cli", "--params", str(bad), "--duration", "1"],
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and "RTL_ALT" in r.stderr
+
+
+def test_mistyped_option_is_a_clear_error():
+    r = subprocess.run([sys.executable, "-m", "fcsim.cli", "--speedupp", "2"],
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and "No such option" in r.stderr
