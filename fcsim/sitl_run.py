@@ -10,7 +10,7 @@ from fc.flight_controller import FlightController
 from fc.loop import FlightLoop
 from fc.params import ParamStore
 from fc.plant_port import PlantLostError, UdpPlantPort
-from fcsim.plant_process import PlantProcess
+from sitl import process as plant_process
 from vehicle.airframe import Airframe
 from vehicle.geometry import frame_by_name
 
@@ -26,8 +26,10 @@ def run_sitl(store: ParamStore, airframe: Airframe, plant: str, frame: str,
     proc = None
     if plant_addr is None:
         # the child plant exits by itself 3 s after the FC stops sending (even if the FC is killed)
-        proc = PlantProcess.start(plant, frame, airframe_file, extra=("--idle-timeout", "3"))
-        plant_addr = proc.address
+        args = ["--model", plant, "--frame", frame, "--idle-timeout", "3"]
+        if airframe_file:
+            args += ["--airframe", airframe_file]
+        proc, plant_addr = plant_process.start(*args)
     port = UdpPlantPort(plant_addr)
     links = []
     bridge = None
@@ -75,7 +77,7 @@ def run_sitl(store: ParamStore, airframe: Airframe, plant: str, frame: str,
         if flog is not None:
             flog.close()
         if proc is not None:
-            proc.stop()
+            plant_process.stop(proc)
     if timing is not None:
         s = fc.last_sample
         click.echo(

@@ -1,7 +1,6 @@
 """UdpPlantPort against a real sitl-plant process on loopback; and against silence."""
 from __future__ import annotations
 
-import contextlib
 import signal
 import socket
 import subprocess
@@ -12,6 +11,7 @@ import time
 import pytest
 
 from fc.plant_port import PlantLostError, PlantPort, UdpPlantPort
+from sitl.process import running
 from vehicle.airframe import THESIS_AIRFRAME as A
 from vehicle.plant_link import decode, encode_state
 from vehicle.types import SensorSample, VehicleState
@@ -20,25 +20,7 @@ DT = 0.002
 HOVER = A.hover_omega_rad_s
 
 
-@contextlib.contextmanager
-def plant_server(*args: str):
-    """Start ``python -m sitl.server`` on an ephemeral loopback port; yield (proc, port)."""
-    proc = subprocess.Popen([sys.executable, "-m", "sitl.server", "--bind", "127.0.0.1:0", *args],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    try:
-        line = proc.stdout.readline()
-        assert line.startswith("sitl-plant listening on 127.0.0.1:"), (line, proc.stderr.read())
-        yield proc, int(line.rsplit(":", 1)[1])
-    finally:
-        if proc.poll() is None:
-            proc.terminate()
-            try:
-                proc.wait(timeout=3)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait()
-        proc.stdout.close()
-        proc.stderr.close()
+plant_server = running  # sitl.process.running: start on an ephemeral port, stop by PID
 
 
 def test_hello_exchange_sequence_and_bye():

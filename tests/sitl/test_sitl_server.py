@@ -14,6 +14,7 @@ import pytest
 
 from sitl import Plant, SensorNoise, sense
 from sitl.server import DEFAULT_NOISE, Lockstep, parse_bind
+from sitl.process import running
 from vehicle.airframe import THESIS_AIRFRAME as A
 from vehicle.geometry import X
 from vehicle.plant_link import (MAGIC, StateFrame, decode, encode_bye, encode_hello, encode_servo,
@@ -24,25 +25,7 @@ DT = 0.002
 HOVER = A.hover_omega_rad_s
 
 
-@contextlib.contextmanager
-def plant_server(*args: str):
-    """Start ``python -m sitl.server`` on an ephemeral loopback port; yield (proc, port)."""
-    proc = subprocess.Popen([sys.executable, "-m", "sitl.server", "--bind", "127.0.0.1:0", *args],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    try:
-        line = proc.stdout.readline()
-        assert line.startswith("sitl-plant listening on 127.0.0.1:"), (line, proc.stderr.read())
-        yield proc, int(line.rsplit(":", 1)[1])
-    finally:
-        if proc.poll() is None:
-            proc.terminate()
-            try:
-                proc.wait(timeout=3)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait()
-        proc.stdout.close()
-        proc.stderr.close()
+plant_server = running  # sitl.process.running: start on an ephemeral port, stop by PID
 
 
 @contextlib.contextmanager
