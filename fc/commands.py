@@ -133,5 +133,31 @@ class ConditionYaw:
     relative: bool = False
 
 
+@dataclass(frozen=True, slots=True)
+class LoadMission:
+    """A complete, validated mission replaces the stored one (fc.mission_items.Mission)."""
+
+    mission: object  # fc.mission_items.Mission (kept untyped here to avoid an import cycle)
+
+
+@dataclass(frozen=True, slots=True)
+class ClearMission:
+    pass
+
+
+@dataclass(frozen=True, slots=True)
+class SetCurrentItem:
+    seq: int                     # MAVLink seq to continue from (1..N)
+
+
+@dataclass(frozen=True, slots=True)
+class StartMission:
+    """MAV_CMD_MISSION_START: switch to AUTO (first_seq/last_seq 0 = whole mission)."""
+
+    first_seq: int = 0
+    last_seq: int = 0
+
+
 Command = (Arm | Disarm | SetMode | Takeoff | Land | ReturnToLaunch | GuidedTarget
-           | AttitudeTarget | ManualControl | ChangeSpeed | SetHome | ConditionYaw)
+           | AttitudeTarget | ManualControl | ChangeSpeed | SetHome | ConditionYaw
+           | LoadMission | ClearMission | SetCurrentItem | StartMission)
