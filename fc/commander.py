@@ -11,16 +11,20 @@ Behaviour follows ArduCopter's documented modes so that scripts carry over:
   lean angles, throttle -> climb rate), LOITER (sticks -> velocity, holds position),
   GUIDED (position/velocity/attitude targets, NAV_TAKEOFF), LAND (descend at
   LAND_SPEED, disarm when landed), RTL (climb to RTL_ALT, return, loiter
-  RTL_LOIT_TIME, land), BRAKE (stop and hold); AUTO needs a mission (not yet).
+  RTL_LOIT_TIME, land), BRAKE (stop and hold), AUTO (flies the stored mission with
+  ``fc.mission.MissionExecutor``; leaving AUTO pauses it, re-entering resumes at
+  the current item; after the last item it restarts from the first).
 """
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
 
-from fc.commands import (ACCEPTED, Arm, AttitudeTarget, ChangeSpeed, Command, CommandResult,
-                         ConditionYaw, Disarm, FlightMode, GuidedTarget, Land, ManualControl,
-                         Result, ReturnToLaunch, SetHome, SetMode, Takeoff)
+from fc.commands import (ACCEPTED, Arm, AttitudeTarget, ChangeSpeed, ClearMission, Command,
+                         CommandResult, ConditionYaw, Disarm, FlightMode, GuidedTarget, Land,
+                         LoadMission, ManualControl, Result, ReturnToLaunch, SetCurrentItem,
+                         SetHome, SetMode, StartMission, Takeoff)
+from fc.mission_items import Mission
 from fc.params import ParamStore
 from fc.status import LandedState, Severity, StatusText
 from vehicle.frames import wrap_pi
@@ -108,6 +112,10 @@ class Commander:
         self._yaw_rate = 0.0
         self._tick_dt_s = 0.0
         self._loiter_moving = False
+        self.mission = Mission()
+        self._executor = None           # fc.mission.MissionExecutor for self.mission
+        self._auto_descending = False
+        self.reached: list[int] = []
 
     # ------------------------------------------------------------------ reporting
     def say(self, text: str, severity: Severity = Severity.INFO) -> None:
@@ -116,6 +124,14 @@ class Commander:
     def drain_events(self) -> list[StatusText]:
         out, self.events = self.events, []
         return out
+
+    def drain_reached(self) -> list[int]:
+        out, self.reached = self.reached, []
+        return out
+
+    @property
+    def mission_current(self) -> int:
+        return self._executor.current_seq if self._executor is not None else 0
 
     @property
     def target_pos_ned_m(self) -> Vec3 | None:
@@ -178,7 +194,7 @@ class Commander:
             mode = FlightMode(cmd.mode)
         except ValueError:
             return _rejected(Result.UNSUPPORTED, f"unknown mode {cmd.mode}")
-        if mode == FlightMode.AUTO:
+        if mode == FlightMode.AUTO and not any(i.is_nav for i in self.mission.items):
             self.say("Flight mode change failed: no mission", Severity.WARNING)
             return _rejected(Result.FAILED, "no mission loaded")
         if mode in (FlightMode.RTL, FlightMode.LAND) and not self.armed:
@@ -295,6 +311,44 @@ class Commander:
             self._target_yaw = wrap_pi(cmd.angle_rad)
         return ACCEPTED
 
+    def _on_LoadMission(self, cmd: LoadMission) -> CommandResult:
+        from fc.mission import MissionExecutor  # fc.mission builds on this module's demands
+        mission = cmd.mission
+        if not isinstance(mission, Mission):
+            return _rejected(Result.DENIED, "not a mission")
+        keep = self._executor.current_seq if self._executor is not None else 0
+        self.mission = mission
+        self._executor = MissionExecutor(mission, self.params) if len(mission) else None
+        if self._executor is not None and self.mode == FlightMode.AUTO:
+            self._executor.start(keep if mission.by_seq(keep) else 1)
+        elif self.mode == FlightMode.AUTO:
+            self._enter(FlightMode.LOITER)
+        self.say(f"Mission: {len(mission)} items")
+        return ACCEPTED
+
+    def _on_ClearMission(self, _cmd: ClearMission) -> CommandResult:
+        if self.mode == FlightMode.AUTO and self.armed:
+            return _rejected(Result.DENIED, "mission running in AUTO")
+        self.mission = Mission()
+        self._executor = None
+        return ACCEPTED
+
+    def _on_SetCurrentItem(self, cmd: SetCurrentItem) -> CommandResult:
+        if self._executor is None or not self._executor.set_current(cmd.seq):
+            return _rejected(Result.DENIED, f"no mission item {cmd.seq}")
+        return ACCEPTED
+
+    def _on_StartMission(self, cmd: StartMission) -> CommandResult:
+        if self._executor is None:
+            return _rejected(Result.FAILED, "no mission loaded")
+        if not self.armed:
+            return _rejected(Result.FAILED, "not armed")
+        if cmd.first_seq and not self._executor.set_current(cmd.first_seq):
+            return _rejected(Result.DENIED, f"no mission item {cmd.first_seq}")
+        if self.mode == FlightMode.AUTO:
+            return ACCEPTED
+        return self._on_SetMode(SetMode(FlightMode.AUTO))
+
     # ------------------------------------------------------------------ modes
     def _enter(self, mode: FlightMode) -> None:
         if mode == self.mode:
@@ -307,6 +361,13 @@ class Commander:
             self._rtl_phase_since_s = self._now
         if mode == FlightMode.LAND and self.landed == LandedState.IN_AIR:
             self.landed = LandedState.LANDING
+        self._auto_descending = False
+        if mode == FlightMode.AUTO and self._executor is not None:
+            ex = self._executor
+            if ex.finished or ex.current_seq == 0:
+                ex.start(1)
+            else:
+                ex.resume()  # paused in LOITER/GUIDED: continue the current item, jumps kept
         self.say(f"Mode {mode.name}")
 
     def _hold_here(self) -> None:
@@ -360,6 +421,14 @@ class Commander:
                     self._alt_hold_m = -sample.pos_ned_m[2]
                 else:
                     return MotorsIdle()
+            elif self.mode == FlightMode.AUTO:
+                demand = self._fly_AUTO(sample)
+                sp = getattr(demand, "setpoint", None)
+                if sp is None or sp.pos_ned_m is None or sp.pos_ned_m[2] > sample.pos_ned_m[2] - 0.3:
+                    return MotorsIdle()  # the mission does not ask to climb (yet)
+                self.landed = LandedState.TAKEOFF
+                self._landed_since_s = None
+                return demand
             else:
                 self._hold_here()
                 return MotorsIdle()
@@ -369,11 +438,16 @@ class Commander:
         if self.landed == LandedState.ON_GROUND:
             self._landed_since_s = None
             return
-        if self.landed == LandedState.TAKEOFF and self._target_pos is not None:
-            if abs(s.pos_ned_m[2] - self._target_pos[2]) < TAKEOFF_DONE_M:
+        if self.landed == LandedState.TAKEOFF:
+            if self.mode == FlightMode.AUTO:
+                if -s.pos_ned_m[2] + self.home_ned_m[2] > 0.5 and abs(s.vel_ned_m_s[2]) < 0.2:
+                    self.landed = LandedState.IN_AIR
+            elif self._target_pos is not None and \
+                    abs(s.pos_ned_m[2] - self._target_pos[2]) < TAKEOFF_DONE_M:
                 self.landed = LandedState.IN_AIR
         descending_mode = self.mode == FlightMode.LAND or (
-            self.mode == FlightMode.RTL and self._rtl_phase == "land")
+            self.mode == FlightMode.RTL and self._rtl_phase == "land") or (
+            self.mode == FlightMode.AUTO and self._auto_descending)
         still = abs(s.vel_ned_m_s[2]) < 0.15 and math.hypot(s.vel_ned_m_s[0], s.vel_ned_m_s[1]) < 0.3
         low_thrust = thrust_n < 0.75 * weight_n
         if still and low_thrust and self.landed != LandedState.TAKEOFF:
@@ -476,6 +550,37 @@ class Commander:
         sp = PositionSetpoint(self._target_pos, self._target_vel if self._target_pos is None
                               else ZERO3, yaw_rad=self._target_yaw)
         return FlyPosition(sp, self.speed_m_s)
+
+    def _fly_AUTO(self, s: SensorSample) -> Demand:
+        from fc.mission import Descend
+        ex = self._executor
+        if ex is None:
+            self._enter(FlightMode.LOITER)
+            return self._fly_LOITER(s)
+        step = ex.step(s, self.home_ned_m, self.speed_m_s,
+                       self.landed == LandedState.ON_GROUND)
+        self.speed_m_s = step.speed_m_s
+        self.reached.extend(step.reached)
+        for text in step.texts:
+            self.say(text)
+        if step.yaw_rad is not None:
+            self._target_yaw = step.yaw_rad
+        d = step.demand
+        if isinstance(d, Descend):
+            self._auto_descending = True
+            if self.landed == LandedState.IN_AIR:
+                self.landed = LandedState.LANDING
+            self._target_pos = (d.n_m, d.e_m, s.pos_ned_m[2])
+            return self._descend(s)
+        self._auto_descending = False
+        if d is None:  # mission finished: hold where we are (ArduCopter loiters in AUTO)
+            if self._target_pos is None:
+                self._hold_here()
+            return FlyPosition(PositionSetpoint(self._target_pos, yaw_rad=self._target_yaw),
+                               self.speed_m_s)
+        sp = d.setpoint
+        self._target_pos = sp.pos_ned_m if sp.pos_ned_m is not None else self._target_pos
+        return d
 
     def _fly_BRAKE(self, s: SensorSample) -> Demand:
         return FlyPosition(PositionSetpoint(self._target_pos, yaw_rad=self._target_yaw),

@@ -129,4 +129,5 @@ class FlightController:
             prearm_reason=reason, plant_link_ok=plant_link_ok,
             target_pos_ned_m=c.target_pos_ned_m, target_yaw_rad=c.target_yaw_rad,
             estimates=self.memory.estimates if self.memory else AdaptiveEstimates(),
-            timing=timing, speed_m_s=c.speed_m_s)
+            timing=timing, speed_m_s=c.speed_m_s, mission_count=len(c.mission),
+            mission_current=c.mission_current)

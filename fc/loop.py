@@ -97,6 +97,11 @@ class FlightLoop:
         for st in self.fc.commander.drain_events():
             for link in self.links:
                 link.send_statustext(st)
+        for seq in self.fc.commander.drain_reached():
+            for link in self.links:
+                reached = getattr(link, "send_mission_item_reached", None)
+                if reached is not None:
+                    reached(seq)
 
     def _serve_links(self, now_s: float) -> None:
         status = self.fc.status(self.meter.snapshot(getattr(self.port, "retransmissions", 0)),

@@ -88,3 +88,5 @@ class FlightStatus:
     estimates: AdaptiveEstimates = field(default_factory=AdaptiveEstimates)
     timing: LoopTiming = field(default_factory=LoopTiming)
     speed_m_s: float = 5.0             # current horizontal speed target
+    mission_count: int = 0             # items in the stored mission (excluding home)
+    mission_current: int = 0           # seq of the current mission item (0: none)
