@@ -142,6 +142,7 @@ class _Nav:
     radius_m: float = DEFAULT_WP_RADIUS_M
     hold_s: float = 0.0
     fast: bool = False
+    corner_speed_m_s: float = 0.0   # speed allowed at the end of a fast leg (turn-angle limited)
 
 
 @dataclass(slots=True)
@@ -396,6 +397,11 @@ class MissionExecutor:
                 nxt = self._peek_nav(nav.idx + 1)
                 nav.fast = nav.hold_s == 0.0 and nxt is not None and \
                     self._items[nxt].command == MissionCmd.NAV_WAYPOINT
+                if nav.fast:
+                    nav.corner_speed_m_s = self._corner_speed(nav.origin, target,
+                                                              self._item_point(self._items[nxt],
+                                                                               target),
+                                                              nav.radius_m)
                 yaw_deg = item.param(4, 0.0)
                 if math.isfinite(yaw_deg) and yaw_deg != 0.0:
                     self._yaw = wrap_pi(math.radians(yaw_deg))
@@ -494,6 +500,26 @@ class MissionExecutor:
         carrot, _ = self.track(nav.origin, nav.target, pos, speed, nav.fast)
         return _norm(_sub(carrot, nav.target)) < 1e-6
 
+    def _corner_speed(self, a: Vec3, b: Vec3, c: Vec3 | None, radius_m: float) -> float:
+        """Speed at corner b so that the turn to leg b->c fits inside the acceptance radius.
+
+        v = sqrt(a_brake·R)·cot(θ/2) for a turn of θ between the legs: no limit for a
+        straight continuation, sqrt(a·R) at 90°, a stop for a reversal (ArduCopter's
+        planner also slows for corners; this is a simpler closed form).
+        """
+        if c is None:
+            return 0.0
+        u, w = _sub(b, a), _sub(c, b)
+        nu, nw = _norm(u), _norm(w)
+        if nu < 1e-6 or nw < 1e-6:
+            return 0.0
+        cos_t = max(-1.0, min(1.0, sum(u[i] * w[i] for i in range(3)) / (nu * nw)))
+        theta = math.acos(cos_t)
+        if theta < 1e-3:
+            return math.inf
+        accel = 0.5 * self.params.get("WPNAV_ACCEL") / 100.0
+        return math.sqrt(accel * radius_m) / math.tan(0.5 * theta)
+
     def _fly(self, pos: Vec3, vel: Vec3, speed: float, descent: float | None = None):
         from fc.commander import FlyPosition  # local: the commander will import this module
         return FlyPosition(PositionSetpoint(pos, vel, yaw_rad=self._yaw), speed, descent)
@@ -501,7 +527,8 @@ class MissionExecutor:
     def _demand(self, nav: _Nav, s: SensorSample, speed: float):
         ph = nav.phase
         if ph in ("fly", "approach", "return"):
-            carrot, ff = self.track(nav.origin, nav.target, s.pos_ned_m, speed, nav.fast)
+            carrot, ff = self.track(nav.origin, nav.target, s.pos_ned_m, speed, nav.fast,
+                                    nav.corner_speed_m_s)
             return self._fly(carrot, ff, speed)
         if ph in ("descend", "land"):
             return Descend(nav.target[0], nav.target[1], self._yaw)
@@ -510,8 +537,12 @@ class MissionExecutor:
         return self._fly(nav.target, ZERO3, speed)
 
     def track(self, origin: Vec3, target: Vec3, pos: Vec3, speed: float,
-              fast: bool = False) -> tuple[Vec3, Vec3]:
-        """Carrot position and velocity feed-forward for the leg origin -> target."""
+              fast: bool = False, corner_speed_m_s: float = math.inf) -> tuple[Vec3, Vec3]:
+        """Carrot position and velocity feed-forward for the leg origin -> target.
+
+        A stopping leg slows to zero at the target (sqrt profile with half of
+        WPNAV_ACCEL); a fast leg slows only to corner_speed_m_s.
+        """
         d = _sub(target, origin)
         length = _norm(d)
         if not (length > 1e-6 and _finite(length, *pos)) or not speed > 0.0:
@@ -528,8 +559,9 @@ class MissionExecutor:
             v = min(v, self.params.get("WPNAV_SPEED_UP") / 100.0 / -u[2])
         elif u[2] > 1e-9:
             v = min(v, self.params.get("WPNAV_SPEED_DN") / 100.0 / u[2])
-        if not fast:
-            v = min(v, math.sqrt(2.0 * a * remaining))
+        end_speed = corner_speed_m_s if fast else 0.0
+        if end_speed < v:
+            v = min(v, math.sqrt(end_speed * end_speed + 2.0 * a * remaining))
         look = min(remaining, v * LOOKAHEAD_S)
         carrot = tuple(origin[i] + u[i] * (s + look) for i in range(3))
         ff_mag = min(max(v - sqrt_controller(look, kp, a), 0.0), v)

@@ -124,9 +124,10 @@ def test_square_reaches_each_waypoint_in_order():
     for seq, corner in enumerate(corners, start=1):
         t, pos, *_ = next(e for e in log if seq in e[3].reached)
         assert math.dist(pos, corner) <= 2.0 + 1e-9
-    # fast waypoints (next is a waypoint, no hold) are passed at speed; the last one is a stop
+    # fast waypoints (next is a waypoint, no hold) are passed without stopping, slowed for
+    # the 90° turn (corner speed sqrt(a·R) = 1.58 m/s at the corner); the last one is a stop
     t2, _, vel2, _ = next(e for e in log if 2 in e[3].reached)
-    assert speed_xy(vel2) > 3.0
+    assert 1.5 < speed_xy(vel2) < 4.0
     assert math.dist(veh.pos, corners[-1]) < 2.0
     # the vehicle stays near the legs (corners cut inside the acceptance radius only)
     assert all(min(abs(pos[0]), abs(pos[0] - 20), abs(pos[1]), abs(pos[1] - 20)) < 2.5

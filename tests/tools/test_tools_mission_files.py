@@ -1,0 +1,383 @@
+"""tools/mission_files.py (file formats) and tools/mission.py's mission protocol.
+
+The protocol tests run `upload`, `download` and `clear` against a tiny fake vehicle
+written here with pymavlink on 127.0.0.1 UDP sockets, so they do not depend on fc-sim.
+"""
+from __future__ import annotations
+
+import importlib.util
+import json
+import math
+import os
+import socket
+import sys
+import threading
+import time
+import warnings
+from pathlib import Path
+
+import pytest
+
+os.environ["MAVLINK20"] = "1"   # before pymavlink is imported: it picks the wire version from it
+from pymavlink import mavutil  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[2]
+TOOLS = ROOT / "tools"
+EXAMPLES = ROOT / "examples"
+sys.path.insert(0, str(TOOLS))
+import mission_files as mf  # noqa: E402
+
+
+def _load_tool():
+    spec = importlib.util.spec_from_file_location("mission_tool", TOOLS / "mission.py")
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules["mission_tool"] = mod
+    spec.loader.exec_module(mod)
+    return mod
+
+
+tool = _load_tool()
+ml = mavutil.mavlink
+HOME = (-35.363261, 149.165230, 584.0)
+EXAMPLE_NAMES = ("square", "survey", "jump")
+
+
+def sample_items() -> list[mf.Item]:
+    return [
+        mf.home_item(*HOME),
+        mf.Item(1, 3, ml.MAV_CMD_NAV_TAKEOFF, param4=math.nan, z=12.5),
+        mf.Item(2, 2, ml.MAV_CMD_DO_CHANGE_SPEED, param1=1, param2=3.3, param3=-1),
+        mf.Item(3, 3, ml.MAV_CMD_NAV_WAYPOINT, param1=2, param4=math.nan,
+                x=-353631230, y=1491654560, z=10.1),
+        mf.Item(4, 3, ml.MAV_CMD_NAV_WAYPOINT, x=-353632610, y=1491653010, z=7.25),
+        mf.Item(5, 2, ml.MAV_CMD_DO_JUMP, param1=3, param2=2),
+        mf.Item(6, 0, ml.MAV_CMD_NAV_LOITER_TIME, param1=5, x=-353630000, y=1491650000, z=590),
+        mf.Item(7, 2, ml.MAV_CMD_NAV_RETURN_TO_LAUNCH, autocontinue=0),
+    ]
+
+
+# ---------------------------------------------------------------- conversions
+@pytest.mark.parametrize("e7", [0, 1, -1, 9, -353632610, -353632611, 1491652301, 900000000,
+                                -900000000, 1800000000, -1800000000, 2**31 - 1, -2**31])
+def test_deg_e7_round_trip_exact(e7):
+    assert mf.deg_to_e7(mf.e7_to_deg(e7)) == e7
+    assert mf.e7_to_deg(e7) == e7 / 1e7
+
+
+def test_deg_e7_round_trip_exact_dense():
+    import random
+    rng = random.Random(1)
+    for _ in range(20000):
+        e7 = rng.randint(-1800000000, 1800000000)
+        assert mf.deg_to_e7(mf.e7_to_deg(e7)) == e7
+    assert mf.deg_to_e7(-35.363261) == -353632610
+    assert mf.deg_to_e7(149.1652301) == 1491652301
+
+
+def test_item_stores_float32_params_and_nan_compares_equal():
+    a = mf.Item(1, 3, 16, param1=10.1, param4=math.nan, z=10.1)
+    assert a.param1 == mf.f32(10.1) != 10.1
+    assert a == mf.Item(1, 3, 16, param1=10.1, param4=math.nan, z=10.1)
+    assert a != mf.Item(1, 3, 16, param1=10.1, param4=0.0, z=10.1)
+
+
+def test_item_mavlink_messages_round_trip():
+    for it in sample_items():
+        assert mf.Item.from_msg(it.to_int_msg(1, 1)) == it
+        assert mf.Item.from_msg(it.to_float_msg(1, 1)) == it
+
+
+# ---------------------------------------------------------------- .plan
+def test_plan_round_trip_exact(tmp_path):
+    items = sample_items()
+    p = tmp_path / "a.plan"
+    mf.write_plan(p, items)
+    back = mf.read_plan(p)
+    assert back == items
+    mf.write_plan(tmp_path / "b.plan", back)
+    assert (tmp_path / "b.plan").read_text() == p.read_text()
+
+
+def test_plan_layout_is_qgc(tmp_path):
+    p = tmp_path / "a.plan"
+    mf.write_plan(p, sample_items())
+    doc = json.loads(p.read_text())
+    assert doc["fileType"] == "Plan" and doc["version"] == 1
+    assert set(doc) >= {"geoFence", "rallyPoints", "mission", "groundStation"}
+    m = doc["mission"]
+    assert m["version"] == 2 and m["firmwareType"] == 3 and m["vehicleType"] == 2
+    assert m["plannedHomePosition"] == list(HOME)
+    assert {"cruiseSpeed", "hoverSpeed"} <= set(m)
+    first = m["items"][0]
+    assert first["type"] == "SimpleItem" and first["command"] == ml.MAV_CMD_NAV_TAKEOFF
+    assert first["params"][3] is None           # NaN as null, as QGC writes it
+    assert len(first["params"]) == 7 and first["doJumpId"] == 1
+    wp = m["items"][2]
+    assert wp["params"][4:6] == [-35.363123, 149.165456] and wp["params"][6] == 10.1
+
+
+def test_plan_do_jump_uses_doJumpId(tmp_path):
+    """In a .plan DO_JUMP's param1 is the target's doJumpId (QGC remaps it to a seq)."""
+    doc = mf.items_to_plan(sample_items())
+    for k, it in enumerate(doc["mission"]["items"]):
+        it["doJumpId"] = 100 + k              # ids need not be seqs
+    jump = doc["mission"]["items"][4]
+    assert jump["command"] == ml.MAV_CMD_DO_JUMP
+    jump["params"][0] = 102                   # -> the item at index 2 = seq 3
+    items = mf.plan_to_items(doc)
+    assert items[5].param1 == 3 and items[5].param2 == 2
+    jump["params"][0] = 7
+    with pytest.raises(mf.MissionFileError, match="doJumpId"):
+        mf.plan_to_items(doc)
+
+
+def test_plan_rejects_complex_items_and_non_plans(tmp_path):
+    doc = mf.items_to_plan(sample_items())
+    doc["mission"]["items"].append({"type": "ComplexItem", "complexItemType": "survey"})
+    with pytest.raises(mf.MissionFileError, match="SimpleItem"):
+        mf.plan_to_items(doc)
+    with pytest.raises(mf.MissionFileError, match="Plan"):
+        mf.plan_to_items({"fileType": "GeoFence"})
+
+
+# ---------------------------------------------------------------- .waypoints
+def test_waypoints_round_trip_via_mavwp(tmp_path):
+    items = sample_items()
+    p = tmp_path / "a.waypoints"
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        mf.write_waypoints(p, items)
+    text = p.read_text()
+    assert text.startswith("QGC WPL 110\n")
+    assert len(text.splitlines()) == len(items) + 1
+    assert mf.read_waypoints(p) == items
+
+
+def test_waypoints_precision_loss_is_reported(tmp_path):
+    items = [mf.home_item(*HOME), mf.Item(1, 3, 16, x=-353632611, y=1491652301, z=10)]
+    with pytest.warns(mf.PrecisionWarning):
+        mf.write_waypoints(tmp_path / "a.waypoints", items)
+
+
+def test_plan_and_waypoints_equivalent(tmp_path):
+    items = sample_items()
+    mf.write_plan(tmp_path / "a.plan", items)
+    mf.write_waypoints(tmp_path / "a.waypoints", mf.read_mission(tmp_path / "a.plan"))
+    mf.write_plan(tmp_path / "b.plan", mf.read_mission(tmp_path / "a.waypoints"))
+    assert mf.read_mission(tmp_path / "a.waypoints") == items
+    assert (tmp_path / "b.plan").read_text() == (tmp_path / "a.plan").read_text()
+
+
+def test_kind_by_content(tmp_path):
+    mf.write_plan(tmp_path / "x.json", sample_items())
+    mf.write_waypoints(tmp_path / "y.mission_file", sample_items())
+    assert mf.file_kind(tmp_path / "x.json") == "plan"
+    assert mf.file_kind(tmp_path / "y.mission_file") == "waypoints"
+    assert mf.read_mission(tmp_path / "x.json") == mf.read_mission(tmp_path / "y.mission_file")
+
+
+# ---------------------------------------------------------------- examples
+@pytest.mark.parametrize("name", EXAMPLE_NAMES)
+def test_examples_parse_and_twins_agree(name):
+    items = mf.read_mission(EXAMPLES / f"{name}.plan")
+    assert items == mf.read_mission(EXAMPLES / f"{name}.waypoints")
+    assert [it.seq for it in items] == list(range(len(items)))
+    home = items[0]
+    assert (home.x, home.y, home.z) == (-353632610, 1491652300, 584.0)
+    assert items[1].command == ml.MAV_CMD_NAV_TAKEOFF
+    for it in items[1:]:
+        if it.command == ml.MAV_CMD_NAV_WAYPOINT:
+            assert it.frame == ml.MAV_FRAME_GLOBAL_RELATIVE_ALT and it.z == 10.0
+            n, e = tool.ne_of(it.lat, it.lon, (home.lat, home.lon, home.z))
+            assert -1 <= n <= 41 and -1 <= e <= 21
+
+
+def test_example_square_geometry():
+    items = mf.read_mission(EXAMPLES / "square.plan")
+    cmds = [it.command for it in items[1:]]
+    assert cmds == [22, 16, 16, 16, 16, 20]
+    home = items[0]
+    corners = [tool.ne_of(it.lat, it.lon, (home.lat, home.lon, home.z)) for it in items[2:6]]
+    for (n, e), (n0, e0) in zip(corners, [(20, 0), (20, 20), (0, 20), (0, 0)]):
+        assert abs(n - n0) < 0.2 and abs(e - e0) < 0.2
+
+
+def test_example_jump_and_survey():
+    jump = mf.read_mission(EXAMPLES / "jump.plan")
+    assert [it.command for it in jump[1:]] == [22, 16, 16, 177, 16, 20]
+    assert jump[4].param1 == 2 and jump[4].param2 == 2          # back to WP A (seq 2), twice
+    assert tool.expected_sequence(jump) == [1, 2, 3, 2, 3, 2, 3, 5, 6]
+    survey = mf.read_mission(EXAMPLES / "survey.plan")
+    assert survey[2].command == ml.MAV_CMD_DO_CHANGE_SPEED and survey[2].param2 == 3.0
+    assert sum(it.command == 16 for it in survey[1:]) == 8 and survey[-1].command == 21
+
+
+def test_cross_track():
+    import numpy as np
+    poly = np.array([(0.0, 0.0), (10.0, 0.0), (10.0, 10.0)])
+    pts = np.array([(5.0, 1.0), (12.0, 5.0), (-3.0, 0.0), (10.0, 10.0)])
+    assert np.allclose(tool.cross_track(pts, poly), [1.0, 2.0, 3.0, 0.0])
+
+
+# ---------------------------------------------------------------- protocol
+def _free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+class FakeVehicle(threading.Thread):
+    """An ArduCopter-ish mission server on udpin:127.0.0.1:PORT (sysid 1, compid 1)."""
+
+    def __init__(self, capacity=100, legacy=False, ignore_first_count=False):
+        super().__init__(daemon=True)
+        self.port = _free_port()
+        self.m = mavutil.mavlink_connection(f"udpin:127.0.0.1:{self.port}", source_system=1,
+                                            source_component=1)
+        self.capacity, self.legacy, self.ignore_first_count = capacity, legacy, ignore_first_count
+        self.stored: list[mf.Item] = []
+        self.counts_seen = 0
+        self.stop = threading.Event()
+        self._rx: list[mf.Item] | None = None
+        self._expect = 0
+
+    def _request(self, seq):
+        if self.legacy:
+            self.m.mav.mission_request_send(255, 190, seq, 0)
+        else:
+            self.m.mav.mission_request_int_send(255, 190, seq, 0)
+
+    def run(self):
+        last_hb = 0.0
+        while not self.stop.is_set():
+            if time.monotonic() - last_hb > 0.5:
+                last_hb = time.monotonic()
+                try:
+                    self.m.mav.heartbeat_send(ml.MAV_TYPE_QUADROTOR, ml.MAV_AUTOPILOT_ARDUPILOTMEGA,
+                                              ml.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 0,
+                                              ml.MAV_STATE_STANDBY)
+                except OSError:
+                    pass          # no GCS address yet
+            msg = self.m.recv_match(blocking=True, timeout=0.05)
+            if msg is None or msg.get_srcSystem() != 255:
+                continue
+            t = msg.get_type()
+            if t == "MISSION_COUNT":
+                self.counts_seen += 1
+                if self.ignore_first_count and self.counts_seen == 1:
+                    continue
+                if msg.count > self.capacity:
+                    self.m.mav.mission_ack_send(255, 190, ml.MAV_MISSION_NO_SPACE, 0)
+                    continue
+                self._rx, self._expect = [], msg.count
+                if msg.count == 0:
+                    self.stored = []
+                    self.m.mav.mission_ack_send(255, 190, ml.MAV_MISSION_ACCEPTED, 0)
+                else:
+                    self._request(0)
+            elif t in ("MISSION_ITEM_INT", "MISSION_ITEM") and self._rx is not None:
+                if (t == "MISSION_ITEM") != self.legacy or msg.seq != len(self._rx):
+                    self.m.mav.mission_ack_send(255, 190, ml.MAV_MISSION_INVALID_SEQUENCE, 0)
+                    self._rx = None
+                    continue
+                self._rx.append(mf.Item.from_msg(msg))
+                if len(self._rx) == self._expect:
+                    self.stored, self._rx = self._rx, None
+                    self.m.mav.mission_ack_send(255, 190, ml.MAV_MISSION_ACCEPTED, 0)
+                else:
+                    self._request(len(self._rx))
+            elif t == "MISSION_REQUEST_LIST":
+                self.m.mav.mission_count_send(255, 190, len(self.stored), 0)
+            elif t in ("MISSION_REQUEST_INT", "MISSION_REQUEST") and msg.seq < len(self.stored):
+                it = self.stored[msg.seq]
+                self.m.mav.send(it.to_int_msg(255, 190) if t == "MISSION_REQUEST_INT"
+                                else it.to_float_msg(255, 190))
+            elif t == "MISSION_CLEAR_ALL":
+                self.stored = []
+                self.m.mav.mission_ack_send(255, 190, ml.MAV_MISSION_ACCEPTED, 0)
+
+    def close(self):
+        self.stop.set()
+        self.join(2)
+        self.m.close()
+
+
+@pytest.fixture
+def vehicle(request):
+    kw = getattr(request, "param", {})
+    v = FakeVehicle(**kw)
+    v.start()
+    yield v
+    v.close()
+
+
+def _link(v):
+    link = tool.Link(f"udpout:127.0.0.1:{v.port}", quiet=True)
+    link.wait_vehicle(5.0)
+    return link
+
+
+def test_protocol_upload_download_clear(vehicle):
+    items = mf.read_mission(EXAMPLES / "jump.plan")
+    link = _link(vehicle)
+    try:
+        assert (link.target_system, link.target_component) == (1, 1)
+        assert tool.upload(link, items) == ml.MAV_MISSION_ACCEPTED
+        assert vehicle.stored == items
+        assert tool.download(link) == items
+        assert tool.clear(link) == ml.MAV_MISSION_ACCEPTED
+        assert vehicle.stored == [] and tool.download(link) == []
+    finally:
+        link.close()
+
+
+@pytest.mark.parametrize("vehicle", [{"legacy": True}], indirect=True)
+def test_protocol_legacy_mission_request(vehicle):
+    items = sample_items()
+    link = _link(vehicle)
+    try:
+        assert tool.upload(link, items) == ml.MAV_MISSION_ACCEPTED
+        # legacy MISSION_ITEM carries lat/lon as float32 (~1e-6 deg, 0.1 m): all else exact
+        assert len(vehicle.stored) == len(items)
+        for got, want in zip(vehicle.stored, items):
+            assert abs(got.x - want.x) <= 40 and abs(got.y - want.y) <= 80
+            assert mf.Item(**{**tool._fields(got), "x": want.x, "y": want.y}) == want
+    finally:
+        link.close()
+
+
+@pytest.mark.parametrize("vehicle", [{"ignore_first_count": True}], indirect=True)
+def test_protocol_upload_retries_on_timeout(vehicle):
+    link = _link(vehicle)
+    try:
+        assert tool.upload(link, sample_items(), timeout=0.3) == ml.MAV_MISSION_ACCEPTED
+        assert vehicle.counts_seen >= 2
+        assert vehicle.stored == sample_items()
+    finally:
+        link.close()
+
+
+@pytest.mark.parametrize("vehicle", [{"capacity": 3}], indirect=True)
+def test_cli_upload_refused_exits_nonzero(vehicle):
+    from click.testing import CliRunner
+    r = CliRunner().invoke(tool.cli, ["upload", str(EXAMPLES / "square.plan"), "--connect",
+                                      f"udpout:127.0.0.1:{vehicle.port}", "--wait", "5"])
+    assert r.exit_code != 0
+    assert "MAV_MISSION_NO_SPACE" in r.output
+
+
+def test_cli_upload_then_download_files(vehicle, tmp_path):
+    from click.testing import CliRunner
+    url = f"udpout:127.0.0.1:{vehicle.port}"
+    run = CliRunner().invoke
+    r = run(tool.cli, ["upload", str(EXAMPLES / "survey.waypoints"), "--connect", url])
+    assert r.exit_code == 0, r.output
+    assert "MAV_MISSION_ACCEPTED" in r.output
+    r = run(tool.cli, ["download", str(tmp_path / "got.plan"), "--connect", url])
+    assert r.exit_code == 0, r.output
+    assert mf.read_mission(tmp_path / "got.plan") == mf.read_mission(EXAMPLES / "survey.plan")
+    r = run(tool.cli, ["download", str(tmp_path / "got.waypoints"), "--connect", url])
+    assert r.exit_code == 0, r.output
+    assert mf.read_mission(tmp_path / "got.waypoints") == mf.read_mission(EXAMPLES / "survey.plan")
+    r = run(tool.cli, ["clear", "--connect", url])
+    assert r.exit_code == 0 and vehicle.stored == []
