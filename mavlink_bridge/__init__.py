@@ -3,6 +3,6 @@
 Modules: ``dialect`` (wire version and dialect, picked once), ``units`` (degE7, mm,
 cm/s, cdeg, PWM, geodetic), ``telemetry`` (pure encoders), ``streams`` (message
 intervals in simulation time, ArduPilot stream groups), ``inbound`` (pure
-decoders with validation), ``params`` (parameter protocol), ``bridge`` (links,
-routing, acks). See docs/mavlink.md.
+decoders with validation), ``params`` (parameter protocol), ``missions`` (mission
+protocol), ``bridge`` (links, routing, acks). See docs/mavlink.md.
 """

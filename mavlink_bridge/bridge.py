@@ -4,14 +4,16 @@ The bridge owns the connections; it reads without blocking, decodes with
 ``inbound``, calls the flight controller's ``handler`` and answers on the link the
 request came from; it encodes telemetry with ``telemetry`` when ``streams`` says a
 message is due. It never reads a clock for behaviour: every time is the
-simulation time passed in (the wall clock only anchors SYSTEM_TIME.time_unix_usec).
+simulation time passed in (the wall clock only anchors SYSTEM_TIME.time_unix_usec),
+except the mission protocol's transfer timeouts, which are wall-clock like the
+ground station's (see ``missions``).
 """
 from __future__ import annotations
 
 import logging
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Callable
 
 from fc.commands import Command, CommandResult, Result
@@ -19,9 +21,11 @@ from fc.params import ParamStore
 from fc.status import FlightStatus, Severity, StatusText
 from mavlink_bridge import inbound
 from mavlink_bridge.dialect import connect, mavlink as ml, packer
+from mavlink_bridge.missions import MissionServer
 from mavlink_bridge.params import ParamServer
 from mavlink_bridge.streams import STREAM_GROUPS, StreamScheduler
-from mavlink_bridge.telemetry import ENCODERS, TelemetryContext, encode_statustext
+from mavlink_bridge.telemetry import (ENCODERS, TelemetryContext, encode_statustext,
+                                      mission_current_message)
 
 log = logging.getLogger(__name__)
 
@@ -30,7 +34,9 @@ MAX_WARN_KEYS = 64
 
 STAT_KEYS = ("received", "handled", "bad", "ignored_other_target", "refused", "unhandled",
              "own_echo", "errors", "handler_errors", "send_errors", "warnings_sent",
-             "warnings_suppressed", "gcs_heartbeats", "commands", "setpoints", "param_sets")
+             "warnings_suppressed", "gcs_heartbeats", "commands", "setpoints", "param_sets",
+             "mission_messages", "missions_accepted", "missions_refused", "mission_timeouts",
+             "mission_restarts", "mission_out_of_sequence", "mission_cancelled")
 
 
 @dataclass
@@ -53,6 +59,9 @@ class MavlinkBridge:
     version: flight software version reported in AUTOPILOT_VERSION.
     omega_range_rad_s: rotor speeds reported as PWM 1000 and 2000.
     warn_interval_s: minimum simulation time between two identical refusal STATUSTEXTs.
+    mission_timeout_s: wall-clock seconds before a pending MISSION_REQUEST_INT is re-sent
+        (mavlink.io default 1.5 s); mission_retries: re-sends before an upload is abandoned.
+    mission_clock: the wall clock for those timeouts (tests may inject one).
     """
 
     def __init__(self, endpoints: list[str], *, sysid: int = 1, compid: int = 1,
@@ -61,7 +70,9 @@ class MavlinkBridge:
                  on_param_set: Callable[[str, float], None] | None = None,
                  version: tuple[int, int, int] = (0, 1, 0),
                  omega_range_rad_s: tuple[float, float] = (0.0, 400.0),
-                 warn_interval_s: float = 1.0) -> None:
+                 warn_interval_s: float = 1.0, mission_timeout_s: float = 1.5,
+                 mission_retries: int = 5,
+                 mission_clock: Callable[[], float] = time.monotonic) -> None:
         if not 1 <= sysid <= 255 or not 1 <= compid <= 255:
             raise ValueError("sysid and compid must be 1..255")
         self.sysid = sysid
@@ -80,7 +91,12 @@ class MavlinkBridge:
         self._chunk_id = 0
         self._last_home: tuple[float, float, float] | None = None
         self._now_s = 0.0
+        self._last_mission_current: int | None = None
         self._links: list[_Link] = []
+        self.missions = MissionServer(self._mav, send=self._send, send_all=self._send_all,
+                                      call=self._call, warn=self._warn, home_lla=self.home_lla,
+                                      timeout_s=mission_timeout_s, retries=mission_retries,
+                                      clock=mission_clock, stats=self.stats)
         try:
             for ep in endpoints:
                 self._links.append(_Link(ep, connect(ep, sysid, compid), StreamScheduler()))
@@ -102,6 +118,8 @@ class MavlinkBridge:
             "REQUEST_DATA_STREAM": self._on_request_data_stream,
             "TIMESYNC": self._on_timesync,
         }
+        for mtype in MissionServer.MESSAGE_TYPES:
+            self._dispatch_table[mtype] = self._on_mission
 
     # ------------------------------------------------------------ public API
     @property
@@ -127,6 +145,9 @@ class MavlinkBridge:
                 msgs, link.param_cursor = self._params.burst(self._mav, link.param_cursor)
                 for m in msgs:
                     self._send(link, m)
+        self.missions.update()
+        if self._ctx.mission_count != self.missions.count:
+            self._ctx = replace(self._ctx, mission_count=self.missions.count)
         self.stats["handled"] += handled
         return handled
 
@@ -144,6 +165,16 @@ class MavlinkBridge:
         if home != self._last_home:
             self._last_home = home
             self._send_all(self._encode(ml.MAVLINK_MSG_ID_HOME_POSITION, status))
+        current = getattr(status, "mission_current", None)
+        if current is not None and current != self._last_mission_current:
+            # mavlink.io: MISSION_CURRENT is broadcast whenever the current item changes
+            if self._last_mission_current is not None:
+                self._send_all(self._encode(ml.MAVLINK_MSG_ID_MISSION_CURRENT, status))
+            self._last_mission_current = current
+
+    def send_mission_item_reached(self, seq: int) -> None:
+        """MISSION_ITEM_REACHED(seq) on every link; call once per reached item."""
+        self._send_all(self._mav.mission_item_reached_encode(int(seq) & 0xFFFF))
 
     def send_statustext(self, st: StatusText) -> None:
         """Announce a text on every link (chunked with MAVLink 2 id/chunk_seq above 50 bytes)."""
@@ -266,6 +297,13 @@ class MavlinkBridge:
         elif isinstance(d, inbound.GetMessageInterval):
             result = Result.ACCEPTED
             after = self._mav.message_interval_encode(d.msg_id, link.streams.interval_us(d.msg_id))
+        elif isinstance(d, inbound.SetMissionCurrent):
+            res = self.missions.set_current(d.seq)
+            result = res.result
+            if res.ok:
+                self._send_all(mission_current_message(self._mav, status, d.seq, self.missions.count))
+            elif res.reason:
+                self._warn(res.reason)
         elif isinstance(d, inbound.RequestMessage):
             if d.msg_id not in ENCODERS:
                 result = Result.DENIED           # valid command, message id we cannot send
@@ -279,6 +317,11 @@ class MavlinkBridge:
                 self._warn(res.reason)
         self._ack(link, msg, args.command, result)
         self._send(link, after)
+
+    def _on_mission(self, link, msg, now_s, status) -> None:
+        """Every MISSION_* message: routing here, the protocol in ``missions.MissionServer``."""
+        if self._for_us(msg.target_system, msg.target_component):
+            self.missions.handle(link, msg, status)
 
     def _on_set_mode(self, link, msg, now_s, status) -> None:
         """Legacy SET_MODE: ArduPilot answers with a COMMAND_ACK whose command is 11 (the message id)."""

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 from fc.commands import (Arm, AttitudeTarget, ChangeSpeed, Command, ConditionYaw, Disarm,
                          FlightMode, GuidedTarget, Land, ManualControl, Result, ReturnToLaunch,
-                         SetHome, SetMode, Takeoff)
+                         SetHome, SetMode, StartMission, Takeoff)
 from fc.params import ParamError, ParamStore
 from fc.status import FlightStatus
 from mavlink_bridge import units as u
@@ -56,7 +56,14 @@ class RequestMessage:
     msg_id: int
 
 
-Decoded = Command | Refused | NoChange | SetMessageInterval | GetMessageInterval | RequestMessage
+@dataclass(frozen=True, slots=True)
+class SetMissionCurrent:
+    """MAV_CMD_DO_SET_MISSION_CURRENT: the bridge checks seq against the stored mission."""
+    seq: int
+
+
+Decoded = (Command | Refused | NoChange | SetMessageInterval | GetMessageInterval | RequestMessage
+           | SetMissionCurrent)
 
 
 @dataclass(frozen=True, slots=True)
@@ -193,6 +200,17 @@ def decode_command(a: CommandArgs, status: FlightStatus, home_lla: u.LatLonAlt,
         return RequestMessage(ml.MAVLINK_MSG_ID_AUTOPILOT_VERSION)
     if c == ml.MAV_CMD_GET_HOME_POSITION:
         return RequestMessage(ml.MAVLINK_MSG_ID_HOME_POSITION)
+    if c == ml.MAV_CMD_MISSION_START:
+        if not (_is_int(a.p1) and _is_int(a.p2) and 0 <= a.p1 <= u.UINT16_MAX
+                and 0 <= a.p2 <= u.UINT16_MAX):
+            return _deny("mission start: first/last item must be integers >= 0")
+        if a.p2 != 0 and a.p2 < a.p1:
+            return _deny("mission start: last item before first item")
+        return StartMission(int(a.p1), int(a.p2))
+    if c == ml.MAV_CMD_DO_SET_MISSION_CURRENT:
+        if not (_is_int(a.p1) and 0 <= a.p1 <= u.UINT16_MAX):
+            return _deny("set mission current: item must be an integer >= 0")
+        return SetMissionCurrent(int(a.p1))
     return Refused(Result.UNSUPPORTED, f"command {c} not supported")
 
 

@@ -28,18 +28,21 @@ DEFAULT_RATES_HZ: dict[int, float] = {
     ml.MAVLINK_MSG_ID_HOME_POSITION: 0.0,
     ml.MAVLINK_MSG_ID_RAW_IMU: 0.0,
     ml.MAVLINK_MSG_ID_DEBUG_VECT: 1.0,   # the loop's timing (telemetry.encode_loop_timing)
+    ml.MAVLINK_MSG_ID_MISSION_CURRENT: 1.0,
 }
 
 # REQUEST_DATA_STREAM groups: ArduCopter's GCS_Mavlink.cpp STREAM_*_msgs lists,
 # restricted to the messages this bridge can produce. EXTENDED_SYS_STATE and
 # POSITION_TARGET_LOCAL_NED sit with the status group (ArduCopter puts
-# POSITION_TARGET_GLOBAL_INT there). HEARTBEAT belongs to no group.
+# POSITION_TARGET_GLOBAL_INT there); MISSION_CURRENT is there as in ArduCopter
+# (MSG_CURRENT_WAYPOINT). HEARTBEAT belongs to no group.
 STREAM_GROUPS: dict[int, tuple[int, ...]] = {
     ml.MAV_DATA_STREAM_RAW_SENSORS: (ml.MAVLINK_MSG_ID_RAW_IMU,),
     ml.MAV_DATA_STREAM_EXTENDED_STATUS: (ml.MAVLINK_MSG_ID_SYS_STATUS,
                                          ml.MAVLINK_MSG_ID_GPS_RAW_INT,
                                          ml.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED,
-                                         ml.MAVLINK_MSG_ID_EXTENDED_SYS_STATE),
+                                         ml.MAVLINK_MSG_ID_EXTENDED_SYS_STATE,
+                                         ml.MAVLINK_MSG_ID_MISSION_CURRENT),
     ml.MAV_DATA_STREAM_RC_CHANNELS: (ml.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW,),
     ml.MAV_DATA_STREAM_POSITION: (ml.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
                                   ml.MAVLINK_MSG_ID_LOCAL_POSITION_NED),

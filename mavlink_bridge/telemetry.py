@@ -43,7 +43,9 @@ CAPABILITIES = (ml.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | ml.MAV_PROTOCOL_CAPABILITY
                 | ml.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
                 | ml.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
                 | ml.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT
-                | ml.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET)
+                | ml.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET
+                | ml.MAV_PROTOCOL_CAPABILITY_MISSION_INT
+                | ml.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT)
 
 
 @dataclass(frozen=True, slots=True)
@@ -54,12 +56,15 @@ class TelemetryContext:
     omega_range_rad_s: rotor speeds mapped to PWM 1000 and 2000.
     unix_at_zero_s: wall-clock unix time corresponding to simulation time 0.
     version: (major, minor, patch) of the flight software.
+    mission_count: items stored by the bridge (seq 1..N), MISSION_CURRENT.total when
+        the status has no ``mission_count``.
     """
 
     home_lla: u.LatLonAlt
     omega_range_rad_s: tuple[float, float] = (0.0, 400.0)
     unix_at_zero_s: float = 0.0
     version: tuple[int, int, int] = (0, 1, 0)
+    mission_count: int = 0
 
 
 def base_mode(status: FlightStatus) -> int:
@@ -238,6 +243,37 @@ def encode_autopilot_version(mav, status: FlightStatus | None, ctx: TelemetryCon
                                         0, 0, 0)
 
 
+def mission_state(status: FlightStatus, total: int) -> int:
+    """MISSION_CURRENT.mission_state: the status's own ``mission_state`` if it has one, else
+    NO_MISSION without items, ACTIVE in AUTO, NOT_STARTED at the first item, PAUSED otherwise."""
+    st = getattr(status, "mission_state", None)
+    if st is not None:
+        return int(st)
+    if total <= 0:
+        return ml.MISSION_STATE_NO_MISSION
+    if status.mode == FlightMode.AUTO:
+        return ml.MISSION_STATE_ACTIVE
+    return (ml.MISSION_STATE_NOT_STARTED if getattr(status, "mission_current", 0) <= 1
+            else ml.MISSION_STATE_PAUSED)
+
+
+def mission_current_message(mav, status: FlightStatus, seq: int, total: int):
+    """MISSION_CURRENT for seq; total = flown items (home excluded, as ArduPilot);
+    mission_mode 1 in AUTO."""
+    return mav.mission_current_encode(u.clamp_int(seq, 0, u.UINT16_MAX - 1),
+                                      u.clamp_int(total, 0, u.UINT16_MAX - 1),
+                                      mission_state(status, total),
+                                      int(status.mode == FlightMode.AUTO))
+
+
+def encode_mission_current(mav, status: FlightStatus, ctx: TelemetryContext):
+    """seq = status.mission_current, total = status.mission_count (else ctx.mission_count)."""
+    total = getattr(status, "mission_count", None)
+    if total is None:
+        total = ctx.mission_count
+    return mission_current_message(mav, status, getattr(status, "mission_current", 0), total)
+
+
 def attitude_quaternion(status: FlightStatus) -> tuple[float, float, float, float]:
     """q_nb of the estimate (FRD body to NED), as MAVLink's ATTITUDE_QUATERNION would carry it."""
     return euler_to_quat(*status.sample.euler_rad)
@@ -262,6 +298,7 @@ ENCODERS: dict[int, Encoder] = {
     ml.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED: encode_position_target_local_ned,
     ml.MAVLINK_MSG_ID_AUTOPILOT_VERSION: encode_autopilot_version,
     ml.MAVLINK_MSG_ID_DEBUG_VECT: encode_loop_timing,
+    ml.MAVLINK_MSG_ID_MISSION_CURRENT: encode_mission_current,
 }
 
 

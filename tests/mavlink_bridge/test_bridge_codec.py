@@ -176,7 +176,10 @@ def test_autopilot_version():
     assert (m.flight_sw_version >> 8) & 0xFF == 3
     assert m.capabilities == CAPABILITIES
     assert m.capabilities & ml.MAV_PROTOCOL_CAPABILITY_MAVLINK2
-    assert not m.capabilities & ml.MAV_PROTOCOL_CAPABILITY_MISSION_INT
+    assert m.capabilities & ml.MAV_PROTOCOL_CAPABILITY_MISSION_INT      # mission protocol
+    assert m.capabilities & ml.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT    # legacy MISSION_ITEM
+    assert not m.capabilities & (ml.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE
+                                 | ml.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY)
 
 
 def test_statustext_chunks():
