@@ -72,3 +72,34 @@ def wait_for(conn, predicate, msg_type, timeout_s=30.0):
         if msg is not None and predicate(msg):
             return msg
     raise AssertionError(f"no {msg_type} satisfying the condition within {timeout_s} s")
+
+
+def upload_mission(conn, items, timeout_s=10.0):
+    """Upload items (frame, command, p1, p2, p3, p4, x_degE7_or_m, y, z) with item 0 = home.
+
+    Returns the MISSION_ACK type (MAV_MISSION_RESULT). Plain MAVLink mission protocol.
+    """
+    ml = mavutil.mavlink
+    home = (ml.MAV_FRAME_GLOBAL, ml.MAV_CMD_NAV_WAYPOINT, 0, 0, 0, 0, 0, 0, 0)
+    all_items = [home, *items]
+    conn.mav.mission_count_send(conn.target_system, conn.target_component, len(all_items),
+                                ml.MAV_MISSION_TYPE_MISSION)
+    deadline = time.time() + timeout_s
+    while time.time() < deadline:
+        msg = conn.recv_match(type=["MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK"],
+                              blocking=True, timeout=1.0)
+        if msg is None:
+            continue
+        if msg.get_type() == "MISSION_ACK":
+            return msg.type
+        frame, cmd, p1, p2, p3, p4, x, y, z = all_items[msg.seq]
+        conn.mav.mission_item_int_send(conn.target_system, conn.target_component, msg.seq, frame,
+                                       cmd, 0, 1, p1, p2, p3, p4, int(x), int(y), z,
+                                       ml.MAV_MISSION_TYPE_MISSION)
+    raise AssertionError("mission upload: no MISSION_ACK")
+
+
+def ne_to_latlon_e7(n_m, e_m, home):
+    import pymap3d
+    lat, lon, _ = pymap3d.ned2geodetic(n_m, e_m, 0.0, *home)
+    return int(round(lat * 1e7)), int(round(lon * 1e7))
