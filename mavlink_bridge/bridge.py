@@ -20,7 +20,8 @@ from fc.commands import Command, CommandResult, Result
 from fc.params import ParamStore
 from fc.status import FlightStatus, Severity, StatusText
 from mavlink_bridge import inbound
-from mavlink_bridge.dialect import connect, mavlink as ml, packer
+from mavlink_bridge.dialect import connect, mavlink as ml, packer, split_serial
+from mavlink_bridge.link_budget import LinkBudget, budget_for
 from mavlink_bridge.missions import MissionServer
 from mavlink_bridge.params import ParamServer
 from mavlink_bridge.streams import STREAM_GROUPS, StreamScheduler
@@ -36,7 +37,8 @@ STAT_KEYS = ("received", "handled", "bad", "ignored_other_target", "refused", "u
              "own_echo", "errors", "handler_errors", "send_errors", "warnings_sent",
              "warnings_suppressed", "gcs_heartbeats", "commands", "setpoints", "param_sets",
              "mission_messages", "missions_accepted", "missions_refused", "mission_timeouts",
-             "mission_restarts", "mission_out_of_sequence", "mission_cancelled")
+             "mission_restarts", "mission_out_of_sequence", "mission_cancelled",
+             "telemetry_throttled")
 
 
 @dataclass
@@ -45,6 +47,7 @@ class _Link:
     conn: object                  # pymavlink mavfile
     streams: StreamScheduler
     param_cursor: int | None = None
+    budget: LinkBudget | None = None   # serial links: bytes per wall second (link_budget.py)
 
 
 class MavlinkBridge:
@@ -99,7 +102,8 @@ class MavlinkBridge:
                                       clock=mission_clock, stats=self.stats)
         try:
             for ep in endpoints:
-                self._links.append(_Link(ep, connect(ep, sysid, compid), StreamScheduler()))
+                self._links.append(_Link(ep, connect(ep, sysid, compid), StreamScheduler(),
+                                         budget=budget_for(split_serial(ep)[1])))
         except Exception:
             self.close()
             raise
@@ -157,6 +161,10 @@ class MavlinkBridge:
         cache: dict[int, object] = {}
         for link in self._links:
             for msg_id in link.streams.due(now_s):
+                if link.budget is not None and msg_id != ml.MAVLINK_MSG_ID_HEARTBEAT \
+                        and not link.budget.allow():
+                    self.stats["telemetry_throttled"] += 1
+                    continue
                 if msg_id not in cache:
                     cache[msg_id] = self._encode(msg_id, status)
                 if cache[msg_id] is not None:
@@ -207,6 +215,8 @@ class MavlinkBridge:
             return
         try:
             link.conn.mav.send(msg)
+            if link.budget is not None:
+                link.budget.spend(len(msg.get_msgbuf()))
         except Exception as exc:            # no peer yet, buffer full, closed port
             self.stats["send_errors"] += 1
             log.debug("send on %s failed: %s", link.endpoint, exc)

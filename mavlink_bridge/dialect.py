@@ -21,13 +21,24 @@ DIALECT = "ardupilotmega"
 mavutil.set_dialect(DIALECT)
 
 
+def split_serial(endpoint: str) -> tuple[str, int | None]:
+    """``/dev/ttyUSB0,57600`` -> ("/dev/ttyUSB0", 57600) (MAVProxy's syntax); else (endpoint, None)."""
+    device, sep, baud = endpoint.rpartition(",")
+    if sep and baud.isdigit() and ":" not in device:
+        return device, int(baud)
+    return endpoint, None
+
+
 def connect(endpoint: str, sysid: int, compid: int) -> mavutil.mavfile:
-    """Open one MAVLink 2 endpoint (``udpin:``, ``udpout:``, ``tcp:``, serial device...).
+    """Open one MAVLink 2 endpoint (``udpin:``, ``udpout:``, ``tcp:``, or a serial
+    device as ``DEVICE,BAUD``, e.g. ``/dev/ttyUSB0,57600``; pyserial underneath).
 
     sysid/compid are what we put in the header of every message we send.
     """
-    return mavutil.mavlink_connection(endpoint, source_system=sysid,
-                                      source_component=compid, dialect=DIALECT)
+    device, baud = split_serial(endpoint)
+    kwargs = {"baud": baud} if baud is not None else {}
+    return mavutil.mavlink_connection(device, source_system=sysid, source_component=compid,
+                                      dialect=DIALECT, **kwargs)
 
 
 def packer(sysid: int = 1, compid: int = 1) -> mavlink.MAVLink:
@@ -37,4 +48,4 @@ def packer(sysid: int = 1, compid: int = 1) -> mavlink.MAVLink:
     return mav
 
 
-__all__ = ["DIALECT", "connect", "mavlink", "mavutil", "packer"]
+__all__ = ["DIALECT", "connect", "mavlink", "mavutil", "packer", "split_serial"]
