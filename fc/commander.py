@@ -370,11 +370,18 @@ class Commander:
                 ex.resume()  # paused in LOITER/GUIDED: continue the current item, jumps kept
         self.say(f"Mode {mode.name}")
 
+    def _stopping_point(self, s: SensorSample) -> Vec3:
+        """Where the vehicle stops braking at WPNAV_ACCEL/2 (ArduCopter's stopping point)."""
+        a = 0.5 * self.params.get("WPNAV_ACCEL") / 100.0
+        vn, ve = s.vel_ned_m_s[0], s.vel_ned_m_s[1]
+        k = math.hypot(vn, ve) / (2.0 * a)
+        return (s.pos_ned_m[0] + vn * k, s.pos_ned_m[1] + ve * k, s.pos_ned_m[2])
+
     def _hold_here(self) -> None:
         s = self._sample
         if s is None:
             return
-        self._target_pos = s.pos_ned_m
+        self._target_pos = self._stopping_point(s)
         self._target_vel = ZERO3
         self._target_yaw = s.euler_rad[2]
         self._alt_hold_m = -s.pos_ned_m[2]
@@ -457,6 +464,8 @@ class Commander:
                 self.landed = LandedState.ON_GROUND
                 self._armed_idle_since_s = self._now
                 if descending_mode:
+                    if self.mode == FlightMode.AUTO and self._executor is not None:
+                        self._fly_AUTO(s)  # let the mission see the touchdown (item reached)
                     self._disarm("Land complete: disarming")
                 else:
                     self.say("Landed")
@@ -520,11 +529,7 @@ class Commander:
             self._loiter_moving = True
         elif self._loiter_moving:  # released: stop where braking at WPNAV_ACCEL/2 ends
             self._loiter_moving = False
-            a = 0.5 * self.params.get("WPNAV_ACCEL") / 100.0
-            v_n, v_e = s.vel_ned_m_s[0], s.vel_ned_m_s[1]
-            speed = math.hypot(v_n, v_e)
-            n = s.pos_ned_m[0] + v_n * speed / (2.0 * a)
-            e = s.pos_ned_m[1] + v_e * speed / (2.0 * a)
+            n, e, _ = self._stopping_point(s)
         self._target_pos = (n, e, -self._alt_hold_m)
         if self.landed == LandedState.TAKEOFF and -s.pos_ned_m[2] > 0.5:
             self.landed = LandedState.IN_AIR

@@ -101,3 +101,43 @@ def test_brake_holds_position(mode):
                             (6.0, SetMode(mode))], 12.0)
     a, b = at(st, 10.0), at(st, 12.0)
     assert math.dist(a.pos_ned_m, b.pos_ned_m) < 0.05
+
+
+def _square_mission():
+    from fc.mission_items import Mission, MissionCmd, MissionItem
+    pts = [(10.0, 0.0, -5.0), (10.0, 10.0, -5.0), (0.0, 10.0, -5.0)]
+    items = [MissionItem(1, MissionCmd.NAV_TAKEOFF, (0.0, 0.0, -5.0), keep_xy=True)]
+    items += [MissionItem(i + 2, MissionCmd.NAV_WAYPOINT, p) for i, p in enumerate(pts)]
+    items.append(MissionItem(5, MissionCmd.NAV_LAND, (0.0, 10.0, 0.0)))
+    return Mission(tuple(items))
+
+
+def test_auto_pause_in_loiter_and_resume_continues_from_the_current_item():
+    from fc.commands import LoadMission
+    fc = FlightController(ParamStore(), THESIS_AIRFRAME)
+    port = InProcessPlantPort(Plant("rigid_body"))
+    cmds = [(0.05, LoadMission(_square_mission())), (0.1, SetMode(FlightMode.GUIDED)),
+            (0.2, Arm()), (0.3, SetMode(FlightMode.AUTO)), (7.0, SetMode(FlightMode.LOITER)),
+            (12.0, SetMode(FlightMode.AUTO))]
+    scen = ScenarioLink([TimedCommand(t, c) for t, c in cmds], fc.commander.handle)
+    reached, states = [], {}
+
+    class Recorder:
+        def poll(self, now_s, status): return 0
+        def send_telemetry(self, now_s, status): pass
+        def send_statustext(self, st): pass
+        def send_mission_item_reached(self, seq): reached.append((round(now[0], 3), seq))
+
+    now = [0.0]
+
+    def on_tick(t, state, cmd):
+        now[0] = t
+        states[round(t, 3)] = state
+    FlightLoop(fc, port, [scen, Recorder()], speedup=0, on_tick=on_tick).run(60.0)
+    assert all(r.ok for _, _, r in scen.results), scen.results
+    seqs = [s for _, s in reached]
+    assert seqs == [1, 2, 3, 4, 5], reached  # nothing repeated or skipped across the pause
+    paused = [at(states, t).pos_ned_m for t in (9.0, 11.9)]
+    assert math.dist(*paused) < 0.3  # LOITER held (braked to its stopping point) while paused
+    assert not fc.commander.armed and fc.commander.landed == LandedState.ON_GROUND
+    assert math.dist(at(states, 60.0).pos_ned_m[:2], (0.0, 10.0)) < 0.5
