@@ -18,6 +18,7 @@ All quantities are SI; a suffix gives the unit where it is not obvious.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 Vec3 = tuple[float, float, float]
@@ -62,6 +63,9 @@ class SensorSample:
     accel_b_m_s2: Vec3 = ZERO3
     rotor_omega_rad_s: Vec4 = (0.0, 0.0, 0.0, 0.0)
     on_ground: bool = False
+    battery_v: float = math.nan        # battery voltage, V (NaN: no battery monitor)
+    battery_a: float = math.nan        # current drawn, A
+    battery_used_mah: float = math.nan  # charge used since start, mAh
 
 
 @dataclass(frozen=True, slots=True)
