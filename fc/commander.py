@@ -24,6 +24,7 @@ from fc.commands import (ACCEPTED, Arm, AttitudeTarget, ChangeSpeed, ClearMissio
                          CommandResult, ConditionYaw, Disarm, FlightMode, GuidedTarget, Land,
                          LoadMission, ManualControl, Result, ReturnToLaunch, SetCurrentItem,
                          SetHome, SetMode, StartMission, Takeoff)
+from fc.failsafe import FailsafeState, check_battery, check_fence, check_gcs, fence_ok_to_arm
 from fc.mission_items import Mission
 from fc.params import ParamStore
 from fc.status import LandedState, Severity, StatusText
@@ -116,6 +117,8 @@ class Commander:
         self._executor = None           # fc.mission.MissionExecutor for self.mission
         self._auto_descending = False
         self.reached: list[int] = []
+        self.failsafe = FailsafeState()
+        self.gcs_age_s: float | None = None   # wall seconds since the last GCS heartbeat
 
     # ------------------------------------------------------------------ reporting
     def say(self, text: str, severity: Severity = Severity.INFO) -> None:
@@ -157,6 +160,13 @@ class Commander:
             return False, f"mode {self.mode.name} not armable"
         if self.mode in MANUAL_THROTTLE_MODES and self._manual is not None and self._manual.z > 0.05:
             return False, "throttle too high"
+        arm_v = self.params.get("BATT_ARM_VOLT") or self.params.get("BATT_LOW_VOLT")
+        if math.isfinite(s.battery_v) and arm_v > 0 and s.battery_v < arm_v:
+            return False, f"battery {s.battery_v:.2f} V below {arm_v:.2f} V"
+        if not fence_ok_to_arm(s.pos_ned_m, self.home_ned_m, self.params):
+            return False, "vehicle outside the fence"
+        if self.failsafe.gcs_lost:
+            return False, "GCS failsafe on"
         return True, ""
 
     # ------------------------------------------------------------------ commands
@@ -414,6 +424,7 @@ class Commander:
             self._hold_here()
             return MotorsOff()
         self._update_landed(sample, last_thrust_n, weight_n)
+        self._check_failsafes(sample)
         if not self.armed:
             return MotorsOff()
         if self.landed == LandedState.ON_GROUND:
@@ -440,6 +451,25 @@ class Commander:
                 self._hold_here()
                 return MotorsIdle()
         return getattr(self, "_fly_" + self.mode.name)(sample)
+
+    def _check_failsafes(self, s: SensorSample) -> None:
+        """GCS, battery and fence failsafes (fc.failsafe); each action announced."""
+        fs = self.failsafe
+        fs, gcs = check_gcs(fs, self.gcs_age_s, self.params, self.mode, self.armed)
+        fs, batt = check_battery(fs, s, self.params, self.armed)
+        fs, fence = check_fence(fs, s.pos_ned_m, self.home_ned_m, self.params, self.armed)
+        self.failsafe = fs
+        for action in (gcs, batt, fence):
+            if action is None:
+                continue
+            self.say(action.text, action.severity)
+            if action.mode is None or not self.armed:
+                continue
+            if self.landed == LandedState.ON_GROUND:
+                self._disarm("Failsafe on the ground: disarming")
+            elif self.mode != action.mode and not (self.mode == FlightMode.LAND
+                                                   and action.mode == FlightMode.RTL):
+                self._enter(action.mode)  # LAND is never upgraded to RTL
 
     def _update_landed(self, s: SensorSample, thrust_n: float, weight_n: float) -> None:
         if self.landed == LandedState.ON_GROUND:
@@ -609,6 +639,9 @@ class Commander:
         rtl_alt = self.params.get("RTL_ALT") / 100.0
         phase = self._rtl_phase
         if phase == "start":  # climb to RTL_ALT above home where we are; never descend
+            if int(self.params.get("FENCE_ENABLE")) and int(self.params.get("FENCE_TYPE")) & 1:
+                # like ArduCopter: never climb into the altitude fence
+                rtl_alt = min(rtl_alt, self.params.get("FENCE_ALT_MAX") - self.params.get("FENCE_MARGIN"))
             cruise_d = min(s.pos_ned_m[2], home[2] - rtl_alt)
             self._target_pos = (s.pos_ned_m[0], s.pos_ned_m[1], cruise_d)
             self._rtl_phase = phase = "climb"

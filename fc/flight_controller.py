@@ -109,6 +109,12 @@ class FlightController:
         self.memory = FlightMemory(est, filters, mem.position)
         return u
 
+    def _battery_remaining(self, s: SensorSample) -> int:
+        capacity = self.params.get("BATT_CAPACITY")
+        if capacity <= 0 or not math.isfinite(s.battery_used_mah):
+            return -1
+        return int(round(max(0.0, min(100.0, 100.0 * (1.0 - s.battery_used_mah / capacity)))))
+
     def status(self, timing: LoopTiming = LoopTiming(), plant_link_ok: bool = True) -> FlightStatus:
         """The telemetry snapshot of the last tick."""
         c = self.commander
@@ -116,7 +122,7 @@ class FlightController:
         if s is None:
             s = SensorSample(0.0, ZERO3, ZERO3, ZERO3, ZERO3)
         ok, reason = c.prearm_check(s)
-        if not plant_link_ok:
+        if not plant_link_ok or c.failsafe.any:
             sys_status = SystemStatus.CRITICAL
         else:
             sys_status = SystemStatus.ACTIVE if c.armed else SystemStatus.STANDBY
@@ -130,4 +136,8 @@ class FlightController:
             target_pos_ned_m=c.target_pos_ned_m, target_yaw_rad=c.target_yaw_rad,
             estimates=self.memory.estimates if self.memory else AdaptiveEstimates(),
             timing=timing, speed_m_s=c.speed_m_s, mission_count=len(c.mission),
-            mission_current=c.mission_current)
+            mission_current=c.mission_current,
+            battery_remaining_pct=self._battery_remaining(s),
+            failsafe=",".join(name for name, on in (("gcs", c.failsafe.gcs_lost),
+                                                     ("battery", c.failsafe.batt_low),
+                                                     ("fence", c.failsafe.fence_breached)) if on))

@@ -92,6 +92,8 @@ class FlightLoop:
         self.meter = TimingMeter(fc.dt_s / speedup if speedup > 0 else fc.dt_s)
         self.plant_ok = True
         self.stop_requested = False
+        self._gcs_seen: dict[int, float] = {}
+        self._gcs_wall: float | None = None
 
     def _emit(self) -> None:
         for st in self.fc.commander.drain_events():
@@ -102,6 +104,16 @@ class FlightLoop:
                 reached = getattr(link, "send_mission_item_reached", None)
                 if reached is not None:
                     reached(seq)
+
+    def _gcs_heartbeat_age(self) -> float | None:
+        """Wall seconds since any link last heard a GCS heartbeat (None: never)."""
+        now = time.perf_counter()
+        for link in self.links:
+            seen = getattr(link, "last_gcs_heartbeat_s", None)
+            if seen is not None and seen != self._gcs_seen.get(id(link)):
+                self._gcs_seen[id(link)] = seen
+                self._gcs_wall = now
+        return None if self._gcs_wall is None else now - self._gcs_wall
 
     def _serve_links(self, now_s: float) -> None:
         status = self.fc.status(self.meter.snapshot(getattr(self.port, "retransmissions", 0)),
@@ -153,6 +165,7 @@ class FlightLoop:
                 self._emit()
                 continue
             sim_t = sample.time_s
+            self.fc.commander.gcs_age_s = self._gcs_heartbeat_age()
             cmd = self.fc.tick(sample)
             if self.on_tick is not None:
                 self.on_tick(sim_t, state, cmd)

@@ -90,3 +90,5 @@ class FlightStatus:
     speed_m_s: float = 5.0             # current horizontal speed target
     mission_count: int = 0             # items in the stored mission (excluding home)
     mission_current: int = 0           # seq of the current mission item (0: none)
+    battery_remaining_pct: int = -1    # from BATT_CAPACITY and the charge used (-1: unknown)
+    failsafe: str = ""                 # active failsafes, e.g. "gcs,battery" ("" none)

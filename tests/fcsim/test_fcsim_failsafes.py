@@ -1,0 +1,52 @@
+"""Failsafes in closed-loop flight through the in-process plant port."""
+import math
+
+from fc.commands import Arm, FlightMode, GuidedTarget, SetMode, Takeoff
+from fc.flight_controller import FlightController
+from fc.loop import FlightLoop
+from fc.params import ParamStore
+from fc.status import LandedState
+from fcsim.inprocess_port import InProcessPlantPort
+from fcsim.scenario import ScenarioLink, TimedCommand
+from sitl import Plant
+from vehicle.airframe import THESIS_AIRFRAME
+
+TAKEOFF = [(0.1, SetMode(FlightMode.GUIDED)), (0.2, Arm()), (0.3, Takeoff(5.0))]
+
+
+def fly(commands, duration_s, **params):
+    fc = FlightController(ParamStore(overrides=params), THESIS_AIRFRAME)
+    port = InProcessPlantPort(Plant("rigid_body"))
+    scen = ScenarioLink([TimedCommand(t, c) for t, c in commands], fc.commander.handle)
+    track = []
+    FlightLoop(fc, port, [scen], speedup=0,
+               on_tick=lambda t, s, c: track.append((t, s.pos_ned_m))).run(duration_s)
+    return fc, scen, track
+
+
+def test_altitude_fence_breach_returns_and_lands():
+    fc, scen, track = fly(TAKEOFF + [(6.0, GuidedTarget(pos_ned_m=(0.0, 0.0, -20.0)))], 60.0,
+                          FENCE_ALT_MAX=12.0, RTL_ALT=1500.0)
+    texts = [t.text for t in scen.texts]
+    assert any("Fence breach: altitude: RTL" in t for t in texts), texts
+    assert max(-p[2] for _, p in track) < 14.0          # turned back right after the breach
+    assert not fc.commander.armed and fc.commander.landed == LandedState.ON_GROUND
+    assert math.hypot(*track[-1][1][:2]) < 1.0
+
+
+def test_radius_fence_breach_in_guided_is_rtl():
+    fc, scen, track = fly(TAKEOFF + [(6.0, GuidedTarget(pos_ned_m=(60.0, 0.0, -5.0)))], 20.0,
+                          FENCE_RADIUS=40.0)
+    assert fc.commander.mode == FlightMode.RTL
+    assert max(p[0] for _, p in track) < 46.0
+
+
+def test_outside_fence_cannot_arm():
+    fc = FlightController(ParamStore(overrides={"FENCE_RADIUS": 30.0}), THESIS_AIRFRAME)
+    port = InProcessPlantPort(Plant("rigid_body"))
+    port.plant.reset(port.plant.state.__class__(0.0, pos_ned_m=(35.0, 0.0, 0.0)))
+    scen = ScenarioLink([TimedCommand(0.1, SetMode(FlightMode.GUIDED)), TimedCommand(0.2, Arm())],
+                        fc.commander.handle)
+    FlightLoop(fc, port, [scen], speedup=0).run(0.5)
+    res = scen.results[-1][2]
+    assert not res.ok and "fence" in res.reason and not fc.commander.armed
