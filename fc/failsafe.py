@@ -100,7 +100,8 @@ def check_battery(state: FailsafeState, sample: SensorSample, params: ParamStore
         since_name = f"batt_{level}_since_s"
         since = getattr(state, since_name)
         if not below(volt_p, mah_p):
-            state = replace(state, **{since_name: None})
+            if since is not None:
+                state = replace(state, **{since_name: None})
             continue
         if since is None:
             state = replace(state, **{since_name: t})

@@ -28,6 +28,8 @@ from fc.plant_port import PlantLostError, PlantPort
 from fc.status import FlightStatus, LoopTiming, Severity, StatusText
 
 SPIN_MARGIN_S = 0.001
+STATUS_EVERY = 5        # ticks between two telemetry snapshots (100 Hz at 500 Hz)
+TIMING_EVERY = 250      # ticks between two timing statistics (2 Hz at 500 Hz)
 LATENESS_WINDOW = 100_000  # ticks kept for the median and p99
 
 
@@ -93,6 +95,9 @@ class FlightLoop:
         self.plant_ok = True
         self.stop_requested = False
         self._gcs_seen: dict[int, float] = {}
+        self._tick_count = 0
+        self._status = None
+        self._timing: LoopTiming | None = None
         self._gcs_wall: float | None = None
 
     def _emit(self) -> None:
@@ -116,8 +121,17 @@ class FlightLoop:
         return None if self._gcs_wall is None else now - self._gcs_wall
 
     def _serve_links(self, now_s: float) -> None:
-        status = self.fc.status(self.meter.snapshot(getattr(self.port, "retransmissions", 0)),
-                                self.plant_ok)
+        """Poll every link each tick; rebuild the status snapshot every STATUS_EVERY ticks.
+
+        Telemetry is therefore sampled at most at rate/STATUS_EVERY (100 Hz at 500 Hz),
+        and the loop-timing statistics (a sort) at most once per TIMING_EVERY ticks.
+        """
+        self._tick_count += 1
+        if self._status is None or self._tick_count % STATUS_EVERY == 0 or not self.plant_ok:
+            if self._timing is None or self._tick_count % TIMING_EVERY == 0:
+                self._timing = self.meter.snapshot(getattr(self.port, "retransmissions", 0))
+            self._status = self.fc.status(self._timing, self.plant_ok)
+        status = self._status
         for link in self.links:
             link.poll(now_s, status)
         self._emit()

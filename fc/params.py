@@ -123,8 +123,10 @@ class ParamStore:
             raise ParamError(f"unknown parameter {name!r}") from None
 
     def get(self, name: str) -> float:
-        self.spec(name)
-        return self._values[name]
+        try:
+            return self._values[name]
+        except KeyError:
+            raise ParamError(f"unknown parameter {name!r}") from None
 
     def index(self, name: str) -> int:
         self.spec(name)
