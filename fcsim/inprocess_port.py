@@ -19,7 +19,8 @@ class InProcessPlantPort:
 
     def _sample(self) -> tuple[VehicleState, SensorSample]:
         st = self.plant.state
-        return st, sense(st, self.plant.airframe, self.noise, self.rng, self.plant.accel_ned_m_s2)
+        p = self.plant
+        return st, sense(st, p.airframe, self.noise, self.rng, p.accel_ned_m_s2, p.battery_reading)
 
     def hello(self) -> tuple[int, VehicleState, SensorSample]:
         return (self.frame, *self._sample())

@@ -104,11 +104,38 @@ def sensor_bits(status: FlightStatus) -> tuple[int, int, int]:
     return present, enabled, health
 
 
+def _battery_mv(volts: float) -> int:
+    """Battery voltage, V -> mV for a uint16 field (UINT16_MAX: unknown)."""
+    return u.clamp_int(volts * 1000.0, 0, u.UINT16_MAX - 1) if math.isfinite(volts) else u.UINT16_MAX
+
+
+def _battery_ca(amps: float) -> int:
+    """Battery current, A -> cA for an int16 field (-1: not measured)."""
+    return u.clamp_int(amps * 100.0, 0, u.INT16_MAX) if math.isfinite(amps) else -1
+
+
+def _battery_remaining(status: FlightStatus) -> int:
+    """battery_remaining_pct of the status (the FC computes it from BATT_CAPACITY), 0..100; -1 unknown."""
+    pct = getattr(status, "battery_remaining_pct", -1)
+    if pct is None or not math.isfinite(pct) or pct < 0:
+        return -1
+    return u.clamp_int(pct, 0, 100)
+
+
 def encode_sys_status(mav, status: FlightStatus, ctx=None):
     present, enabled, health = sensor_bits(status)
-    # load: not measured (0). No battery model yet: voltage UINT16_MAX, current -1,
-    # remaining -1 are the spec's "not sent by autopilot" values.
-    return mav.sys_status_encode(present, enabled, health, 0, u.UINT16_MAX, -1, -1,
+    # load: not measured (0). Battery from the FC's sample (sitl battery monitor):
+    # voltage mV, current cA, remaining %; with no monitor (NaN) UINT16_MAX, -1, -1,
+    # the spec's "not sent by autopilot" values, and no battery sensor bits.
+    volts = status.sample.battery_v
+    if math.isfinite(volts):
+        present |= S.MAV_SYS_STATUS_SENSOR_BATTERY
+        enabled |= S.MAV_SYS_STATUS_SENSOR_BATTERY
+        # unhealthy while the reading is stale or a battery failsafe is active (as ArduPilot)
+        if status.plant_link_ok and "battery" not in str(getattr(status, "failsafe", "")).split(","):
+            health |= S.MAV_SYS_STATUS_SENSOR_BATTERY
+    return mav.sys_status_encode(present, enabled, health, 0, _battery_mv(volts),
+                                 _battery_ca(status.sample.battery_a), _battery_remaining(status),
                                  0, 0, 0, 0, 0, 0)
 
 
@@ -171,10 +198,36 @@ def encode_extended_sys_state(mav, status: FlightStatus, ctx=None):
     return mav.extended_sys_state_encode(ml.MAV_VTOL_STATE_UNDEFINED, int(status.landed))
 
 
+def battery_cell_fields(volts: float) -> list[int]:
+    """BATTERY_STATUS.voltages for a monitor without cell sensing (MAVLink spec, as
+    ArduPilot and PX4 send it): the pack voltage in mV in cell 0, the rest UINT16_MAX;
+    above UINT16_MAX - 1 mV, cell 0 holds UINT16_MAX - 1 and the remainder follows."""
+    cells = [u.UINT16_MAX] * 10
+    if not math.isfinite(volts) or volts <= 0.0:
+        return cells
+    mv = u.clamp_int(volts * 1000.0, 0, 10 * (u.UINT16_MAX - 1))
+    for i in range(10):
+        if mv <= 0:
+            break
+        cells[i] = min(mv, u.UINT16_MAX - 1)
+        mv -= u.UINT16_MAX - 1
+    return cells
+
+
 def encode_battery_status(mav, status: FlightStatus, ctx=None):
-    # No battery model yet: every value is the spec's "unknown".
-    return mav.battery_status_encode(0, ml.MAV_BATTERY_FUNCTION_UNKNOWN, ml.MAV_BATTERY_TYPE_UNKNOWN,
-                                     u.INT16_MAX, [u.UINT16_MAX] * 10, -1, -1, -1, -1)
+    # Battery from the FC's sample; with no monitor (NaN) every value is the spec's "unknown".
+    s = status.sample
+    if not math.isfinite(s.battery_v):
+        return mav.battery_status_encode(0, ml.MAV_BATTERY_FUNCTION_UNKNOWN,
+                                         ml.MAV_BATTERY_TYPE_UNKNOWN, u.INT16_MAX,
+                                         [u.UINT16_MAX] * 10, -1, -1, -1, -1)
+    used = (u.clamp_int(s.battery_used_mah, 0, u.INT32_MAX) if math.isfinite(s.battery_used_mah)
+            else -1)
+    # temperature not measured (INT16_MAX), energy consumed not computed (-1),
+    # time remaining not estimated (0), charge state undefined (0)
+    return mav.battery_status_encode(0, ml.MAV_BATTERY_FUNCTION_ALL, ml.MAV_BATTERY_TYPE_LIPO,
+                                     u.INT16_MAX, battery_cell_fields(s.battery_v),
+                                     _battery_ca(s.battery_a), used, -1, _battery_remaining(status))
 
 
 def servo_pwms(status: FlightStatus, ctx: TelemetryContext) -> list[int]:

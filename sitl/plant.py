@@ -14,6 +14,11 @@ moving down or the vertical component of the rotor thrust does not exceed its
 weight, it is put on the ground: d = 0, velocity and body rates zeroed, roll and
 pitch levelled (yaw kept), ``on_ground = True``. It lifts off as soon as the thrust
 exceeds the weight. No bounce, no friction, no tipping over.
+
+Battery (``sitl.battery``, both models, on by default): after every ``step`` the
+pack is discharged by one Euler step at the rotor speeds the step ended with;
+``battery_reading`` is what a voltage/current monitor reads. It never limits the
+thrust.
 """
 from __future__ import annotations
 
@@ -25,6 +30,7 @@ from vehicle.frames import euler_to_quat, quat_to_euler
 from vehicle.geometry import PLUS, FrameGeometry
 from vehicle.types import Vec3, VehicleState
 
+from sitl.battery import DEFAULT_BATTERY, Battery, BatteryParams, BatteryReading
 from sitl.integrator import rk4_step
 from sitl.models import rigid_body, thesis
 from sitl.uncertainty import Uncertainty
@@ -47,12 +53,15 @@ class Plant:
     initial: starting state (default: at rest at the origin, rotors stopped; the
         rigid body then rests on the ground). A rigid-body start with d >= 0 is put
         on the ground.
+    battery: ``sitl.battery.BatteryParams`` of the pack (default 3S 2200 mAh), or
+        None for no battery (``battery_reading`` is then None).
     """
 
     def __init__(self, model: str = "rigid_body", airframe: Airframe = THESIS_AIRFRAME,
                  geometry: FrameGeometry = PLUS, uncertainty: Uncertainty = Uncertainty(),
                  full_terms: bool = False, ideal_actuator: bool = False, substeps: int = 1,
-                 initial: VehicleState | None = None) -> None:
+                 initial: VehicleState | None = None,
+                 battery: BatteryParams | None = DEFAULT_BATTERY) -> None:
         if model not in MODELS:
             raise ValueError(f"unknown plant model {model!r}; known: {MODELS}")
         if not isinstance(substeps, int) or substeps < 1:
@@ -73,11 +82,12 @@ class Plant:
             self.params = thesis.ThesisParams(airframe, geometry, uncertainty, full_terms)
             self._deriv = thesis.state_derivative
             self._post = None
+        self.battery = Battery(battery, airframe.kd_nm_s2_rad2) if battery is not None else None
         self.reset(initial if initial is not None else VehicleState(time_s=0.0))
 
     # ------------------------------------------------------------------ state
     def reset(self, state: VehicleState) -> None:
-        """Set the plant state and clock (state.time_s)."""
+        """Set the plant state and clock (state.time_s); the battery restarts at its initial charge."""
         self._t = float(state.time_s)
         self._cmd = [float(w) for w in state.rotor_omega_rad_s]
         self._on_ground = False
@@ -88,6 +98,8 @@ class Plant:
                 self._put_on_ground()
         else:
             self._x = thesis.from_vehicle_state(state)
+        if self.battery is not None:
+            self.battery.reset(self.state.rotor_omega_rad_s)
 
     @property
     def time_s(self) -> float:
@@ -108,6 +120,11 @@ class Plant:
         if self.model == "rigid_body":
             return rigid_body.to_vehicle_state(self._x, self._t, self._on_ground)
         return thesis.to_vehicle_state(self._x, self._cmd, self._t)
+
+    @property
+    def battery_reading(self) -> BatteryReading | None:
+        """The battery monitor's reading after the last step (None: no battery)."""
+        return self.battery.reading if self.battery is not None else None
 
     @property
     def accel_ned_m_s2(self) -> Vec3:
@@ -139,7 +156,8 @@ class Plant:
         """Advance dt_s seconds holding the rotor speed commands (rad/s, motors 1..4).
 
         The interval is split into ``substeps`` RK4 steps; the ground contact is
-        applied after each. Returns the new state.
+        applied after each. Then the battery is discharged by dt_s at the rotor
+        speeds of the new state. Returns the new state.
         """
         dt_s = float(dt_s)
         if not math.isfinite(dt_s) or dt_s < 0.0:
@@ -147,7 +165,10 @@ class Plant:
         cmd = self._sanitize(omega_cmd_rad_s)
         self._cmd = cmd
         if dt_s == 0.0:
-            return self.state
+            state = self.state
+            if self.battery is not None:  # the thesis model's rotor speed is the command
+                self.battery.update(state.rotor_omega_rad_s, 0.0)
+            return state
         h = dt_s / self.substeps
         deriv, params, post = self._deriv, self.params, self._post
 
@@ -164,7 +185,10 @@ class Plant:
             if rigid:
                 self._ground_contact()
         self._t = t0 + dt_s
-        return self.state
+        state = self.state
+        if self.battery is not None:
+            self.battery.update(state.rotor_omega_rad_s, dt_s)
+        return state
 
     # ----------------------------------------------------------------- ground
     def _ground_contact(self) -> None:

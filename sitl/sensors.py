@@ -6,6 +6,7 @@ The caller owns and seeds the random generator (``random.Random`` or a numpy
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -49,14 +50,16 @@ def specific_force_b(state: VehicleState, airframe: Airframe, accel_ned: Vec3) -
 
 
 def sense(state: VehicleState, airframe: Airframe, noise: SensorNoise, rng: Any,
-          accel_ned: Vec3) -> SensorSample:
+          accel_ned: Vec3, battery: Any = None) -> SensorSample:
     """Sample the sensors for the true state.
 
     state: true plant state. airframe: for g. noise: std devs (``NO_NOISE``: exact).
     rng: ``random.Random`` or numpy ``Generator`` seeded by the caller (may be None
     when all noise is zero). accel_ned: true acceleration of the centre of mass in
     NED, m/s² (``Plant.accel_ned_m_s2``); the accelerometer reads the specific force
-    in FRD, (0, 0, -g) at rest and level.
+    in FRD, (0, 0, -g) at rest and level. battery: the battery monitor's reading
+    (``Plant.battery_reading``, a ``sitl.battery.BatteryReading``), copied without
+    noise; None (default): no monitor, the battery fields are NaN.
     """
     euler = _noisy(state.euler_rad, noise.attitude_rad, rng)
     return SensorSample(
@@ -68,4 +71,7 @@ def sense(state: VehicleState, airframe: Airframe, noise: SensorNoise, rng: Any,
         accel_b_m_s2=_noisy(specific_force_b(state, airframe, accel_ned), noise.accel_m_s2, rng),
         rotor_omega_rad_s=tuple(state.rotor_omega_rad_s),
         on_ground=state.on_ground,
+        battery_v=battery.voltage_v if battery is not None else math.nan,
+        battery_a=battery.current_a if battery is not None else math.nan,
+        battery_used_mah=battery.used_mah if battery is not None else math.nan,
     )

@@ -16,7 +16,7 @@ import random
 import signal
 import socket
 import threading
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, fields, replace
 from typing import Any
 
 import click
@@ -27,6 +27,7 @@ from vehicle.plant_link import (MAX_DATAGRAM, ByeFrame, HelloFrame, LinkError, S
                                 decode, encode_state)
 from vehicle.types import VehicleState
 
+from sitl.battery import DEFAULT_BATTERY, BatteryParams, load_battery
 from sitl.plant import MODELS, Plant
 from sitl.sensors import NO_NOISE, SensorNoise, sense
 
@@ -79,7 +80,7 @@ class Lockstep:
         p = self.plant
         state = p.state
         return encode_state(frame, state, sense(state, p.airframe, self.noise, self.rng,
-                                                p.accel_ned_m_s2))
+                                                p.accel_ned_m_s2, p.battery_reading))
 
     def handle(self, data: bytes) -> tuple[bytes | None, bool]:
         """Apply one datagram. Returns (reply datagram or None, True if it was a BYE)."""
@@ -194,14 +195,29 @@ def parse_bind(text: str) -> tuple[str, int]:
 
 
 def make_plant(model: str, airframe: Airframe, frame: str, substeps: int,
-               initial_alt_m: float | None) -> Plant:
-    """The plant the server steps: at rest on the ground, or airborne at hover speed."""
+               initial_alt_m: float | None, battery: BatteryParams | None = DEFAULT_BATTERY) -> Plant:
+    """The plant the server steps: at rest on the ground, or airborne at hover speed.
+
+    battery: the pack's parameters (None: no battery monitor, the STATE battery fields are NaN).
+    """
     initial = None
     if initial_alt_m is not None:
         w = airframe.hover_omega_rad_s
         initial = VehicleState(time_s=0.0, pos_ned_m=(0.0, 0.0, -initial_alt_m),
                                rotor_omega_rad_s=(w, w, w, w))
-    return Plant(model, airframe, frame_by_name(frame), substeps=substeps, initial=initial)
+    return Plant(model, airframe, frame_by_name(frame), substeps=substeps, initial=initial,
+                 battery=battery)
+
+
+def battery_params(airframe_file: str | None, cells: int | None, capacity_mah: float | None,
+                   soc: float | None, no_battery: bool) -> BatteryParams | None:
+    """Defaults < the airframe file's optional [battery] table < the --battery-* options."""
+    if no_battery:
+        return None
+    params = load_battery(airframe_file)
+    over = {k: v for k, v in (("cells", cells), ("capacity_mah", capacity_mah),
+                              ("initial_soc", soc)) if v is not None}
+    return replace(params, **over).validate() if over else params
 
 
 @click.command(context_settings={"help_option_names": ["-h", "--help"]})
@@ -221,15 +237,27 @@ def make_plant(model: str, airframe: Airframe, frame: str, substeps: int,
                    f"(at least {FIRST_DATAGRAM_TIMEOUT_S:g} s before the first).")
 @click.option("--initial-alt", "initial_alt_m", type=click.FloatRange(min=0.0), default=None,
               help="Start airborne this high (m, up), rotors at hover speed.")
+@click.option("--battery-cells", type=click.IntRange(min=1), default=None,
+              help="LiPo cells in series [default: the airframe file's [battery] table, else 3].")
+@click.option("--battery-capacity-mah", type=click.FloatRange(min=0.0, min_open=True), default=None,
+              help="Pack capacity, mAh [default: [battery] table, else 2200].")
+@click.option("--battery-soc", type=click.FloatRange(0.0, 1.0), default=None,
+              help="State of charge at start, 0..1 [default: [battery] table, else 1].")
+@click.option("--no-battery", is_flag=True, default=False,
+              help="No battery monitor: the battery fields of STATE are NaN.")
 def main(bind: str, model: str, airframe_file: str | None, frame: str, substeps: int,
-         noise: bool, noise_seed: int, idle_timeout_s: float, initial_alt_m: float | None) -> None:
+         noise: bool, noise_seed: int, idle_timeout_s: float, initial_alt_m: float | None,
+         battery_cells: int | None = None, battery_capacity_mah: float | None = None,
+         battery_soc: float | None = None, no_battery: bool = False) -> None:
     """Run the plant as a UDP lockstep server (spec: docs/plant_link.md)."""
     try:
         host, port = parse_bind(bind)
         airframe = load_airframe(airframe_file) if airframe_file else THESIS_AIRFRAME
         if initial_alt_m is not None and not math.isfinite(initial_alt_m):
             raise ValueError("--initial-alt must be finite")
-        plant = make_plant(model, airframe, frame, substeps, initial_alt_m)
+        battery = battery_params(airframe_file, battery_cells, battery_capacity_mah, battery_soc,
+                                 no_battery)
+        plant = make_plant(model, airframe, frame, substeps, initial_alt_m, battery)
     except (ValueError, OSError) as exc:
         raise click.UsageError(str(exc)) from None
     lockstep = Lockstep(plant, DEFAULT_NOISE if noise else NO_NOISE, random.Random(noise_seed))

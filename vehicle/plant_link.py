@@ -5,9 +5,13 @@ side) both use them, so the two ends share one layout and neither imports the ot
 
 Every datagram is a fixed little-endian ``struct`` layout::
 
-    header  magic u32 = 0x51445354, version u16 = 1, msg_type u16, frame u64   (16 bytes)
+    header  magic u32 = 0x51445354, version u16 = 2, msg_type u16, frame u64   (16 bytes)
     SERVO   header + dt_s f64 + omega_rad_s 4×f64 + flags u32                  (60 bytes)
-    STATE   header + 32×f64 (true VehicleState, then SensorSample) + flags u32 (276 bytes)
+    STATE   header + 35×f64 (true VehicleState, then SensorSample incl. the
+            battery monitor: V, A, mAh used; NaN = no monitor) + flags u32     (300 bytes)
+
+Version 2 added the battery fields to STATE; a datagram of any other version
+(e.g. a version-1 peer) is rejected with LinkError("version mismatch ...").
     HELLO   header                                                              (16 bytes)
     BYE     header                                                              (16 bytes)
 
@@ -23,7 +27,7 @@ from dataclasses import dataclass
 from vehicle.types import SensorSample, Vec4, VehicleState
 
 MAGIC = 0x51445354          # b"TSDQ" little-endian: "QDST", quadrotor state
-VERSION = 1
+VERSION = 2                 # 2: STATE carries the battery monitor (v1 had none)
 
 MSG_SERVO = 1               # FC -> plant
 MSG_STATE = 2               # plant -> FC
@@ -34,16 +38,17 @@ STATE_FLAG_ON_GROUND = 0x1  # STATE flags bit 0
 
 _HEADER = struct.Struct("<IHHQ")
 _SERVO = struct.Struct("<IHHQ5dI")
-_STATE = struct.Struct("<IHHQ32dI")
+_STATE = struct.Struct("<IHHQ35dI")
 
 HEADER_SIZE = _HEADER.size  # 16
 SERVO_SIZE = _SERVO.size    # 60
-STATE_SIZE = _STATE.size    # 276
+STATE_SIZE = _STATE.size    # 300
 MAX_DATAGRAM = 512          # receive buffer large enough for every message
 
 _HELLO_BYTES = _HEADER.pack(MAGIC, VERSION, MSG_HELLO, 0)
 _BYE_BYTES = _HEADER.pack(MAGIC, VERSION, MSG_BYE, 0)
 _isfinite = math.isfinite
+_nan = math.nan
 
 
 class LinkError(ValueError):
@@ -108,7 +113,9 @@ def encode_state(frame: int, state: VehicleState, sample: SensorSample) -> bytes
     """STATE datagram answering SERVO ``frame``: true state, then the sensor sample.
 
     The sample's time, rotor speeds and on_ground are not sent separately: they are
-    the state's (as ``sitl.sensors.sense`` makes them).
+    the state's (as ``sitl.sensors.sense`` makes them). The battery fields
+    (battery_v, battery_a, battery_used_mah) follow the accelerometer; NaN there means
+    "no battery monitor" and is sent as is.
     """
     s, m = state, sample
     try:
@@ -117,6 +124,7 @@ def encode_state(frame: int, state: VehicleState, sample: SensorSample) -> bytes
             s.time_s, *s.pos_ned_m, *s.vel_ned_m_s, *s.euler_rad, *s.rates_b_rad_s,
             *s.rotor_omega_rad_s,
             *m.pos_ned_m, *m.vel_ned_m_s, *m.euler_rad, *m.gyro_b_rad_s, *m.accel_b_m_s2,
+            m.battery_v, m.battery_a, m.battery_used_mah,
             STATE_FLAG_ON_GROUND if s.on_ground else 0)
     except struct.error as exc:
         raise LinkError(f"cannot encode STATE: {exc}") from None
@@ -142,7 +150,8 @@ def decode(data: bytes) -> Frame:
     if magic != MAGIC:
         raise LinkError(f"bad magic 0x{magic:08x} (expected 0x{MAGIC:08x})")
     if version != VERSION:
-        raise LinkError(f"unsupported version {version} (expected {VERSION})")
+        raise LinkError(f"version mismatch: datagram has version {version}, this end speaks "
+                        f"{VERSION} (docs/plant_link.md)")
     if msg_type == MSG_SERVO:
         _check_size(n, SERVO_SIZE, "SERVO")
         _, _, _, _, dt_s, w1, w2, w3, w4, flags = _SERVO.unpack(data)
@@ -153,11 +162,16 @@ def decode(data: bytes) -> Frame:
     if msg_type == MSG_STATE:
         _check_size(n, STATE_SIZE, "STATE")
         v = _STATE.unpack(data)
-        on_ground = bool(v[36] & STATE_FLAG_ON_GROUND)
+        on_ground = bool(v[39] & STATE_FLAG_ON_GROUND)
         t = v[4]
         rotor = v[17:21]
         state = VehicleState(t, v[5:8], v[8:11], v[11:14], v[14:17], rotor, on_ground)
-        sample = SensorSample(t, v[21:24], v[24:27], v[27:30], v[30:33], v[33:36], rotor, on_ground)
+        # a NaN battery field ("no monitor") decodes as the math.nan object, the
+        # SensorSample default, so a sample without a monitor round-trips equal
+        bv, ba, bm = v[36], v[37], v[38]
+        sample = SensorSample(t, v[21:24], v[24:27], v[27:30], v[30:33], v[33:36], rotor, on_ground,
+                              bv if bv == bv else _nan, ba if ba == ba else _nan,
+                              bm if bm == bm else _nan)
         return StateFrame(frame, state, sample)
     if msg_type == MSG_HELLO:
         _check_size(n, HEADER_SIZE, "HELLO")

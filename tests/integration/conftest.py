@@ -25,9 +25,15 @@ class Sitl:
     def __init__(self, *args: str):
         self.proc = subprocess.Popen([sys.executable, "-m", "fcsim.cli", *args],
                                      stderr=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
-        line = self.proc.stderr.readline()
-        m = re.search(r"\(pid (\d+)\)", line)
-        self.banner = line
+        self.banner, m = "", None
+        for _ in range(50):  # warnings may come before the banner line
+            line = self.proc.stderr.readline()
+            if not line:
+                break
+            if line.startswith("fc-sim:"):
+                self.banner = line
+                m = re.search(r"\(pid (\d+)\)", line)
+                break
         self.plant_pid = int(m.group(1)) if m else None
 
     def stop(self) -> str:

@@ -161,6 +161,44 @@ def test_sys_status_and_battery_honest():
     assert not health & ml.MAV_SYS_STATUS_SENSOR_3D_GYRO
     b = roundtrip(ENCODERS[ml.MAVLINK_MSG_ID_BATTERY_STATUS](packer(), s, CTX))
     assert list(b.voltages) == [65535] * 10 and b.battery_remaining == -1
+    assert not m.onboard_control_sensors_present & ml.MAV_SYS_STATUS_SENSOR_BATTERY  # no monitor
+
+
+def _with_battery(volts, amps, used_mah, **kw) -> FlightStatus:
+    s = make_status(**kw)
+    return replace(s, sample=replace(s.sample, battery_v=volts, battery_a=amps,
+                                     battery_used_mah=used_mah))
+
+
+def test_sys_status_and_battery_status_report_the_battery_in_mavlink_units():
+    s = _with_battery(11.4567, 1.5349, 123.6, battery_remaining_pct=94)
+    m = roundtrip(ENCODERS[ml.MAVLINK_MSG_ID_SYS_STATUS](packer(), s, CTX))
+    assert m.voltage_battery == 11457 and m.current_battery == 153 and m.battery_remaining == 94
+    for bits in (m.onboard_control_sensors_present, m.onboard_control_sensors_enabled,
+                 m.onboard_control_sensors_health):
+        assert bits & ml.MAV_SYS_STATUS_SENSOR_BATTERY
+    b = roundtrip(ENCODERS[ml.MAVLINK_MSG_ID_BATTERY_STATUS](packer(), s, CTX))
+    assert list(b.voltages) == [11457] + [65535] * 9    # pack voltage in cell 0 (no cell sensing)
+    assert b.current_battery == 153 and b.current_consumed == 124 and b.battery_remaining == 94
+    assert b.type == ml.MAV_BATTERY_TYPE_LIPO and b.battery_function == ml.MAV_BATTERY_FUNCTION_ALL
+    assert b.temperature == 32767 and b.energy_consumed == -1
+    # remaining unknown to the FC (no battery_remaining_pct): -1, the voltage still sent
+    u = _with_battery(12.6, 0.3, 0.0, battery_remaining_pct=-1)
+    assert roundtrip(ENCODERS[ml.MAVLINK_MSG_ID_SYS_STATUS](packer(), u, CTX)).battery_remaining == -1
+    assert roundtrip(ENCODERS[ml.MAVLINK_MSG_ID_BATTERY_STATUS](packer(), u, CTX)).battery_remaining == -1
+    # a stale reading (plant link lost) or a battery failsafe: present, not healthy
+    for bad in (_with_battery(11.0, 2.0, 10.0, plant_link_ok=False),
+                _with_battery(11.0, 2.0, 10.0, failsafe="gcs,battery")):
+        m = roundtrip(ENCODERS[ml.MAVLINK_MSG_ID_SYS_STATUS](packer(), bad, CTX))
+        assert m.onboard_control_sensors_present & ml.MAV_SYS_STATUS_SENSOR_BATTERY
+        assert not m.onboard_control_sensors_health & ml.MAV_SYS_STATUS_SENSOR_BATTERY
+
+
+def test_battery_cell_fields_split_above_uint16():
+    from mavlink_bridge.telemetry import battery_cell_fields
+    assert battery_cell_fields(12.6) == [12600] + [65535] * 9
+    assert battery_cell_fields(100.0) == [65534, 100000 - 65534] + [65535] * 8
+    assert battery_cell_fields(math.nan) == [65535] * 10
 
 
 def test_position_target_only_with_target():

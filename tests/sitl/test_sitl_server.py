@@ -17,7 +17,7 @@ from sitl.server import DEFAULT_NOISE, Lockstep, parse_bind
 from sitl.process import running
 from vehicle.airframe import THESIS_AIRFRAME as A
 from vehicle.geometry import X
-from vehicle.plant_link import (MAGIC, StateFrame, decode, encode_bye, encode_hello, encode_servo,
+from vehicle.plant_link import (MAGIC, VERSION, StateFrame, decode, encode_bye, encode_hello, encode_servo,
                                 encode_state)
 from vehicle.types import VehicleState
 
@@ -80,8 +80,15 @@ def test_500_frames_bit_identical_to_in_process_plant():
             want = ref.step(cmd, DT)
             assert got.frame == i
             assert got.state == want, f"frame {i}"
-            assert got.sample == sense(want, A, SensorNoise(), None, ref.accel_ned_m_s2)
+            assert got.sample == sense(want, A, SensorNoise(), None, ref.accel_ned_m_s2,
+                                       ref.battery_reading)
+            # the battery monitor travels bit for bit (sitl.battery, default 3S 2200 mAh)
+            assert (got.sample.battery_v, got.sample.battery_a, got.sample.battery_used_mah) == (
+                ref.battery_reading.voltage_v, ref.battery_reading.current_a,
+                ref.battery_reading.used_mah)
         assert got.state.pos_ned_m[2] < -0.01 and not got.state.on_ground  # it did fly
+        assert 11.0 < got.sample.battery_v < 12.6 and got.sample.battery_a > 1.0
+        assert got.sample.battery_used_mah == pytest.approx(500 * DT * 1.5 / 3.6, rel=0.3)
         out = stop_with_bye(proc, sock)
     assert "stopped (bye)" in out and "stepped=500" in out and "last_frame=500" in out
 
@@ -110,10 +117,11 @@ def test_retransmission_stale_gap_and_counters():
 
 def test_garbage_does_not_kill_the_server():
     rng = random.Random(1)
-    header = struct.pack("<IHHQ", MAGIC, 1, 1, 1)
+    header = struct.pack("<IHHQ", MAGIC, VERSION, 1, 1)
     garbage = [bytes(rng.getrandbits(8) for _ in range(rng.randrange(0, 400))) for _ in range(200)]
     garbage += [header + bytes(rng.getrandbits(8) for _ in range(44)) for _ in range(50)]  # SERVO-sized
-    garbage += [b"", header, struct.pack("<IHHQ5dI", MAGIC, 1, 1, 1, float("nan"), 1, 1, 1, 1, 0),
+    garbage += [b"", header, struct.pack("<IHHQ5dI", MAGIC, VERSION, 1, 1, float("nan"), 1, 1, 1, 1, 0),
+                struct.pack("<IHHQ5dI", MAGIC, 1, 1, 1, DT, 1, 1, 1, 1, 0),  # a version-1 SERVO
                 encode_state(1, VehicleState(0.0), sense(VehicleState(0.0), A, SensorNoise(),
                                                           None, (0.0, 0.0, 0.0)))]
     with plant_server() as (proc, port), client(port) as sock:

@@ -8,7 +8,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from vehicle.plant_link import (MAGIC, STATE_SIZE, SERVO_SIZE, ByeFrame, HelloFrame, LinkError,
+from vehicle.plant_link import (MAGIC, STATE_SIZE, SERVO_SIZE, VERSION, ByeFrame, HelloFrame, LinkError,
                                 ServoFrame, StateFrame, decode, encode_bye, encode_hello,
                                 encode_servo, encode_state)
 from vehicle.types import SensorSample, VehicleState
@@ -21,10 +21,11 @@ u64 = st.integers(min_value=0, max_value=2**64 - 1)
 # The layout, written out again from docs/plant_link.md (independent of the codec).
 HEADER = "<IHHQ"
 SERVO = "<IHHQdddddI"
-STATE = "<IHHQ" + "d" * 32 + "I"
+STATE = "<IHHQ" + "d" * 35 + "I"
+STATE_V1 = "<IHHQ" + "d" * 32 + "I"   # version 1: no battery fields
 
 
-def _servo_raw(dt_s: float, omega: tuple, magic: int = MAGIC, version: int = 1,
+def _servo_raw(dt_s: float, omega: tuple, magic: int = MAGIC, version: int = 2,
                msg_type: int = 1, frame: int = 7) -> bytes:
     return struct.pack(SERVO, magic, version, msg_type, frame, dt_s, *omega, 0)
 
@@ -34,16 +35,18 @@ def test_servo_round_trip(frame, dt_s, omega):
     data = encode_servo(frame, dt_s, omega)
     assert len(data) == SERVO_SIZE == struct.calcsize(SERVO) == 60
     assert decode(data) == ServoFrame(frame, dt_s, omega, 0)
-    assert struct.unpack(SERVO, data) == (MAGIC, 1, 1, frame, dt_s, *omega, 0)
+    assert struct.unpack(SERVO, data) == (MAGIC, 2, 1, frame, dt_s, *omega, 0)
 
 
-@given(u64, finite, vec3, vec3, vec3, vec3, vec4, st.booleans(), vec3, vec3, vec3, vec3, vec3)
+@given(u64, finite, vec3, vec3, vec3, vec3, vec4, st.booleans(), vec3, vec3, vec3, vec3, vec3,
+       vec3)
 def test_state_round_trip(frame, t, pos, vel, eul, rates, rotor, on_ground,
-                          s_pos, s_vel, s_eul, s_gyro, s_acc):
+                          s_pos, s_vel, s_eul, s_gyro, s_acc, batt):
     state = VehicleState(t, pos, vel, eul, rates, rotor, on_ground)
-    sample = SensorSample(t, s_pos, s_vel, s_eul, s_gyro, s_acc, rotor, on_ground)
+    sample = SensorSample(t, s_pos, s_vel, s_eul, s_gyro, s_acc, rotor, on_ground, *batt)
     data = encode_state(frame, state, sample)
-    assert len(data) == STATE_SIZE == struct.calcsize(STATE) == 276
+    assert VERSION == 2
+    assert len(data) == STATE_SIZE == struct.calcsize(STATE) == 300
     msg = decode(data)
     assert msg == StateFrame(frame, state, sample)
     # bit-exact, including the sign of zero
@@ -57,32 +60,54 @@ def test_state_field_order_matches_the_spec():
     state = VehicleState(1.0, (2.0, 3.0, 4.0), (5.0, 6.0, 7.0), (8.0, 9.0, 10.0),
                          (11.0, 12.0, 13.0), (14.0, 15.0, 16.0, 17.0), True)
     sample = SensorSample(1.0, (18.0, 19.0, 20.0), (21.0, 22.0, 23.0), (24.0, 25.0, 26.0),
-                          (27.0, 28.0, 29.0), (30.0, 31.0, 32.0), state.rotor_omega_rad_s, True)
-    v = struct.unpack(STATE, encode_state(9, state, sample))
-    assert v[:4] == (MAGIC, 1, 2, 9)
-    assert v[4:36] == tuple(float(i) for i in range(1, 33)) and v[36] == 1
+                          (27.0, 28.0, 29.0), (30.0, 31.0, 32.0), state.rotor_omega_rad_s, True,
+                          33.0, 34.0, 35.0)
+    data = encode_state(9, state, sample)
+    v = struct.unpack(STATE, data)
+    assert v[:4] == (MAGIC, 2, 2, 9)
+    assert v[4:39] == tuple(float(i) for i in range(1, 36)) and v[39] == 1
+    # the battery fields at the documented offsets 272, 280, 288; flags at 296
+    assert struct.unpack_from("<3dI", data, 272) == (33.0, 34.0, 35.0, 1)
+
+
+def test_state_battery_nan_means_no_monitor():
+    sample = SensorSample(0.5, (0.0,) * 3, (0.0,) * 3, (0.0,) * 3, (0.0,) * 3)  # battery NaN
+    got = decode(encode_state(3, VehicleState(0.5), sample)).sample
+    assert math.isnan(got.battery_v) and math.isnan(got.battery_a)
+    assert math.isnan(got.battery_used_mah)
+    assert got == sample   # decodes as the default NaN object: compares equal
+
+
+def test_version_1_frames_are_rejected():
+    v1_state = struct.pack(STATE_V1, MAGIC, 1, 2, 4, *([0.0] * 32), 0)
+    for data in (v1_state, _servo_raw(0.002, (1.0,) * 4, version=1),
+                 struct.pack(HEADER, MAGIC, 1, 3, 0), struct.pack(HEADER, MAGIC, 1, 5, 0)):
+        with pytest.raises(LinkError, match="version mismatch"):
+            decode(data)
 
 
 def test_hello_and_bye():
     assert decode(encode_hello()) == HelloFrame(0)
     assert decode(encode_bye()) == ByeFrame(0)
-    assert encode_hello() == struct.pack(HEADER, MAGIC, 1, 3, 0)
-    assert encode_bye() == struct.pack(HEADER, MAGIC, 1, 5, 0)
-    assert decode(struct.pack(HEADER, MAGIC, 1, 3, 42)) == HelloFrame(42)  # frame carried, ignored
+    assert encode_hello() == struct.pack(HEADER, MAGIC, 2, 3, 0)
+    assert encode_bye() == struct.pack(HEADER, MAGIC, 2, 5, 0)
+    assert decode(struct.pack(HEADER, MAGIC, 2, 3, 42)) == HelloFrame(42)  # frame carried, ignored
 
 
 @pytest.mark.parametrize("data, match", [
     (b"", "shorter"),
     (b"\x54\x53\x44\x51", "shorter"),
     (_servo_raw(0.002, (1.0,) * 4, magic=0x12345678), "magic"),
-    (_servo_raw(0.002, (1.0,) * 4, version=2), "version"),
+    (_servo_raw(0.002, (1.0,) * 4, version=1), "version mismatch"),
+    (_servo_raw(0.002, (1.0,) * 4, version=3), "version mismatch"),
     (_servo_raw(0.002, (1.0,) * 4, msg_type=4), "unknown"),
     (_servo_raw(0.002, (1.0,) * 4, msg_type=99), "unknown"),
     (_servo_raw(0.002, (1.0,) * 4)[:-1], "60 bytes"),
     (_servo_raw(0.002, (1.0,) * 4) + b"\0", "60 bytes"),
-    (_servo_raw(0.002, (1.0,) * 4, msg_type=2), "276 bytes"),  # a SERVO-sized STATE
-    (struct.pack(HEADER, MAGIC, 1, 3, 0) + b"\0", "HELLO"),
-    (struct.pack(HEADER, MAGIC, 1, 5, 0)[:-1], "shorter"),
+    (_servo_raw(0.002, (1.0,) * 4, msg_type=2), "300 bytes"),  # a SERVO-sized STATE
+    (struct.pack(STATE_V1, MAGIC, 2, 2, 4, *([0.0] * 32), 0), "300 bytes"),  # v1 size, v2 header
+    (struct.pack(HEADER, MAGIC, 2, 3, 0) + b"\0", "HELLO"),
+    (struct.pack(HEADER, MAGIC, 2, 5, 0)[:-1], "shorter"),
 ])
 def test_malformed_datagrams_raise_link_error(data, match):
     with pytest.raises(LinkError, match=match):

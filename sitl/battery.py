@@ -1,0 +1,196 @@
+"""A deterministic LiPo battery for the plant (model and parameters: ``docs/plant.md``, "Battery").
+
+* Open-circuit voltage per cell from the state of charge (``ocv_cell_v``): a monotone,
+  piecewise-linear resting-voltage curve, 4.20 V full, 3.30 V empty, with the knee
+  below 10 %. Below 0 % (more charge drawn than the capacity) it stays at 3.30 V.
+* Terminal voltage ``V = OCV(SoC) - I·R`` with ``R = cells · r_cell_ohm``.
+* Current ``I = I_motors + I_avionics``, ``I_motors = P / V`` with the electrical motor
+  power ``P = Σ Kd·|ω_i|³ / η`` (the rotor drag torque ``Kd·ω²`` times ``ω``, over the
+  motor+ESC efficiency). ``I_motors·(OCV - I·R) = P`` is solved exactly (a quadratic),
+  so the reported V and I are consistent with the sag.
+* Charge used ``mAh += I·dt / 3.6`` once per plant step (explicit Euler).
+
+No noise, no temperature, no recovery dynamics: the same rotor speeds and steps give
+the same readings bit for bit. The battery never limits the thrust (the FC's
+failsafe must act, not the plant).
+"""
+from __future__ import annotations
+
+import bisect
+import math
+import tomllib
+from dataclasses import dataclass, fields, replace
+from pathlib import Path
+from typing import Sequence
+
+# Resting (open-circuit) voltage of one LiPo cell, V, against the state of charge.
+# The commonly published LiPo resting-voltage chart (4.20 V at 100 %, about 3.84 V at
+# 50 %, a steep knee below 10 %), with 3.30 V at 0 %: the voltage at which a pack is
+# considered empty; real cells fall off a cliff below it.
+OCV_SOC = (0.00, 0.05, 0.10, 0.20, 0.30, 0.40, 0.50, 0.60, 0.70, 0.80, 0.90, 1.00)
+OCV_CELL_V = (3.30, 3.61, 3.69, 3.73, 3.77, 3.80, 3.84, 3.87, 3.95, 4.02, 4.11, 4.20)
+CELL_FULL_V = OCV_CELL_V[-1]
+CELL_EMPTY_V = OCV_CELL_V[0]
+
+
+def ocv_cell_v(soc: float) -> float:
+    """Open-circuit voltage of one cell, V, at state of charge ``soc`` (clamped to [0, 1])."""
+    if not soc > 0.0:          # also NaN -> empty
+        return CELL_EMPTY_V
+    if soc >= 1.0:
+        return CELL_FULL_V
+    i = bisect.bisect_right(OCV_SOC, soc)
+    s0, s1 = OCV_SOC[i - 1], OCV_SOC[i]
+    v0, v1 = OCV_CELL_V[i - 1], OCV_CELL_V[i]
+    return v0 + (v1 - v0) * (soc - s0) / (s1 - s0)
+
+
+@dataclass(frozen=True, slots=True)
+class BatteryParams:
+    """Battery parameters (SI unless the name says otherwise).
+
+    cells: cells in series (3 = 3S, 12.6 V full).
+    capacity_mah: rated capacity, mAh.
+    r_cell_ohm: internal resistance of one cell, Ω (pack: cells·r_cell_ohm).
+    motor_efficiency: η, electrical -> shaft power of motor and ESC, (0, 1].
+    avionics_a: constant current of the FC, receiver, GPS, ..., A.
+    initial_soc: state of charge at start, [0, 1] (the charge-used counter starts at 0
+        anyway, as a real current sensor's does).
+    """
+
+    cells: int = 3
+    capacity_mah: float = 2200.0
+    r_cell_ohm: float = 0.015
+    motor_efficiency: float = 0.7
+    avionics_a: float = 0.3
+    initial_soc: float = 1.0
+
+    def validate(self) -> "BatteryParams":
+        """Raise ValueError unless every parameter is finite and physically possible."""
+        if isinstance(self.cells, bool) or not isinstance(self.cells, int) or self.cells < 1:
+            raise ValueError(f"battery cells must be an integer >= 1, got {self.cells!r}")
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+                raise ValueError(f"battery {f.name} must be a finite number, got {v!r}")
+        if self.capacity_mah <= 0.0:
+            raise ValueError(f"battery capacity_mah must be > 0, got {self.capacity_mah}")
+        if self.r_cell_ohm < 0.0 or self.avionics_a < 0.0:
+            raise ValueError("battery r_cell_ohm and avionics_a must be >= 0")
+        if not 0.0 < self.motor_efficiency <= 1.0:
+            raise ValueError(f"battery motor_efficiency must be in (0, 1], got {self.motor_efficiency}")
+        if not 0.0 <= self.initial_soc <= 1.0:
+            raise ValueError(f"battery initial_soc must be in [0, 1], got {self.initial_soc}")
+        return self
+
+    @property
+    def resistance_ohm(self) -> float:
+        return self.cells * self.r_cell_ohm
+
+    @property
+    def full_v(self) -> float:
+        return self.cells * CELL_FULL_V
+
+    @property
+    def empty_v(self) -> float:
+        return self.cells * CELL_EMPTY_V
+
+
+DEFAULT_BATTERY = BatteryParams()
+
+
+@dataclass(frozen=True, slots=True)
+class BatteryReading:
+    """What a battery monitor (voltage and current sensor) reads: V, A, mAh used since start."""
+
+    voltage_v: float
+    current_a: float
+    used_mah: float
+
+
+def motor_power_w(omega_rad_s: Sequence[float], kd_nm_s2_rad2: float, efficiency: float) -> float:
+    """Electrical power of the motors, W: Σ τ_i·|ω_i| / η with τ_i = Kd·ω_i²."""
+    return sum(abs(w) ** 3 for w in omega_rad_s) * kd_nm_s2_rad2 / efficiency
+
+
+def pack_current_a(power_w: float, ocv_v: float, resistance_ohm: float, avionics_a: float) -> float:
+    """Total current, A, when the motors draw power_w at the sagging terminal voltage.
+
+    Solves I_m·(E - (I_m + I_av)·R) = P for the smaller root (the stable operating
+    point), written as 2P / (E' + sqrt(E'² - 4RP)), E' = E - I_av·R, which is exact for
+    R = 0 too. Beyond the pack's maximum power E'²/(4R) it returns the current of the
+    maximum-power point, E'/(2R).
+    """
+    e = ocv_v - avionics_a * resistance_ohm
+    disc = e * e - 4.0 * resistance_ohm * power_w
+    if disc < 0.0:
+        return e / (2.0 * resistance_ohm) + avionics_a
+    return 2.0 * power_w / (e + math.sqrt(disc)) + avionics_a
+
+
+class Battery:
+    """The pack's state (charge used) and its last reading.
+
+    params: ``BatteryParams``. kd_nm_s2_rad2: the airframe's rotor drag-torque
+    coefficient Kd. The reading starts as the pack at rest under the avionics load.
+    """
+
+    def __init__(self, params: BatteryParams, kd_nm_s2_rad2: float) -> None:
+        self.params = params.validate()
+        self.kd = float(kd_nm_s2_rad2)
+        self.reset()
+
+    def reset(self, omega_rad_s: Sequence[float] = (0.0, 0.0, 0.0, 0.0)) -> None:
+        """Back to the initial charge; reading for the rotor speeds given."""
+        self.used_mah = 0.0
+        self.update(omega_rad_s, 0.0)
+
+    @property
+    def soc(self) -> float:
+        """State of charge, 1 full, 0 empty; negative once more than the capacity was drawn."""
+        p = self.params
+        return p.initial_soc - self.used_mah / p.capacity_mah
+
+    @property
+    def ocv_v(self) -> float:
+        return self.params.cells * ocv_cell_v(self.soc)
+
+    def current_for(self, omega_rad_s: Sequence[float]) -> float:
+        """Current, A, the pack would deliver now at these rotor speeds (rad/s)."""
+        p = self.params
+        power = motor_power_w(omega_rad_s, self.kd, p.motor_efficiency)
+        return pack_current_a(power, self.ocv_v, p.resistance_ohm, p.avionics_a)
+
+    def update(self, omega_rad_s: Sequence[float], dt_s: float) -> BatteryReading:
+        """One explicit Euler step of dt_s seconds at these rotor speeds; returns the reading.
+
+        The current is computed at the charge before the step; the reported voltage is
+        the terminal voltage at the charge after it under that current.
+        """
+        current = self.current_for(omega_rad_s)
+        self.used_mah += current * dt_s / 3.6
+        voltage = self.ocv_v - current * self.params.resistance_ohm
+        self.reading = BatteryReading(voltage, current, self.used_mah)
+        return self.reading
+
+
+def load_battery(path: str | Path | None) -> BatteryParams:
+    """The optional ``[battery]`` table of an airframe TOML file (field names as in
+    ``BatteryParams``); defaults for a missing file name or table. Unknown keys are an error.
+
+    Put the airframe values under an ``[airframe]`` table when the file has a
+    ``[battery]`` table (``vehicle.airframe.load_airframe`` reads only that table then).
+    """
+    if path is None:
+        return DEFAULT_BATTERY
+    with open(path, "rb") as fh:
+        data = tomllib.load(fh)
+    table = data.get("battery", {})
+    if not isinstance(table, dict):
+        raise ValueError(f"{path}: [battery] must be a table")
+    known = {f.name for f in fields(BatteryParams)}
+    unknown = set(table) - known
+    if unknown:
+        raise ValueError(f"{path}: unknown battery keys {sorted(unknown)}; known: {sorted(known)}")
+    values = {k: (v if k == "cells" else float(v)) for k, v in table.items()}
+    return replace(DEFAULT_BATTERY, **values).validate()
