@@ -50,3 +50,40 @@ def test_outside_fence_cannot_arm():
     FlightLoop(fc, port, [scen], speedup=0).run(0.5)
     res = scen.results[-1][2]
     assert not res.ok and "fence" in res.reason and not fc.commander.armed
+
+
+def _fly_with_battery(soc, commands, duration_s, **params):
+    from sitl.battery import BatteryParams
+    fc = FlightController(ParamStore(overrides=params), THESIS_AIRFRAME)
+    port = InProcessPlantPort(Plant("rigid_body", battery=BatteryParams(initial_soc=soc)))
+    scen = ScenarioLink([TimedCommand(t, c) for t, c in commands], fc.commander.handle)
+    modes = []
+    FlightLoop(fc, port, [scen], speedup=0,
+               on_tick=lambda t, s, c: modes.append((t, fc.commander.mode))).run(duration_s)
+    return fc, scen, modes
+
+
+def test_low_battery_rtl_brings_it_home():
+    # 3S at 6 % charge hovers at ~10.9 V: below a low threshold of 11.0 V, above critical 10.0
+    fc, scen, modes = _fly_with_battery(
+        0.06, TAKEOFF + [(6.0, GuidedTarget(pos_ned_m=(8.0, 0.0, -5.0)))], 60.0,
+        BATT_LOW_VOLT=11.0, BATT_CRT_VOLT=10.0, BATT_LOW_TIMER=2.0, BATT_ARM_VOLT=9.0, RTL_ALT=600)
+    texts = [t.text for t in scen.texts]
+    assert any(t.startswith("Battery low") and "RTL" in t for t in texts), texts
+    assert FlightMode.RTL in {m for _, m in modes}
+    assert not fc.commander.armed  # RTL brought it home and landed
+
+
+def test_critical_battery_lands_where_it_is():
+    fc, scen, modes = _fly_with_battery(
+        0.06, TAKEOFF + [(6.0, GuidedTarget(pos_ned_m=(8.0, 0.0, -5.0)))], 30.0,
+        BATT_LOW_VOLT=12.0, BATT_CRT_VOLT=11.0, BATT_LOW_TIMER=1.0, BATT_ARM_VOLT=9.0)
+    texts = [t.text for t in scen.texts]
+    assert any(t.startswith("Battery critical") and "LAND" in t for t in texts), texts
+    assert not fc.commander.armed
+
+
+def test_low_battery_refuses_to_arm():
+    fc, scen, _ = _fly_with_battery(0.02, [(0.1, SetMode(FlightMode.GUIDED)), (0.2, Arm())], 0.5)
+    res = scen.results[-1][2]
+    assert not res.ok and "battery" in res.reason
