@@ -92,3 +92,5 @@ class FlightStatus:
     mission_current: int = 0           # seq of the current mission item (0: none)
     battery_remaining_pct: int = -1    # from BATT_CAPACITY and the charge used (-1: unknown)
     failsafe: str = ""                 # active failsafes, e.g. "gcs,battery" ("" none)
+    fence_enabled: bool = False
+    mission_finished: bool = False     # the last mission item was completed

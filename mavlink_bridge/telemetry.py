@@ -101,6 +101,13 @@ def sensor_bits(status: FlightStatus) -> tuple[int, int, int]:
         health &= ~SENSOR_BITS
     if status.prearm_ok:
         health |= S.MAV_SYS_STATUS_PREARM_CHECK
+    if getattr(status, "fence_enabled", False):
+        present |= S.MAV_SYS_STATUS_GEOFENCE
+        enabled |= S.MAV_SYS_STATUS_GEOFENCE
+    # as ArduPilot: the geofence bit is healthy unless the fence has failed (breached),
+    # also when no fence is configured (MAVProxy reads a clear bit as "fence breach")
+    if "fence" not in str(getattr(status, "failsafe", "")).split(","):
+        health |= S.MAV_SYS_STATUS_GEOFENCE
     return present, enabled, health
 
 
@@ -298,12 +305,15 @@ def encode_autopilot_version(mav, status: FlightStatus | None, ctx: TelemetryCon
 
 def mission_state(status: FlightStatus, total: int) -> int:
     """MISSION_CURRENT.mission_state: the status's own ``mission_state`` if it has one, else
-    NO_MISSION without items, ACTIVE in AUTO, NOT_STARTED at the first item, PAUSED otherwise."""
+    NO_MISSION without items, COMPLETE after the last item, ACTIVE in AUTO, NOT_STARTED at
+    the first item, PAUSED otherwise."""
     st = getattr(status, "mission_state", None)
     if st is not None:
         return int(st)
     if total <= 0:
         return ml.MISSION_STATE_NO_MISSION
+    if getattr(status, "mission_finished", False):
+        return ml.MISSION_STATE_COMPLETE
     if status.mode == FlightMode.AUTO:
         return ml.MISSION_STATE_ACTIVE
     return (ml.MISSION_STATE_NOT_STARTED if getattr(status, "mission_current", 0) <= 1
