@@ -69,6 +69,12 @@ def _parse_addr(text: str) -> tuple[str, int]:
               help="ArduPilot .parm file loaded at start.")
 @click.option("--param", "params", multiple=True, metavar="NAME=VALUE",
               help="Set one parameter (repeatable; after --params).")
+@click.option("--param-store", "param_store", type=click.Path(dir_okay=False), default=None,
+              metavar="FILE", help="Parameter store (.parm) loaded at start and rewritten after "
+              "each PARAM_SET [default: $XDG_STATE_HOME/fc-sim/sysid<N>.parm, else "
+              "~/.local/state/fc-sim/sysid<N>.parm; N = --sysid or 1]. Not used by --in-process.")
+@click.option("--no-param-store", "no_param_store", is_flag=True,
+              help="Neither load nor save a parameter store.")
 @click.option("--airframe", "airframe_file", type=click.Path(exists=True, dir_okay=False),
               default=None, help="Airframe TOML (default: thesis Table 3-1).")
 @click.option("--home", "home_text", default=",".join(map(str, DEFAULT_HOME)), show_default=True,
@@ -81,6 +87,11 @@ def _parse_addr(text: str) -> tuple[str, int]:
               default=None, help="Simulated seconds to fly (default: until Ctrl-C).")
 @click.option("--log", "log_dir", type=click.Path(file_okay=False), default=None,
               help="Write a per-tick flight log (flight.csv) to this folder.")
+@click.option("--signing-key-file", "signing_key_file", type=click.Path(exists=True, dir_okay=False),
+              default=None, help="MAVLink 2 signing key: 64 hex chars or a passphrase (SHA-256, "
+              "as MAVProxy's 'signing setup'). Unsigned commands are then refused.")
+@click.option("--tlog", "tlog_path", type=click.Path(dir_okay=False), default=None,
+              help="Write a MAVLink telemetry log (.tlog) here (with --log: DIR/flight.tlog).")
 @click.option("--plant-addr", "plant_addr", default=None, metavar="127.0.0.1:PORT",
               help="Attach to a plant already running (sitl-plant) instead of starting one.")
 @click.option("--scenario", "scenario_file", type=click.Path(exists=True, dir_okay=False),
@@ -88,9 +99,22 @@ def _parse_addr(text: str) -> tuple[str, int]:
 @click.option("--in-process", "in_process", is_flag=True,
               help="Fly the built-in take-off/step/hover demo in one process and report.")
 def main(rate_hz, speedup, plant, frame, parm_file, params, airframe_file, home_text, gcs, sysid,
-         duration_s, log_dir, plant_addr, scenario_file, in_process) -> None:
+         duration_s, log_dir, plant_addr, scenario_file, in_process, param_store=None,
+         no_param_store=False, signing_key_file=None, tlog_path=None) -> None:
     """Fly the thesis's adaptive backstepping controller, reachable over MAVLink like an ArduCopter."""
     store = ParamStore()
+    storage = None
+    if not (in_process or no_param_store):  # precedence: defaults < store < --params < --param
+        from fcsim.param_storage import ParamStorage, ParamStoreError, default_store_path
+        storage = ParamStorage(param_store or default_store_path(sysid or 1))
+        try:
+            unknown = storage.load_into(store)
+        except ParamStoreError as exc:
+            raise click.ClickException(str(exc)) from None
+        if unknown:
+            click.echo(f"--param-store: skipped {len(unknown)} parameters this vehicle does not "
+                       f"have: {', '.join(unknown[:10])}{' ...' if len(unknown) > 10 else ''}",
+                       err=True)
     if parm_file:
         from fcsim.parm_file import load_parm_file
         try:
@@ -120,9 +144,20 @@ def main(rate_hz, speedup, plant, frame, parm_file, params, airframe_file, home_
     if sysid is not None:
         store.set("SYSID_THISMAV", sysid)
     endpoints = list(gcs) if gcs else ([] if scenario else [DEFAULT_GCS])
+    signing_key = None
+    if signing_key_file:                     # the key itself never on the command line
+        from mavlink_bridge.signing import KeyFileError, load_key_file
+        try:
+            signing_key = load_key_file(signing_key_file)
+        except KeyFileError as exc:
+            raise click.BadParameter(str(exc), param_hint="--signing-key-file") from None
+    if tlog_path is None and log_dir:
+        import os
+        tlog_path = os.path.join(log_dir, "flight.tlog")
     from fcsim.sitl_run import run_sitl
     sys.exit(run_sitl(store, airframe, plant, frame, airframe_file, rate_hz, speedup, home,
-                      endpoints, duration_s, log_dir, addr, scenario))
+                      endpoints, duration_s, log_dir, addr, scenario,
+                      param_storage=storage, signing_key=signing_key, tlog_path=tlog_path))
 
 
 def _in_process_demo(store: ParamStore, airframe, plant: str, frame: str, rate_hz: float,

@@ -17,11 +17,23 @@ from vehicle.geometry import frame_by_name
 __version__ = (0, 1, 0)
 
 
+def _param_set(fc: FlightController, param_storage, name: str, value: float) -> None:
+    fc.params_changed()
+    if param_storage is not None:
+        param_storage.record(name, value)
+
+
 def run_sitl(store: ParamStore, airframe: Airframe, plant: str, frame: str,
              airframe_file: str | None, rate_hz: float, speedup: float,
              home: tuple[float, float, float], endpoints: list[str], duration_s: float | None,
-             log_dir: str | None, plant_addr: tuple[str, int] | None, scenario) -> int:
-    """Run fc-sim's main job; returns the process exit code."""
+             log_dir: str | None, plant_addr: tuple[str, int] | None, scenario,
+             param_storage=None, signing_key: bytes | None = None,
+             tlog_path: str | None = None) -> int:
+    """Run fc-sim's main job; returns the process exit code.
+
+    ``param_storage`` (fcsim.param_storage.ParamStorage or None): each accepted PARAM_SET
+    is saved to it synchronously (atomic file replace), after fc.params_changed().
+    """
     fc = FlightController(store, airframe, frame_by_name(frame), rate_hz)
     proc = None
     if plant_addr is None:
@@ -35,11 +47,14 @@ def run_sitl(store: ParamStore, airframe: Airframe, plant: str, frame: str,
     bridge = None
     if endpoints:
         from mavlink_bridge.bridge import MavlinkBridge
+        from mavlink_bridge.tlog import TlogWriter
         bridge = MavlinkBridge(endpoints, sysid=int(store.get("SYSID_THISMAV")), params=store,
                                home_lla=home, handler=fc.commander.handle,
-                               on_param_set=lambda _n, _v: fc.params_changed(),
+                               on_param_set=lambda n, v: _param_set(fc, param_storage, n, v),
                                version=__version__,
-                               omega_range_rad_s=(airframe.omega_min_rad_s, airframe.omega_max_rad_s))
+                               omega_range_rad_s=(airframe.omega_min_rad_s, airframe.omega_max_rad_s),
+                               signing_key=signing_key,
+                               tlog=TlogWriter(tlog_path) if tlog_path else None)
         links.append(bridge)
     scen = None
     if scenario is not None:

@@ -7,38 +7,68 @@ message is due. It never reads a clock for behaviour: every time is the
 simulation time passed in (the wall clock only anchors SYSTEM_TIME.time_unix_usec),
 except the mission protocol's transfer timeouts, which are wall-clock like the
 ground station's (see ``missions``).
+
+Receive path (``poll`` and, for tests and fuzzing, ``feed``): the bridge reads raw
+bytes itself (one datagram at a time on UDP) and splits them with
+``dialect.FrameScanner``, so a bad datagram cannot swallow the next one; bad frames
+are counted by reason (``stats['bad_*']``). With a signing key every frame passes
+``signing.Verifier`` before it is dispatched. Every handled message type is validated
+field by field before anything reaches ``handler``; the handler only ever sees
+finite numbers (checked once more in ``_call``). See docs/safety.md.
 """
 from __future__ import annotations
 
+import collections
+import dataclasses
 import logging
 import math
 import time
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from typing import Callable
 
 from fc.commands import Command, CommandResult, Result
 from fc.params import ParamStore
 from fc.status import FlightStatus, Severity, StatusText
 from mavlink_bridge import inbound
-from mavlink_bridge.dialect import connect, mavlink as ml, packer, split_serial
+from mavlink_bridge import signing as sg
+from mavlink_bridge.dialect import FrameScanner, connect, mavlink as ml, mavutil, packer, split_serial
 from mavlink_bridge.link_budget import LinkBudget, budget_for
 from mavlink_bridge.missions import MissionServer
-from mavlink_bridge.params import ParamServer
+from mavlink_bridge.params import ParamServer, _name as param_name
 from mavlink_bridge.streams import STREAM_GROUPS, StreamScheduler
 from mavlink_bridge.telemetry import (ENCODERS, TelemetryContext, encode_statustext,
                                       mission_current_message)
 
 log = logging.getLogger(__name__)
 
-MAX_MESSAGES_PER_POLL = 1000      # per link, so a flood cannot stall the loop
+MAX_MESSAGES_PER_POLL = 20        # per link and poll, so a flood cannot stall the loop
+MAX_READS_PER_POLL = 20           # datagrams / stream reads per link and poll (garbage floods)
+POLL_WALL_BUDGET_S = 0.0005       # wall time per link and poll spent on input, about
+MAX_PENDING = 4 * MAX_MESSAGES_PER_POLL   # decoded, not yet handled; more are dropped (counted)
+STREAM_READ_BYTES = 4096
 MAX_WARN_KEYS = 64
+MAX_WARNINGS_PER_S = 10           # refusal STATUSTEXTs per simulated second, all texts together
+LOG_INTERVAL_S = 1.0              # the same log line at most once per wall second (rest counted)
+
+PARAM_TYPES = frozenset(k for k, v in ml.enums["MAV_PARAM_TYPE"].items()
+                        if not v.name.endswith("_ENUM_END"))
+MAV_TYPES = frozenset(k for k, v in ml.enums["MAV_TYPE"].items() if not v.name.endswith("_ENUM_END"))
 
 STAT_KEYS = ("received", "handled", "bad", "ignored_other_target", "refused", "unhandled",
              "own_echo", "errors", "handler_errors", "send_errors", "warnings_sent",
              "warnings_suppressed", "gcs_heartbeats", "commands", "setpoints", "param_sets",
              "mission_messages", "missions_accepted", "missions_refused", "mission_timeouts",
              "mission_restarts", "mission_out_of_sequence", "mission_cancelled",
-             "telemetry_throttled")
+             "telemetry_throttled",
+             # receive path (bad = sum of the bad_* reasons)
+             "datagrams", "bad_prefix", "bad_crc", "bad_length", "bad_truncated", "bad_flags",
+             "bad_unknown_id", "bad_frame", "bad_resync_limit", "recv_errors", "dropped_overload",
+             # validation
+             "invalid_values", "nonfinite_blocked", "log_suppressed",
+             # signing
+             "signed_ok", "unsigned_allowed", "unsigned_refused", "bad_signature",
+             "replay_refused", "stale_refused",
+             "tlog_records")
 
 
 @dataclass
@@ -48,6 +78,10 @@ class _Link:
     streams: StreamScheduler
     param_cursor: int | None = None
     budget: LinkBudget | None = None   # serial links: bytes per wall second (link_budget.py)
+    datagram: bool = False        # UDP: the parser is reset at every datagram boundary
+    scanner: FrameScanner = field(default_factory=FrameScanner)
+    pending: collections.deque = field(default_factory=collections.deque)
+    link_id: int = 0              # MAVLink 2 signing link id of our outgoing frames
 
 
 class MavlinkBridge:
@@ -65,6 +99,9 @@ class MavlinkBridge:
     mission_timeout_s: wall-clock seconds before a pending MISSION_REQUEST_INT is re-sent
         (mavlink.io default 1.5 s); mission_retries: re-sends before an upload is abandoned.
     mission_clock: the wall clock for those timeouts (tests may inject one).
+    signing_key: 32-byte MAVLink 2 signing key (``signing.load_key_file``), or None: then
+        outgoing frames are signed and incoming ones must be (see ``signing``).
+    tlog: a ``tlog.TlogWriter`` receiving every frame received and sent, or None.
     """
 
     def __init__(self, endpoints: list[str], *, sysid: int = 1, compid: int = 1,
@@ -75,7 +112,8 @@ class MavlinkBridge:
                  omega_range_rad_s: tuple[float, float] = (0.0, 400.0),
                  warn_interval_s: float = 1.0, mission_timeout_s: float = 1.5,
                  mission_retries: int = 5,
-                 mission_clock: Callable[[], float] = time.monotonic) -> None:
+                 mission_clock: Callable[[], float] = time.monotonic,
+                 signing_key: bytes | None = None, tlog=None) -> None:
         if not 1 <= sysid <= 255 or not 1 <= compid <= 255:
             raise ValueError("sysid and compid must be 1..255")
         self.sysid = sysid
@@ -96,14 +134,23 @@ class MavlinkBridge:
         self._now_s = 0.0
         self._last_mission_current: int | None = None
         self._links: list[_Link] = []
+        self._warn_window: tuple[float, int] = (-math.inf, 0)
+        self._log_last: dict[str, float] = {}
+        self.tlog = tlog
+        self.verifier = sg.Verifier(signing_key) if signing_key is not None else None
         self.missions = MissionServer(self._mav, send=self._send, send_all=self._send_all,
                                       call=self._call, warn=self._warn, home_lla=self.home_lla,
                                       timeout_s=mission_timeout_s, retries=mission_retries,
                                       clock=mission_clock, stats=self.stats)
         try:
-            for ep in endpoints:
-                self._links.append(_Link(ep, connect(ep, sysid, compid), StreamScheduler(),
-                                         budget=budget_for(split_serial(ep)[1])))
+            for i, ep in enumerate(endpoints):
+                conn = connect(ep, sysid, compid)
+                link = _Link(ep, conn, StreamScheduler(), budget=budget_for(split_serial(ep)[1]),
+                             datagram=isinstance(conn, mavutil.mavudp), link_id=i + 1)
+                if self.verifier is not None:
+                    sg.setup_outgoing(conn.mav, self.verifier.key, link.link_id,
+                                      self.verifier.local_timestamp())
+                self._links.append(link)
         except Exception:
             self.close()
             raise
@@ -131,29 +178,110 @@ class MavlinkBridge:
         return [link.endpoint for link in self._links]
 
     def poll(self, now_s: float, status: FlightStatus) -> int:
-        """Read everything pending on every endpoint (never blocks), answer it; returns messages handled."""
+        """Read what is pending on every endpoint (never blocks), answer it; returns messages handled.
+
+        Per link and call at most MAX_MESSAGES_PER_POLL messages are handled, at most
+        MAX_READS_PER_POLL reads made and about POLL_WALL_BUDGET_S of wall time spent;
+        the rest waits in the socket (the OS drops what does not fit), so a flood
+        cannot stall the control loop.
+        """
         self._now_s = now_s
         handled = 0
         for link in self._links:
-            for _ in range(MAX_MESSAGES_PER_POLL):
-                try:
-                    msg = link.conn.recv_msg()
-                except Exception as exc:            # pymavlink on garbage, socket errors
-                    self.stats["bad"] += 1
-                    log.debug("recv on %s failed: %s", link.endpoint, exc)
-                    break
-                if msg is None:
-                    break
-                handled += self._dispatch(link, msg, now_s, status)
+            try:
+                handled += self._poll_link(link, now_s, status)
+            except Exception:                  # never out of poll
+                self.stats["errors"] += 1
+                log.exception("poll on %s failed", link.endpoint)
             if link.param_cursor is not None:
                 msgs, link.param_cursor = self._params.burst(self._mav, link.param_cursor)
                 for m in msgs:
                     self._send(link, m)
-        self.missions.update()
+        try:
+            self.missions.update()
+        except Exception:
+            self.stats["errors"] += 1
+            log.exception("mission timeouts failed")
         if self._ctx.mission_count != self.missions.count:
             self._ctx = replace(self._ctx, mission_count=self.missions.count)
+        if self.tlog is not None:
+            self.tlog.tick()
         self.stats["handled"] += handled
         return handled
+
+    def feed(self, data: bytes, now_s: float, status: FlightStatus, link: int = 0,
+             datagram: bool | None = None) -> int:
+        """Process ``data`` as if it had arrived on link number ``link`` (tests, fuzzing).
+
+        datagram: treat it as one datagram (default: as the link does). Everything
+        decoded is handled now, without the per-poll caps. Never raises.
+        """
+        self._now_s = now_s
+        lk = self._links[link]
+        handled = 0
+        try:
+            self._ingest(lk, data, lk.datagram if datagram is None else datagram)
+            while lk.pending:
+                handled += self._dispatch(lk, lk.pending.popleft(), now_s, status)
+        except Exception:
+            self.stats["errors"] += 1
+            log.exception("feed on %s failed", lk.endpoint)
+        self.stats["handled"] += handled
+        return handled
+
+    def _poll_link(self, link: _Link, now_s: float, status: FlightStatus) -> int:
+        handled = reads = 0
+        deadline = time.perf_counter() + POLL_WALL_BUDGET_S
+        while handled < MAX_MESSAGES_PER_POLL:
+            if not link.pending:
+                if reads >= MAX_READS_PER_POLL or time.perf_counter() > deadline:
+                    break
+                reads += 1
+                if not self._read(link):
+                    break
+                continue
+            handled += self._dispatch(link, link.pending.popleft(), now_s, status)
+            if time.perf_counter() > deadline:
+                break
+        return handled
+
+    def _read(self, link: _Link) -> bool:
+        """One read from the connection into link.pending; False if there was nothing."""
+        try:
+            data = link.conn.recv() if link.datagram else link.conn.recv(STREAM_READ_BYTES)
+        except Exception as exc:               # socket errors, a serial port gone
+            self.stats["recv_errors"] += 1
+            self._log("recv:" + link.endpoint, logging.WARNING, "recv on %s failed: %s",
+                      link.endpoint, exc)
+            return False
+        if not data:
+            return False
+        if isinstance(data, str):
+            data = data.encode("latin-1")
+        self._ingest(link, data, link.datagram)
+        return True
+
+    def _ingest(self, link: _Link, data: bytes, datagram: bool) -> None:
+        if datagram:
+            self.stats["datagrams"] += 1
+        msgs, errors = link.scanner.feed(data, datagram=datagram)
+        for reason in errors:
+            key = reason if reason.startswith("bad_") else "bad_" + reason
+            self.stats[key if key in self.stats else "bad_frame"] += 1
+            self.stats["bad"] += 1
+        if errors:
+            self._log("bad:" + link.endpoint, logging.INFO, "%s: %d bad frame(s) (%s)",
+                      link.endpoint, len(errors), ", ".join(sorted(set(errors))))
+        for m in msgs:
+            if self.tlog is not None:
+                self.tlog.write(m.get_msgbuf())
+                self.stats["tlog_records"] += 1
+            if len(link.pending) >= MAX_PENDING:
+                self.stats["dropped_overload"] += 1
+                self._log("overload:" + link.endpoint, logging.WARNING,
+                          "%s: input overload, message dropped", link.endpoint)
+                continue
+            link.pending.append(m)
 
     def send_telemetry(self, now_s: float, status: FlightStatus) -> None:
         """Send every stream that is due at simulation time now_s, and HOME_POSITION when home moved."""
@@ -197,6 +325,8 @@ class MavlinkBridge:
             except Exception:               # already closed, or the OS refused
                 pass
         self._links = []
+        if self.tlog is not None:
+            self.tlog.close()
 
     # ------------------------------------------------------------ plumbing
     def _encode(self, msg_id: int, status: FlightStatus | None):
@@ -214,9 +344,16 @@ class MavlinkBridge:
         if msg is None:
             return
         try:
-            link.conn.mav.send(msg)
+            mav = link.conn.mav
+            if self.verifier is not None:    # never behind the wall clock or a peer (mavlink.io)
+                mav.signing.timestamp = max(mav.signing.timestamp, self.verifier.local_timestamp())
+            mav.send(msg)
+            buf = msg.get_msgbuf()
             if link.budget is not None:
-                link.budget.spend(len(msg.get_msgbuf()))
+                link.budget.spend(len(buf))
+            if self.tlog is not None:
+                self.tlog.write(buf)
+                self.stats["tlog_records"] += 1
         except Exception as exc:            # no peer yet, buffer full, closed port
             self.stats["send_errors"] += 1
             log.debug("send on %s failed: %s", link.endpoint, exc)
@@ -225,12 +362,37 @@ class MavlinkBridge:
         for link in self._links:
             self._send(link, msg)
 
+    def _log(self, key: str, level: int, fmt: str, *args) -> None:
+        """Python logging, the same key at most once per LOG_INTERVAL_S of wall time."""
+        now = time.monotonic()
+        last = self._log_last.get(key)
+        if last is not None and now - last < LOG_INTERVAL_S:
+            self.stats["log_suppressed"] += 1
+            return
+        if len(self._log_last) >= 4 * MAX_WARN_KEYS:
+            self._log_last.clear()
+        self._log_last[key] = now
+        log.log(level, fmt, *args)
+
+    def _refused(self, kind: str, reason: str, level: int = logging.INFO) -> None:
+        """Count and log one refusal (the answer on the wire is the caller's)."""
+        self.stats["refused"] += 1
+        self._log("refused:" + kind + reason, level, "refused %s: %s", kind, reason)
+
     def _warn(self, text: str, severity: Severity = Severity.WARNING) -> None:
-        """Rate-limited (per text, in simulation time) STATUSTEXT for refusals."""
+        """Rate-limited (per text, and MAX_WARNINGS_PER_S in all, in simulation time) STATUSTEXT."""
+        self._log("warn:" + text, logging.WARNING, "refusal: %s", text)
         last = self._last_warn_s.get(text)
         if last is not None and 0.0 <= self._now_s - last < self._warn_interval_s:
             self.stats["warnings_suppressed"] += 1
             return
+        start, n = self._warn_window
+        if not 0.0 <= self._now_s - start < 1.0:
+            start, n = self._now_s, 0
+        if n >= MAX_WARNINGS_PER_S:
+            self.stats["warnings_suppressed"] += 1
+            return
+        self._warn_window = (start, n + 1)
         if len(self._last_warn_s) >= MAX_WARN_KEYS:
             self._last_warn_s.clear()
         self._last_warn_s[text] = self._now_s
@@ -244,6 +406,12 @@ class MavlinkBridge:
         return False
 
     def _call(self, cmd: Command) -> CommandResult:
+        bad = _nonfinite_field(cmd)
+        if bad is not None:                  # a decoder let something through: never the handler
+            self.stats["nonfinite_blocked"] += 1
+            self.stats["refused"] += 1
+            log.error("blocked %s: field %s not finite", type(cmd).__name__, bad)
+            return CommandResult(Result.FAILED, f"{type(cmd).__name__}: {bad} not finite")
         try:
             res = self.handler(cmd)
         except Exception as exc:
@@ -266,6 +434,14 @@ class MavlinkBridge:
         if msg.get_srcSystem() == self.sysid and msg.get_srcComponent() == self.compid:
             self.stats["own_echo"] += 1      # our own traffic looped back
             return 0
+        if self.verifier is not None:
+            v = self.verifier.check(msg.get_msgId(), msg.get_msgbuf())
+            self.stats[v.reason] += 1
+            if not v.accepted:               # not executed, not answered (docs/safety.md)
+                self._log(f"sign:{v.reason}:{mtype}", logging.WARNING,
+                          "%s: %s %s from %d/%d refused", link.endpoint, v.reason, mtype,
+                          msg.get_srcSystem(), msg.get_srcComponent())
+                return 0
         fn = self._dispatch_table.get(mtype)
         if fn is None:
             self.stats["unhandled"] += 1
@@ -279,6 +455,10 @@ class MavlinkBridge:
 
     # ------------------------------------------------------------ handlers
     def _on_heartbeat(self, link, msg, now_s, status) -> None:
+        if msg.type not in MAV_TYPES:
+            self.stats["invalid_values"] += 1
+            self._refused("HEARTBEAT", f"unknown MAV_TYPE {msg.type} from {msg.get_srcSystem()}")
+            return
         if msg.type == ml.MAV_TYPE_GCS:
             self.last_gcs_heartbeat_s = now_s
             self.stats["gcs_heartbeats"] += 1
@@ -291,11 +471,21 @@ class MavlinkBridge:
         if not self._for_us(msg.target_system, msg.target_component):
             return
         self.stats["commands"] += 1
+        try:
+            result, after = self._command(link, msg, status)
+        except Exception:                     # a bug must still be answered
+            self.stats["errors"] += 1
+            log.exception("COMMAND %s failed", getattr(msg, "command", "?"))
+            result, after = Result.FAILED, None
+        self._ack(link, msg, msg.command, result)
+        self._send(link, after)
+
+    def _command(self, link, msg, status):
         args = inbound.command_args(msg)
         d = inbound.decode_command(args, status, self.home_lla, self.params)
         after = None                          # a message to send after the ACK
         if isinstance(d, inbound.Refused):
-            self.stats["refused"] += 1
+            self._refused(f"command {args.command}", d.reason)
             result = d.result
             if result != Result.UNSUPPORTED:
                 self._warn(d.reason)
@@ -325,13 +515,20 @@ class MavlinkBridge:
             result = res.result
             if not res.ok and res.reason:
                 self._warn(res.reason)
-        self._ack(link, msg, args.command, result)
-        self._send(link, after)
+        return result, after
 
     def _on_mission(self, link, msg, now_s, status) -> None:
         """Every MISSION_* message: routing here, the protocol in ``missions.MissionServer``."""
         if self._for_us(msg.target_system, msg.target_component):
-            self.missions.handle(link, msg, status)
+            try:
+                self.missions.handle(link, msg, status)
+            except Exception:                 # answered all the same
+                self.stats["errors"] += 1
+                log.exception("%s failed", msg.get_type())
+                self._send(link, self._mav.mission_ack_encode(
+                    msg.get_srcSystem(), msg.get_srcComponent(), ml.MAV_MISSION_ERROR,
+                    getattr(msg, "mission_type", 0) if getattr(msg, "mission_type", 0) in
+                    ml.enums["MAV_MISSION_TYPE"] else 0))
 
     def _on_set_mode(self, link, msg, now_s, status) -> None:
         """Legacy SET_MODE: ArduPilot answers with a COMMAND_ACK whose command is 11 (the message id)."""
@@ -339,7 +536,7 @@ class MavlinkBridge:
             return
         d = inbound.decode_set_mode(msg)
         if isinstance(d, inbound.Refused):
-            self.stats["refused"] += 1
+            self._refused("SET_MODE", d.reason)
             result = d.result
         else:
             res = self._call(d)
@@ -365,7 +562,7 @@ class MavlinkBridge:
                 d = inbound.decode_attitude_target(msg)
         self.stats["setpoints"] += 1
         if isinstance(d, inbound.Refused):
-            self.stats["refused"] += 1
+            self._refused(mtype, d.reason)
             self._warn(d.reason)
             return
         res = self._call(d)
@@ -385,6 +582,14 @@ class MavlinkBridge:
         if not self._for_us(msg.target_system, msg.target_component):
             return
         self.stats["param_sets"] += 1
+        if msg.param_type not in PARAM_TYPES:
+            name = param_name(msg.param_id)
+            self.stats["invalid_values"] += 1
+            self._refused("PARAM_SET", f"{name}: unknown param_type {msg.param_type}")
+            if name in self.params.names:     # the unchanged value: the set did not take
+                self._send(link, self._params.value_message(self._mav, name))
+            self._warn(f"Param refused: {name}: bad param_type")
+            return
         reply = self._params.set(self._mav, msg)
         for m in reply.messages:
             if reply.broadcast:
@@ -392,18 +597,50 @@ class MavlinkBridge:
             else:
                 self._send(link, m)
         if reply.text is not None:
-            self.stats["refused"] += 1
+            self._refused("PARAM_SET", reply.text.text)
             self._warn(reply.text.text, reply.text.severity)
 
     def _on_request_data_stream(self, link, msg, now_s, status) -> None:
         """Legacy REQUEST_DATA_STREAM: a rate in Hz for one of ArduPilot's stream groups (no ACK)."""
         if not self._for_us(msg.target_system, msg.target_component):
             return
+        if msg.req_stream_id not in STREAM_GROUPS:
+            self.stats["invalid_values"] += 1
+            self._refused("REQUEST_DATA_STREAM", f"unknown stream {msg.req_stream_id}")
+            return
         rate = float(msg.req_message_rate) if msg.start_stop else 0.0
-        for msg_id in STREAM_GROUPS.get(msg.req_stream_id, ()):
+        for msg_id in STREAM_GROUPS[msg.req_stream_id]:
             link.streams.set_rate_hz(msg_id, rate)
 
     def _on_timesync(self, link, msg, now_s, status) -> None:
         """TIMESYNC request (tc1 == 0): answer tc1 = our time in ns, ts1 echoed."""
         if msg.tc1 == 0 and math.isfinite(now_s):
             self._send(link, self._mav.timesync_encode(int(now_s * 1e9), msg.ts1))
+        else:                                 # a reply to someone's request: nothing to do
+            self.stats["unhandled"] += 1
+
+
+def _nonfinite_field(obj, path: str = "", depth: int = 0) -> str | None:
+    """The first float (in a dataclass, tuple, list) that is inf or NaN, by path; else None.
+
+    Mission items are the one place where MAVLink itself gives NaN a meaning ("use the
+    default": acceptance radius p2, yaw p4): there NaN passes, infinity does not.
+    """
+    if depth > 6:
+        return None
+    if isinstance(obj, float):
+        if math.isnan(obj) and ".params[" in path and "items[" in path:
+            return None
+        return None if math.isfinite(obj) else (path or "value")
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        for f in dataclasses.fields(obj):
+            bad = _nonfinite_field(getattr(obj, f.name), f"{path}.{f.name}".lstrip("."), depth + 1)
+            if bad is not None:
+                return bad
+        return None
+    if isinstance(obj, (tuple, list)):
+        for i, x in enumerate(obj):
+            bad = _nonfinite_field(x, f"{path}[{i}]", depth + 1)
+            if bad is not None:
+                return bad
+    return None

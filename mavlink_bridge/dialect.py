@@ -41,6 +41,131 @@ def connect(endpoint: str, sysid: int, compid: int) -> mavutil.mavfile:
                                       dialect=DIALECT, **kwargs)
 
 
+# ----------------------------------------------------------------- frame scanning
+V1, V2 = mavlink.PROTOCOL_MARKER_V1, mavlink.PROTOCOL_MARKER_V2
+SIGNATURE_LEN = mavlink.MAVLINK_SIGNATURE_BLOCK_LEN
+IFLAG_SIGNED = mavlink.MAVLINK_IFLAG_SIGNED
+MAX_FRAME_LEN = mavlink.HEADER_LEN_V2 + 255 + 2 + SIGNATURE_LEN
+MAX_RESYNCS = 64      # failed frame candidates per read before the rest is discarded
+
+
+class FrameScanner:
+    """Bytes -> MAVLink messages, with the parser state under the bridge's control.
+
+    pymavlink's ``parse_char`` keeps one byte stream per connection: garbage whose
+    tail looks like a frame header makes it wait for the announced length and the
+    next valid frames are swallowed. Here a datagram (UDP) is scanned on its own
+    (``feed(data, datagram=True)``): frames are taken where a start marker is, a
+    candidate that does not decode (bad CRC, length past the end, bad flags) is
+    skipped by one byte and scanning goes on, and whatever is left at the end of the
+    datagram is counted and discarded, so one bad datagram never affects the next.
+    For byte streams (TCP, serial) an incomplete frame at the end is kept for the next
+    read, as it must be. Signatures are *not* checked here (the decoder has no key):
+    ``mavlink_bridge.signing`` checks the raw frame.
+
+    ``feed`` returns ``(messages, errors)``; errors is a list of reason keys:
+    ``bad_prefix``, ``bad_crc``, ``bad_length``, ``truncated``, ``bad_flags``,
+    ``unknown_id``, ``resync_limit``.
+    """
+
+    def __init__(self) -> None:
+        self._mav = mavlink.MAVLink(None)
+        self._mav.robust_parsing = True
+        self._pending = bytearray()            # stream links only
+
+    def reset(self) -> None:
+        self._pending = bytearray()
+
+    @property
+    def pending(self) -> int:
+        return len(self._pending)
+
+    def feed(self, data: bytes, datagram: bool = True) -> tuple[list, list[str]]:
+        if datagram:
+            buf = bytes(data)
+        else:
+            self._pending += data
+            buf = bytes(self._pending)
+        msgs: list = []
+        errors: list[str] = []
+        i, n, fails = 0, len(buf), 0
+        while i < n:
+            b = buf[i]
+            if b != V1 and b != V2:
+                j = i + 1
+                while j < n and buf[j] != V1 and buf[j] != V2:
+                    j += 1
+                errors.append("bad_prefix")
+                i = j
+                continue
+            if b == V2:
+                if n - i < 3:
+                    flen = None
+                else:
+                    flags = buf[i + 2]
+                    flen = mavlink.HEADER_LEN_V2 + buf[i + 1] + 2 + (SIGNATURE_LEN if flags & IFLAG_SIGNED else 0)
+            else:
+                flen = None if n - i < 2 else mavlink.HEADER_LEN_V1 + buf[i + 1] + 2
+            if flen is None or i + flen > n:
+                if not datagram:
+                    break                      # wait for the rest of the frame
+                errors.append("truncated")
+                fails += 1
+                i += 1
+            else:
+                frame = bytearray(buf[i:i + flen])
+                reason = None
+                if b == V2 and frame[2] & ~IFLAG_SIGNED:
+                    reason = "bad_flags"
+                else:
+                    try:
+                        m = self._mav.decode(frame)
+                    except Exception as exc:   # MAVError and anything odd
+                        text = str(exc)
+                        reason = "bad_crc" if "CRC" in text else "bad_length" if "length" in text \
+                            else "bad_frame"
+                    else:
+                        if isinstance(m, mavlink.MAVLink_unknown) or m.get_msgId() < 0:
+                            errors.append("unknown_id")
+                        else:
+                            msgs.append(m)
+                        i += flen
+                        continue
+                errors.append(reason)
+                fails += 1
+                i += 1
+            if fails >= MAX_RESYNCS:
+                errors.append("resync_limit")
+                i = n
+        if not datagram:
+            self._pending = bytearray(buf[i:]) if i < n else bytearray()
+            if len(self._pending) > 4 * MAX_FRAME_LEN:     # cannot happen; belt and braces
+                self._pending = bytearray()
+        return msgs, errors
+
+
+def unsigned_copy(frame: bytes) -> bytes:
+    """A signed MAVLink 2 frame without its signature (incompat flag cleared, CRC recomputed).
+
+    mavlink.io (Message Signing, Logging): telemetry logs should not collect signatures.
+    Unsigned frames and MAVLink 1 frames are returned unchanged.
+    """
+    if len(frame) < mavlink.HEADER_LEN_V2 or frame[0] != V2 or not frame[2] & IFLAG_SIGNED:
+        return bytes(frame)
+    plen = frame[1]
+    end = mavlink.HEADER_LEN_V2 + plen
+    msg_id = frame[7] | frame[8] << 8 | frame[9] << 16
+    cls = mavlink.mavlink_map.get(msg_id)
+    if cls is None or len(frame) < end + 2:
+        return bytes(frame)
+    out = bytearray(frame[:end])
+    out[2] &= ~IFLAG_SIGNED
+    crc = mavlink.x25crc(out[1:])
+    crc.accumulate(bytes([cls.crc_extra]))
+    out += crc.crc.to_bytes(2, "little")
+    return bytes(out)
+
+
 def packer(sysid: int = 1, compid: int = 1) -> mavlink.MAVLink:
     """A socket-less MAVLink object: ``*_encode`` builds messages, ``pack``/``parse_char`` test them."""
     mav = mavlink.MAVLink(None, srcSystem=sysid, srcComponent=compid)
@@ -48,4 +173,5 @@ def packer(sysid: int = 1, compid: int = 1) -> mavlink.MAVLink:
     return mav
 
 
-__all__ = ["DIALECT", "connect", "mavlink", "mavutil", "packer", "split_serial"]
+__all__ = ["DIALECT", "FrameScanner", "connect", "mavlink", "mavutil", "packer", "split_serial",
+           "unsigned_copy"]

@@ -100,6 +100,17 @@ def addressed_to_us(target_system: int, target_component: int | None, sysid: int
     return target_component is None or target_component in (0, compid)
 
 
+MAV_FRAMES = frozenset(k for k, v in ml.enums["MAV_FRAME"].items() if not v.name.endswith("_ENUM_END"))
+MODES = frozenset(int(m) for m in FlightMode)
+
+
+def _mode(custom_mode: int) -> SetMode | Refused:
+    """Only ArduCopter mode numbers this vehicle has reach the handler."""
+    if custom_mode not in MODES:
+        return Refused(Result.UNSUPPORTED, f"unknown mode {custom_mode}")
+    return SetMode(int(custom_mode))
+
+
 def _finite(*xs: float) -> bool:
     return all(math.isfinite(x) for x in xs)
 
@@ -137,6 +148,8 @@ def decode_command(a: CommandArgs, status: FlightStatus, home_lla: u.LatLonAlt,
                    params: ParamStore | None = None) -> Decoded:
     """One COMMAND_LONG/COMMAND_INT -> what to do. See docs/mavlink.md for the table."""
     c = a.command
+    if a.frame is not None and a.frame not in MAV_FRAMES:
+        return _deny(f"command {c}: unknown frame {a.frame}")
     if c == ml.MAV_CMD_COMPONENT_ARM_DISARM:
         if not _finite(a.p1):
             return _deny("arm: param1 not finite")
@@ -164,7 +177,7 @@ def decode_command(a: CommandArgs, status: FlightStatus, home_lla: u.LatLonAlt,
             return _deny("set mode: param1 needs MAV_MODE_FLAG_CUSTOM_MODE_ENABLED")
         if not _is_int(a.p2) or not 0 <= a.p2 <= u.UINT32_MAX:
             return _deny("set mode: bad custom mode")
-        return SetMode(int(a.p2))
+        return _mode(int(a.p2))
     if c == ml.MAV_CMD_DO_CHANGE_SPEED:
         return _change_speed(a, params)
     if c == ml.MAV_CMD_DO_SET_HOME:
@@ -240,7 +253,7 @@ def decode_set_mode(msg) -> SetMode | Refused:
     """Legacy SET_MODE (id 11): only custom modes, as ArduPilot's _set_mode_common."""
     if not msg.base_mode & ml.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
         return _deny("SET_MODE needs MAV_MODE_FLAG_CUSTOM_MODE_ENABLED")
-    return SetMode(int(msg.custom_mode))
+    return _mode(int(msg.custom_mode))
 
 
 # ----------------------------------------------------------------- setpoints
