@@ -19,6 +19,12 @@ Battery (``sitl.battery``, both models, on by default): after every ``step`` the
 pack is discharged by one Euler step at the rotor speeds the step ended with;
 ``battery_reading`` is what a voltage/current monitor reads. It never limits the
 thrust.
+
+Backend (rigid body only): ``backend="python"`` runs the plain-Python model above;
+``"numba"`` runs the same sub-step loop (RK4, renormalisation, ground contact)
+compiled (``sitl.models.rigid_body_jit``, needs the ``fast`` extra); ``"auto"``
+(default) uses numba if it is importable, else Python. Both give the same states
+bit for bit (``docs/plant.md``, "Compiled backend"). The thesis model is always Python.
 """
 from __future__ import annotations
 
@@ -36,6 +42,19 @@ from sitl.models import rigid_body, thesis
 from sitl.uncertainty import Uncertainty
 
 MODELS = ("rigid_body", "thesis")
+BACKENDS = ("auto", "python", "numba")
+
+
+def _load_jit(required: bool):
+    """The compiled kernel module, or None if numba is missing and not required."""
+    try:
+        from sitl.models import rigid_body_jit
+    except ImportError as exc:
+        if required:
+            raise ImportError("Plant(backend='numba') needs numba: pip install numba "
+                              f"(or the 'fast' extra) [{exc}]") from exc
+        return None
+    return rigid_body_jit
 
 
 class Plant:
@@ -55,15 +74,24 @@ class Plant:
         on the ground.
     battery: ``sitl.battery.BatteryParams`` of the pack (default 3S 2200 mAh), or
         None for no battery (``battery_reading`` is then None).
+    backend: ``"python"``, ``"numba"`` (compiled rigid-body sub-steps; ImportError
+        without numba; ValueError for the thesis model) or ``"auto"`` (numba for the
+        rigid body if importable, else Python). ``self.backend`` is the one in use.
+        Default "python": numba's import and cache load cost ~1-2 s per process, which a
+        1-substep step (~25 µs saved) only earns back after ~100 s of simulated flight.
     """
 
     def __init__(self, model: str = "rigid_body", airframe: Airframe = THESIS_AIRFRAME,
                  geometry: FrameGeometry = PLUS, uncertainty: Uncertainty = Uncertainty(),
                  full_terms: bool = False, ideal_actuator: bool = False, substeps: int = 1,
                  initial: VehicleState | None = None,
-                 battery: BatteryParams | None = DEFAULT_BATTERY) -> None:
+                 battery: BatteryParams | None = DEFAULT_BATTERY, backend: str = "python") -> None:
         if model not in MODELS:
             raise ValueError(f"unknown plant model {model!r}; known: {MODELS}")
+        if backend not in BACKENDS:
+            raise ValueError(f"unknown plant backend {backend!r}; known: {BACKENDS}")
+        if backend == "numba" and model != "rigid_body":
+            raise ValueError("the numba backend covers the rigid-body model only")
         if not isinstance(substeps, int) or substeps < 1:
             raise ValueError(f"substeps must be an integer >= 1, got {substeps!r}")
         airframe.validate()
@@ -78,7 +106,14 @@ class Plant:
             self.params = rigid_body.RigidBodyParams(airframe, geometry, motor_lag=not ideal_actuator)
             self._deriv = rigid_body.state_derivative
             self._post = rigid_body.normalize_quaternion
+            jit = _load_jit(required=backend == "numba") if backend != "python" else None
+            if jit is not None:
+                self._jit_steps = jit.plant_steps
+                self._jit_params = jit.pack_params(self.params, ground=True)
+                self._np_array = jit.np.array
+            self.backend = "numba" if jit is not None else "python"
         else:
+            self.backend = "python"
             self.params = thesis.ThesisParams(airframe, geometry, uncertainty, full_terms)
             self._deriv = thesis.state_derivative
             self._post = None
@@ -168,6 +203,17 @@ class Plant:
             state = self.state
             if self.battery is not None:  # the thesis model's rotor speed is the command
                 self.battery.update(state.rotor_omega_rad_s, 0.0)
+            return state
+        if self.backend == "numba":
+            x, on_ground = self._jit_steps(self._np_array(self._x, dtype=float),
+                                           self._np_array(cmd, dtype=float), dt_s,
+                                           self.substeps, self._jit_params)
+            self._x = x.tolist()
+            self._on_ground = bool(on_ground)
+            self._t = self._t + dt_s
+            state = self.state
+            if self.battery is not None:
+                self.battery.update(state.rotor_omega_rad_s, dt_s)
             return state
         h = dt_s / self.substeps
         deriv, params, post = self._deriv, self.params, self._post

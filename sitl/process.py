@@ -19,8 +19,10 @@ def start(*args: str) -> tuple[subprocess.Popen, tuple[str, int]]:
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     line = proc.stdout.readline() if proc.stdout else ""
     if not line.startswith(READY_PREFIX):
+        proc.kill()
+        err = proc.stderr.read() if proc.stderr else ""
         stop(proc, 1.0)
-        raise RuntimeError(f"plant process did not start: {line!r} {proc.stderr.read()!r}")
+        raise RuntimeError(f"plant process did not start: {line!r} {err!r}")
     host, _, port = line[len(READY_PREFIX):].strip().rpartition(":")
     return proc, (host, int(port))
 

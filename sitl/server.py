@@ -28,7 +28,7 @@ from vehicle.plant_link import (MAX_DATAGRAM, ByeFrame, HelloFrame, LinkError, S
 from vehicle.types import VehicleState
 
 from sitl.battery import DEFAULT_BATTERY, BatteryParams, load_battery
-from sitl.plant import MODELS, Plant
+from sitl.plant import BACKENDS, MODELS, Plant
 from sitl.sensors import NO_NOISE, SensorNoise, sense
 
 DEFAULT_BIND = "127.0.0.1:9810"
@@ -195,10 +195,12 @@ def parse_bind(text: str) -> tuple[str, int]:
 
 
 def make_plant(model: str, airframe: Airframe, frame: str, substeps: int,
-               initial_alt_m: float | None, battery: BatteryParams | None = DEFAULT_BATTERY) -> Plant:
+               initial_alt_m: float | None, battery: BatteryParams | None = DEFAULT_BATTERY,
+               backend: str = "python") -> Plant:
     """The plant the server steps: at rest on the ground, or airborne at hover speed.
 
     battery: the pack's parameters (None: no battery monitor, the STATE battery fields are NaN).
+    backend: ``Plant``'s backend ("auto", "python", "numba").
     """
     initial = None
     if initial_alt_m is not None:
@@ -206,7 +208,7 @@ def make_plant(model: str, airframe: Airframe, frame: str, substeps: int,
         initial = VehicleState(time_s=0.0, pos_ned_m=(0.0, 0.0, -initial_alt_m),
                                rotor_omega_rad_s=(w, w, w, w))
     return Plant(model, airframe, frame_by_name(frame), substeps=substeps, initial=initial,
-                 battery=battery)
+                 battery=battery, backend=backend)
 
 
 def battery_params(airframe_file: str | None, cells: int | None, capacity_mah: float | None,
@@ -229,6 +231,8 @@ def battery_params(airframe_file: str | None, cells: int | None, capacity_mah: f
 @click.option("--frame", type=click.Choice(sorted(FRAMES)), default="plus", show_default=True)
 @click.option("--substeps", type=click.IntRange(min=1), default=1, show_default=True,
               help="RK4 sub-steps per SERVO.")
+@click.option("--backend", type=click.Choice(BACKENDS), default="python", show_default=True,
+              help="Rigid-body integrator: compiled (numba), plain Python, or numba if installed.")
 @click.option("--noise", is_flag=True, default=False, help="Add Gaussian sensor noise.")
 @click.option("--noise-seed", type=int, default=0, show_default=True)
 @click.option("--idle-timeout", "idle_timeout_s", type=click.FloatRange(min=0.0, min_open=True),
@@ -248,7 +252,8 @@ def battery_params(airframe_file: str | None, cells: int | None, capacity_mah: f
 def main(bind: str, model: str, airframe_file: str | None, frame: str, substeps: int,
          noise: bool, noise_seed: int, idle_timeout_s: float, initial_alt_m: float | None,
          battery_cells: int | None = None, battery_capacity_mah: float | None = None,
-         battery_soc: float | None = None, no_battery: bool = False) -> None:
+         battery_soc: float | None = None, no_battery: bool = False,
+         backend: str = "python") -> None:
     """Run the plant as a UDP lockstep server (spec: docs/plant_link.md)."""
     try:
         host, port = parse_bind(bind)
@@ -257,8 +262,8 @@ def main(bind: str, model: str, airframe_file: str | None, frame: str, substeps:
             raise ValueError("--initial-alt must be finite")
         battery = battery_params(airframe_file, battery_cells, battery_capacity_mah, battery_soc,
                                  no_battery)
-        plant = make_plant(model, airframe, frame, substeps, initial_alt_m, battery)
-    except (ValueError, OSError) as exc:
+        plant = make_plant(model, airframe, frame, substeps, initial_alt_m, battery, backend)
+    except (ValueError, OSError, ImportError) as exc:
         raise click.UsageError(str(exc)) from None
     lockstep = Lockstep(plant, DEFAULT_NOISE if noise else NO_NOISE, random.Random(noise_seed))
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
