@@ -73,6 +73,8 @@ class FlyAttitude:
 
 Demand = MotorsOff | MotorsIdle | FlyPosition | FlyAttitude
 
+_FLY_METHOD = {mode: "_fly_" + mode.name for mode in FlightMode}  # the per-tick mode handler
+
 
 def _finite(*values: float) -> bool:
     return all(math.isfinite(v) for v in values)
@@ -450,7 +452,7 @@ class Commander:
             else:
                 self._hold_here()
                 return MotorsIdle()
-        return getattr(self, "_fly_" + self.mode.name)(sample)
+        return getattr(self, _FLY_METHOD[self.mode])(sample)
 
     def _check_failsafes(self, s: SensorSample) -> None:
         """GCS, battery and fence failsafes (fc.failsafe); each action announced."""

@@ -18,7 +18,7 @@ a saturated axis is frozen.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 from fc.altitude import altitude_law
 from fc.attitude import angle_law
@@ -47,6 +47,7 @@ def backstepping_step(sample: SensorSample, target: AttitudeAltitudeTarget,
     droll, dpitch, dyaw = body_rates_to_euler_rates(sample.euler_rad, sample.gyro_b_rad_s)
     ix, iy, iz = model.ix_kg_m2, model.iy_kg_m2, model.iz_kg_m2
     thrust_frozen = limits.thrust_high or limits.thrust_low
+    tilt_frozen = limits.roll_pitch or thrust_frozen
     thrust, eps1, eps2 = altitude_law(
         -sample.pos_ned_m[2], -sample.vel_ned_m_s[2], roll, pitch, target.alt,
         est.eps1, est.eps2, gains.altitude, model.mass_kg, model.gravity_m_s2, dt_s,
@@ -54,15 +55,15 @@ def backstepping_step(sample: SensorSample, target: AttitudeAltitudeTarget,
     # roll: φ̈ = (θ̇ψ̇(Iy-Iz) + τx)/Ix + η·φ                                  (4-21)
     tau_x, eta = angle_law(roll - target.roll.value, roll, droll, target.roll, est.eta,
                            gains.roll, ix, dpitch * dyaw * (iy - iz), dt_s,
-                           freeze=limits.roll_pitch or thrust_frozen)
+                           freeze=tilt_frozen)
     # pitch: θ̈ = (φ̇ψ̇(Iz-Ix) + τy)/Iy + μ·θ                                 (4-26)
     tau_y, mu = angle_law(pitch - target.pitch.value, pitch, dpitch, target.pitch, est.mu,
                           gains.pitch, iy, droll * dyaw * (iz - ix), dt_s,
-                          freeze=limits.roll_pitch or thrust_frozen)
+                          freeze=tilt_frozen)
     # yaw: ψ̈ = (φ̇θ̇(Ix-Iy) + τz)/Iz + ρ·ψ                                   (4-20)
     tau_z, rho = angle_law(wrap_pi(yaw - target.yaw.value), yaw, dyaw, target.yaw, est.rho,
                            gains.yaw, iz, droll * dpitch * (ix - iy), dt_s,
-                           freeze=limits.yaw or limits.roll_pitch or thrust_frozen)
+                           freeze=limits.yaw or tilt_frozen)
     out = ControlOutput(sample.time_s, thrust, (tau_x, tau_y, tau_z))
     return out, AdaptiveEstimates(eps1, eps2, rho, eta, mu)
 
@@ -105,9 +106,12 @@ def shape_references(raw_alt_m: float, raw_roll: float, raw_pitch: float, raw_ya
     yaw = command_filter_step(f.yaw, yaw_target, gains.yaw_filter_wn_rad_s, dt_s,
                               accel_limit=gains.yaw_accel_limit_rad_s2)
     if abs(yaw.value) > 4.0:  # keep the filter state near (-π, π] without a jump in the output
-        yaw = replace(yaw, value=wrap_pi(yaw.value))
-    target = AttitudeAltitudeTarget(alt.as_reference(), roll.as_reference(),
-                                    pitch.as_reference(), yaw.as_reference())
+        yaw = FilterState(wrap_pi(yaw.value), yaw.rate, yaw.accel)
+    # Reference(value, rate, accel) of each filter (FilterState.as_reference, inlined)
+    target = AttitudeAltitudeTarget(Reference(alt.value, alt.rate, alt.accel),
+                                    Reference(roll.value, roll.rate, roll.accel),
+                                    Reference(pitch.value, pitch.rate, pitch.accel),
+                                    Reference(yaw.value, yaw.rate, yaw.accel))
     return target, ReferenceFilters(alt, roll, pitch, yaw)
 
 
@@ -116,12 +120,17 @@ BRAKE_AND_HOLD = PositionSetpoint(None)  # zero velocity, hold altitude and head
 
 def setpoint_is_finite(sp: PositionSetpoint) -> bool:
     """True if every number in the setpoint is finite (None fields are allowed)."""
-    values = list(sp.vel_ned_m_s) + list(sp.acc_ned_m_s2)
+    isfinite = math.isfinite
+    vn, ve, vd = sp.vel_ned_m_s
+    an, ae, ad = sp.acc_ned_m_s2
+    if not (isfinite(vn) and isfinite(ve) and isfinite(vd)
+            and isfinite(an) and isfinite(ae) and isfinite(ad)):
+        return False
     if sp.pos_ned_m is not None:
-        values += list(sp.pos_ned_m)
-    if sp.yaw_rad is not None:
-        values.append(sp.yaw_rad)
-    return all(math.isfinite(v) for v in values)
+        pn, pe, pd = sp.pos_ned_m
+        if not (isfinite(pn) and isfinite(pe) and isfinite(pd)):
+            return False
+    return sp.yaw_rad is None or isfinite(sp.yaw_rad)
 
 
 @dataclass(frozen=True, slots=True)

@@ -47,6 +47,13 @@ class FailsafeState:
         return self.gcs_lost or self.batt_low or self.batt_crit or self.fence_breached
 
 
+# (level, latched field, timer field, voltage param, mAh param, action param), critical first
+_BATT_LEVELS = (
+    ("crit", "batt_crit", "batt_crit_since_s", "BATT_CRT_VOLT", "BATT_CRT_MAH", "BATT_FS_CRT_ACT"),
+    ("low", "batt_low", "batt_low_since_s", "BATT_LOW_VOLT", "BATT_LOW_MAH", "BATT_FS_LOW_ACT"),
+)
+
+
 def _mode_for(action: int) -> FlightMode | None:
     return {ACT_LAND: FlightMode.LAND, ACT_RTL: FlightMode.RTL}.get(action)
 
@@ -90,14 +97,9 @@ def check_battery(state: FailsafeState, sample: SensorSample, params: ParamStore
     t = sample.time_s
     timer = params.get("BATT_LOW_TIMER")
     action = None
-    for level in ("crit", "low"):
-        latched = getattr(state, f"batt_{level}")
-        if latched:
+    for level, latched_name, since_name, volt_p, mah_p, act_p in _BATT_LEVELS:
+        if getattr(state, latched_name):
             continue
-        volt_p, mah_p, act_p = (("BATT_CRT_VOLT", "BATT_CRT_MAH", "BATT_FS_CRT_ACT")
-                                if level == "crit" else
-                                ("BATT_LOW_VOLT", "BATT_LOW_MAH", "BATT_FS_LOW_ACT"))
-        since_name = f"batt_{level}_since_s"
         since = getattr(state, since_name)
         if not below(volt_p, mah_p):
             if since is not None:
@@ -107,7 +109,7 @@ def check_battery(state: FailsafeState, sample: SensorSample, params: ParamStore
             state = replace(state, **{since_name: t})
             since = t
         if t - since >= timer:
-            state = replace(state, **{f"batt_{level}": True})
+            state = replace(state, **{latched_name: True})
             if level == "crit":
                 state = replace(state, batt_low=True)
             act = int(params.get(act_p))

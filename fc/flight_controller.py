@@ -11,7 +11,8 @@ import math
 from dataclasses import replace
 
 from fc.commander import Commander, Demand, FlyAttitude, FlyPosition, MotorsIdle, MotorsOff
-from fc.controller import (FlightMemory, backstepping_step, initial_memory,
+from fc.command_filter import FilterState
+from fc.controller import (FlightMemory, ReferenceFilters, backstepping_step, initial_memory,
                            position_control_step, shape_references)
 from fc.estimates import AdaptiveEstimates
 from fc.params import ControllerGains, ParamStore, controller_gains
@@ -39,6 +40,8 @@ class FlightController:
                                      ControlOutput(0.0, 0.0, ZERO3))
         self.last_sample: SensorSample | None = None
         self.last_demand: Demand = MotorsOff()
+        self._idle_version = -1       # ParamStore.version the cached idle speed was made at
+        self._idle_w = 0.0
 
     def params_changed(self) -> None:
         """Rebuild the gains after a parameter set (takes effect at the next tick)."""
@@ -59,16 +62,22 @@ class FlightController:
         return g
 
     def _idle_speed(self) -> float:
-        lo, hi = self.model.omega_min_rad_s, self.model.omega_max_rad_s
-        return lo + self.params.get("MOT_SPIN_ARM") * (hi - lo)
+        """Armed idle rotor speed (MOT_SPIN_ARM), recomputed only when the store changed."""
+        version = self.params.version
+        if self._idle_version != version:
+            lo, hi = self.model.omega_min_rad_s, self.model.omega_max_rad_s
+            self._idle_w = lo + self.params.get("MOT_SPIN_ARM") * (hi - lo)
+            self._idle_version = version
+        return self._idle_w
 
     def tick(self, sample: SensorSample) -> MotorCommand:
         """Compute this tick's rotor commands from the sample (NED/FRD, SI)."""
         self.last_sample = sample
-        thrust = self.last_cmd.achieved.thrust_n if self.last_cmd.achieved else 0.0
+        last_cmd = self.last_cmd
+        thrust = last_cmd.achieved.thrust_n if last_cmd.achieved else 0.0
         demand = self.commander.step(sample, thrust, self.model.weight_n)
         self.last_demand = demand
-        limits = self.last_cmd.limits
+        limits = last_cmd.limits
         if isinstance(demand, (MotorsOff, MotorsIdle)):
             self.memory = initial_memory(sample)
             w = 0.0 if isinstance(demand, MotorsOff) else self._idle_speed()
@@ -95,8 +104,8 @@ class FlightController:
         alt = d.alt_m if d.alt_m is not None else -sample.pos_ned_m[2]
         filters = mem.filters
         if d.alt_m is None:  # thrust given directly: keep the altitude filter on the vehicle
-            filters = replace(filters, alt=replace(filters.alt, value=alt, rate=-sample.vel_ned_m_s[2],
-                                                   accel=0.0))
+            filters = ReferenceFilters(FilterState(alt, -sample.vel_ned_m_s[2], 0.0),
+                                       filters.roll, filters.pitch, filters.yaw)
         pg = gains.position
         target, filters = shape_references(alt, d.roll_rad, d.pitch_rad, d.yaw_rad, filters, gains,
                                            self.dt_s, (pg.climb_max_m_s, pg.descent_max_m_s))
@@ -104,8 +113,10 @@ class FlightController:
                                    self.dt_s)
         if d.thrust_frac is not None:  # STABILIZE: throttle sets thrust (0.5 = hover), tilt-boosted
             tilt = max(math.cos(sample.euler_rad[0]) * math.cos(sample.euler_rad[1]), 0.5)
-            u = replace(u, thrust_n=2.0 * d.thrust_frac * self.model.weight_n / tilt)
-            est = replace(est, eps1=mem.estimates.eps1, eps2=mem.estimates.eps2)
+            u = ControlOutput(u.time_s, 2.0 * d.thrust_frac * self.model.weight_n / tilt,
+                              u.torque_b_nm)
+            est = AdaptiveEstimates(mem.estimates.eps1, mem.estimates.eps2, est.rho, est.eta,
+                                    est.mu)
         self.memory = FlightMemory(est, filters, mem.position)
         return u
 

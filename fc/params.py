@@ -102,13 +102,18 @@ class ParamError(ValueError):
 
 
 class ParamStore:
-    """Current values of the parameter table. ``set`` validates; a refused set changes nothing."""
+    """Current values of the parameter table. ``set`` validates; a refused set changes nothing.
+
+    ``version`` counts accepted sets, so a reader can cache values it derives from
+    the table and refresh them only when the version moved.
+    """
 
     def __init__(self, specs: tuple[ParamSpec, ...] = PARAM_SPECS,
                  overrides: dict[str, float] | None = None) -> None:
         self._specs = specs
         self._by_name = {s.name: s for s in specs}
         self._values = {s.name: float(s.default) for s in specs}
+        self.version = 0
         for name, value in (overrides or {}).items():
             self.set(name, value)
 
@@ -145,6 +150,7 @@ class ParamStore:
         if spec.integer and value != round(value):
             raise ParamError(f"{name}: {value} must be an integer")
         self._values[name] = value
+        self.version += 1
         return value
 
     def as_dict(self) -> dict[str, float]:

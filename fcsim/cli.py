@@ -65,6 +65,9 @@ def _parse_addr(text: str) -> tuple[str, int]:
               show_default=True, help="Plant model.")
 @click.option("--frame", type=click.Choice(sorted(FRAMES)), default="plus", show_default=True,
               help="Rotor layout.")
+@click.option("--plant-backend", "plant_backend", type=click.Choice(["python", "numba", "auto"]),
+              default="python", show_default=True,
+              help="Rigid-body integrator of the plant process (numba: compiled, needs the 'fast' extra).")
 @click.option("--params", "parm_file", type=click.Path(exists=True, dir_okay=False), default=None,
               help="ArduPilot .parm file loaded at start.")
 @click.option("--param", "params", multiple=True, metavar="NAME=VALUE",
@@ -100,7 +103,8 @@ def _parse_addr(text: str) -> tuple[str, int]:
               help="Fly the built-in take-off/step/hover demo in one process and report.")
 def main(rate_hz, speedup, plant, frame, parm_file, params, airframe_file, home_text, gcs, sysid,
          duration_s, log_dir, plant_addr, scenario_file, in_process, param_store=None,
-         no_param_store=False, signing_key_file=None, tlog_path=None) -> None:
+         no_param_store=False, signing_key_file=None, tlog_path=None,
+         plant_backend="python") -> None:
     """Fly the thesis's adaptive backstepping controller, reachable over MAVLink like an ArduCopter."""
     store = ParamStore()
     storage = None
@@ -157,7 +161,8 @@ def main(rate_hz, speedup, plant, frame, parm_file, params, airframe_file, home_
     from fcsim.sitl_run import run_sitl
     sys.exit(run_sitl(store, airframe, plant, frame, airframe_file, rate_hz, speedup, home,
                       endpoints, duration_s, log_dir, addr, scenario,
-                      param_storage=storage, signing_key=signing_key, tlog_path=tlog_path))
+                      param_storage=storage, signing_key=signing_key, tlog_path=tlog_path,
+                      plant_backend=plant_backend))
 
 
 def _in_process_demo(store: ParamStore, airframe, plant: str, frame: str, rate_hz: float,

@@ -28,7 +28,7 @@ def run_sitl(store: ParamStore, airframe: Airframe, plant: str, frame: str,
              home: tuple[float, float, float], endpoints: list[str], duration_s: float | None,
              log_dir: str | None, plant_addr: tuple[str, int] | None, scenario,
              param_storage=None, signing_key: bytes | None = None,
-             tlog_path: str | None = None) -> int:
+             tlog_path: str | None = None, plant_backend: str = "python") -> int:
     """Run fc-sim's main job; returns the process exit code.
 
     ``param_storage`` (fcsim.param_storage.ParamStorage or None): each accepted PARAM_SET
@@ -38,7 +38,8 @@ def run_sitl(store: ParamStore, airframe: Airframe, plant: str, frame: str,
     proc = None
     if plant_addr is None:
         # the child plant exits by itself 3 s after the FC stops sending (even if the FC is killed)
-        args = ["--model", plant, "--frame", frame, "--idle-timeout", "3"]
+        args = ["--model", plant, "--frame", frame, "--idle-timeout", "3",
+                "--backend", plant_backend if plant == "rigid_body" else "python"]
         if airframe_file:
             args += ["--airframe", airframe_file]
         proc, plant_addr = plant_process.start(*args)

@@ -185,12 +185,33 @@ class Mixer:
         lo, hi = self.f_min_n, self.f_max_n
         if lo <= f1 <= hi and lo <= f2 <= hi and lo <= f3 <= hi and lo <= f4 <= hi:
             # common case: the exact solution fits; ω = sqrt(F/Kp), clip is round-off only
-            kp, w_lo, w_hi = self.kp_n_s2_rad2, self.omega_min_rad_s, self.omega_max_rad_s
-            omega = (min(w_hi, max(w_lo, math.sqrt(f1 / kp))), min(w_hi, max(w_lo, math.sqrt(f2 / kp))),
-                     min(w_hi, max(w_lo, math.sqrt(f3 / kp))), min(w_hi, max(w_lo, math.sqrt(f4 / kp))))
-            return MotorCommand(time_s=u.time_s, omega_rad_s=omega, limits=NO_LIMITS,
-                                achieved=self.forces_to_control(self.speeds_to_forces(omega), u.time_s))
+            return self._mix_unsaturated(u.time_s, f1, f2, f3, f4)
         return self._mix_saturated(u.time_s, t, tx, ty, tz, NO_LIMITS)
+
+    def _mix_unsaturated(self, time_s: float, f1: float, f2: float, f3: float,
+                         f4: float) -> MotorCommand:
+        """Fast path of ``mix`` when F = A·u is inside [F_min, F_max] on every rotor.
+
+        ω_i = sqrt(F_i/Kp) clipped to [ω_min, ω_max] (round-off only), and the achieved
+        output B·(Kp·ω·|ω|); the same arithmetic, in the same order, as
+        ``speeds_to_forces`` and ``forces_to_control``, written out on locals.
+        """
+        kp, w_lo, w_hi = self.kp_n_s2_rad2, self.omega_min_rad_s, self.omega_max_rad_s
+        sqrt = math.sqrt
+        w1 = min(w_hi, max(w_lo, sqrt(f1 / kp)))
+        w2 = min(w_hi, max(w_lo, sqrt(f2 / kp)))
+        w3 = min(w_hi, max(w_lo, sqrt(f3 / kp)))
+        w4 = min(w_hi, max(w_lo, sqrt(f4 / kp)))
+        # realised forces F_i = Kp·ω_i·|ω_i| (ω_i >= ω_min >= 0 here)
+        g1, g2, g3, g4 = kp * w1 * abs(w1), kp * w2 * abs(w2), kp * w3 * abs(w3), kp * w4 * abs(w4)
+        b0, b1, b2, b3 = self._b
+        achieved = ControlOutput(
+            time_s,
+            b0[0] * g1 + b0[1] * g2 + b0[2] * g3 + b0[3] * g4,
+            (b1[0] * g1 + b1[1] * g2 + b1[2] * g3 + b1[3] * g4,
+             b2[0] * g1 + b2[1] * g2 + b2[2] * g3 + b2[3] * g4,
+             b3[0] * g1 + b3[1] * g2 + b3[2] * g3 + b3[3] * g4))
+        return MotorCommand(time_s, (w1, w2, w3, w4), NO_LIMITS, achieved)
 
     def _c_interval(self, k: float, s: list[float], q: list[float]) -> tuple[float, float]:
         """Collective thrusts c (N) for which some yaw scale m in [0, 1] is feasible.

@@ -46,6 +46,9 @@ STATE_SIZE = _STATE.size    # 300
 MAX_DATAGRAM = 512          # receive buffer large enough for every message
 
 _HELLO_BYTES = _HEADER.pack(MAGIC, VERSION, MSG_HELLO, 0)
+_unpack_header = _HEADER.unpack_from
+_unpack_state = _STATE.unpack_from
+_unpack_servo = _SERVO.unpack_from
 _BYE_BYTES = _HEADER.pack(MAGIC, VERSION, MSG_BYE, 0)
 _isfinite = math.isfinite
 _nan = math.nan
@@ -146,22 +149,16 @@ def decode(data: bytes) -> Frame:
     n = len(data)
     if n < HEADER_SIZE:
         raise LinkError(f"datagram of {n} bytes is shorter than the {HEADER_SIZE}-byte header")
-    magic, version, msg_type, frame = _HEADER.unpack_from(data)
+    magic, version, msg_type, frame = _unpack_header(data)
     if magic != MAGIC:
         raise LinkError(f"bad magic 0x{magic:08x} (expected 0x{MAGIC:08x})")
     if version != VERSION:
         raise LinkError(f"version mismatch: datagram has version {version}, this end speaks "
                         f"{VERSION} (docs/plant_link.md)")
-    if msg_type == MSG_SERVO:
-        _check_size(n, SERVO_SIZE, "SERVO")
-        _, _, _, _, dt_s, w1, w2, w3, w4, flags = _SERVO.unpack(data)
-        if not (_isfinite(dt_s) and _isfinite(w1) and _isfinite(w2) and _isfinite(w3)
-                and _isfinite(w4)):
-            raise LinkError(f"SERVO frame {frame} carries non-finite values")
-        return ServoFrame(frame, dt_s, (w1, w2, w3, w4), flags)
-    if msg_type == MSG_STATE:
-        _check_size(n, STATE_SIZE, "STATE")
-        v = _STATE.unpack(data)
+    if msg_type == MSG_STATE:  # the hot path (one per tick) first; types are distinct
+        if n != STATE_SIZE:
+            _check_size(n, STATE_SIZE, "STATE")
+        v = _unpack_state(data)
         on_ground = bool(v[39] & STATE_FLAG_ON_GROUND)
         t = v[4]
         rotor = v[17:21]
@@ -169,10 +166,17 @@ def decode(data: bytes) -> Frame:
         # a NaN battery field ("no monitor") decodes as the math.nan object, the
         # SensorSample default, so a sample without a monitor round-trips equal
         bv, ba, bm = v[36], v[37], v[38]
-        sample = SensorSample(t, v[21:24], v[24:27], v[27:30], v[30:33], v[33:36], rotor, on_ground,
-                              bv if bv == bv else _nan, ba if ba == ba else _nan,
+        sample = SensorSample(t, v[21:24], v[24:27], v[27:30], v[30:33], v[33:36], rotor,
+                              on_ground, bv if bv == bv else _nan, ba if ba == ba else _nan,
                               bm if bm == bm else _nan)
         return StateFrame(frame, state, sample)
+    if msg_type == MSG_SERVO:
+        _check_size(n, SERVO_SIZE, "SERVO")
+        _, _, _, _, dt_s, w1, w2, w3, w4, flags = _unpack_servo(data)
+        if not (_isfinite(dt_s) and _isfinite(w1) and _isfinite(w2) and _isfinite(w3)
+                and _isfinite(w4)):
+            raise LinkError(f"SERVO frame {frame} carries non-finite values")
+        return ServoFrame(frame, dt_s, (w1, w2, w3, w4), flags)
     if msg_type == MSG_HELLO:
         _check_size(n, HEADER_SIZE, "HELLO")
         return HelloFrame(frame)
