@@ -9,7 +9,6 @@ from __future__ import annotations
 import math
 import socket
 import struct
-import threading
 import time
 from dataclasses import fields
 
@@ -17,20 +16,17 @@ import pymap3d
 import pytest
 
 from mavlink_bridge.dialect import mavlink as ml, mavutil, packer  # MAVLINK20 before connections
-from fc.commands import (ACCEPTED, ClearMission, CommandResult, FlightMode, LoadMission, Result,
-                         SetCurrentItem, StartMission)
+from fc.commands import (ACCEPTED, ClearMission, FlightMode, LoadMission, SetCurrentItem, StartMission)
 from fc.mission_items import Mission, MissionCmd
-from fc.params import ParamStore
 from fc.status import FlightStatus, LandedState, SystemStatus
 from mavlink_bridge import inbound
-from mavlink_bridge.bridge import MavlinkBridge
 from mavlink_bridge.missions import ItemError, MissionServer, RawItem, convert_item
 from mavlink_bridge.streams import STREAM_GROUPS, StreamScheduler
 from mavlink_bridge.telemetry import ENCODERS, TelemetryContext
 from pymavlink import mavwp
 from vehicle.types import ControlOutput, MixerLimits, SensorSample
 
-HOME = (47.397742, 8.545594, 488.0)
+from bridge_harness import HOME, BridgeHarness
 DT_S = 0.01
 TIMEOUT_S = 0.15
 RETRIES = 3
@@ -203,48 +199,19 @@ def free_udp_port() -> int:
         return s.getsockname()[1]
 
 
-class Harness:
+class Harness(BridgeHarness):
+    """Bridge with short mission timeouts; the status carries mission_current/count."""
+
     def __init__(self, port: int) -> None:
-        self.commands: list = []
-        self.deny: set[type] = set()
         self.mission_current = 0
         self.mission_count = 0
-        self.bridge = MavlinkBridge([f"udpout:127.0.0.1:{port}"], params=ParamStore(), home_lla=HOME,
-                                    handler=self.handle, mission_timeout_s=TIMEOUT_S,
-                                    mission_retries=RETRIES)
-        self.sim_s = 0.0
-        self._stop = threading.Event()
-        self._lock = threading.Lock()
-        self._thread = threading.Thread(target=self._run, daemon=True)
-        self._thread.start()
-
-    def handle(self, cmd) -> CommandResult:
-        self.commands.append(cmd)
-        if type(cmd) in self.deny:
-            return CommandResult(Result.DENIED, "not now")
-        return ACCEPTED
+        super().__init__([f"udpout:127.0.0.1:{port}"],
+                         lambda t: make_status(t, mission_current=self.mission_current,
+                                               mission_count=self.mission_count),
+                         DT_S, mission_timeout_s=TIMEOUT_S, mission_retries=RETRIES)
 
     def loads(self) -> list[Mission]:
         return [c.mission for c in self.commands if isinstance(c, LoadMission)]
-
-    def _run(self) -> None:
-        while not self._stop.is_set():
-            with self._lock:
-                st = make_status(self.sim_s, mission_current=self.mission_current,
-                                 mission_count=self.mission_count)
-                self.bridge.poll(self.sim_s, st)
-                self.bridge.send_telemetry(self.sim_s, st)
-                self.sim_s += DT_S
-            time.sleep(0.002)
-
-    def call(self, fn, *a):
-        with self._lock:
-            return fn(*a)
-
-    def close(self) -> None:
-        self._stop.set()
-        self._thread.join(timeout=2)
-        self.bridge.close()
 
 
 @pytest.fixture

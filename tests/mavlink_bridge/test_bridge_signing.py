@@ -4,52 +4,27 @@ from __future__ import annotations
 import hashlib
 import logging
 import os
-import threading
 import time
 
 import pytest
 
 from mavlink_bridge.dialect import mavlink as ml, mavutil, packer  # sets MAVLINK20 first
-from fc.commands import ACCEPTED, Arm, CommandResult
+from fc.commands import ACCEPTED, Arm
 from fc.params import ParamStore
 from mavlink_bridge import signing as sg
 from mavlink_bridge.bridge import MavlinkBridge
+from bridge_harness import BridgeHarness
 from test_bridge_sockets import HOME, fixed_status, free_udp_port, wait_ack
 
 KEY = hashlib.sha256(b"correct horse battery staple").digest()
 WRONG = hashlib.sha256(b"wrong").digest()
 
 
-class Harness:
-    """A bridge (any MavlinkBridge keyword) driven by a thread, 10 ms of sim time per ~2 ms."""
+class Harness(BridgeHarness):
+    """A bridge (any MavlinkBridge keyword) with the fixed status, 10 ms of sim time per ~2 ms."""
 
     def __init__(self, endpoints: list[str], **kw) -> None:
-        self.commands: list = []
-        self.bridge = MavlinkBridge(endpoints, params=ParamStore(), home_lla=HOME,
-                                    handler=self.handle, **kw)
-        self.sim_s = 0.0
-        self._stop = threading.Event()
-        self._lock = threading.Lock()
-        self._thread = threading.Thread(target=self._run, daemon=True)
-        self._thread.start()
-
-    def handle(self, cmd) -> CommandResult:
-        self.commands.append(cmd)
-        return ACCEPTED
-
-    def _run(self) -> None:
-        while not self._stop.is_set():
-            with self._lock:
-                status = fixed_status(self.sim_s)
-                self.bridge.poll(self.sim_s, status)
-                self.bridge.send_telemetry(self.sim_s, status)
-                self.sim_s += 0.01
-            time.sleep(0.002)
-
-    def close(self) -> None:
-        self._stop.set()
-        self._thread.join(timeout=2)
-        self.bridge.close()
+        super().__init__(endpoints, fixed_status, 0.01, **kw)
 
 
 @pytest.fixture

@@ -9,19 +9,16 @@ import math
 import os
 import random
 import socket
-import threading
 import time
 
 import pytest
 
 from mavlink_bridge.dialect import mavlink as ml, mavutil  # sets MAVLINK20 before any connection
-from fc.commands import (ACCEPTED, Arm, CommandResult, FlightMode, Result, SetMode)
-from fc.params import ParamStore
+from fc.commands import (Arm, FlightMode, SetMode)
 from fc.status import FlightStatus, LandedState, Severity, StatusText, SystemStatus
-from mavlink_bridge.bridge import MavlinkBridge
 from vehicle.types import ControlOutput, MixerLimits, SensorSample
 
-HOME = (47.397742, 8.545594, 488.0)
+from bridge_harness import HOME, BridgeHarness  # noqa: F401 (HOME is re-exported to the other tests)
 DT_S = 0.01
 
 
@@ -41,46 +38,13 @@ def fixed_status(t: float) -> FlightStatus:
                         prearm_ok=True, prearm_reason="", plant_link_ok=True)
 
 
-class Harness:
-    """Bridge + fake handler + the thread that drives poll/send_telemetry in simulation time."""
+class Harness(BridgeHarness):
+    """Bridge on udpout endpoints with the fixed status; records accepted PARAM_SETs."""
 
     def __init__(self, ports: list[int]) -> None:
-        self.commands: list = []
-        self.deny: set[type] = set()
-        self.params = ParamStore()
         self.param_sets: list = []
-        self.bridge = MavlinkBridge([f"udpout:127.0.0.1:{p}" for p in ports], params=self.params,
-                                    home_lla=HOME, handler=self.handle,
-                                    on_param_set=lambda n, v: self.param_sets.append((n, v)))
-        self.sim_s = 0.0
-        self._stop = threading.Event()
-        self._lock = threading.Lock()
-        self._thread = threading.Thread(target=self._run, daemon=True)
-        self._thread.start()
-
-    def handle(self, cmd) -> CommandResult:
-        self.commands.append(cmd)
-        if type(cmd) in self.deny:
-            return CommandResult(Result.DENIED, "not now")
-        return ACCEPTED
-
-    def _run(self) -> None:
-        while not self._stop.is_set():
-            with self._lock:
-                status = fixed_status(self.sim_s)
-                self.bridge.poll(self.sim_s, status)
-                self.bridge.send_telemetry(self.sim_s, status)
-                self.sim_s += DT_S
-            time.sleep(0.002)
-
-    def call(self, fn, *a):
-        with self._lock:
-            return fn(*a)
-
-    def close(self) -> None:
-        self._stop.set()
-        self._thread.join(timeout=2)
-        self.bridge.close()
+        super().__init__([f"udpout:127.0.0.1:{p}" for p in ports], fixed_status, DT_S,
+                         on_param_set=lambda n, v: self.param_sets.append((n, v)))
 
 
 @pytest.fixture
