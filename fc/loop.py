@@ -25,7 +25,7 @@ from typing import Callable, Protocol
 
 from fc.flight_controller import FlightController
 from fc.plant_port import PlantLostError, PlantPort
-from fc.status import FlightStatus, LoopTiming, Severity, StatusText
+from fc.status import FlightStatus, LoopTiming, StatusText
 
 SPIN_MARGIN_S = 0.001
 STATUS_EVERY = 5        # ticks between two telemetry snapshots (100 Hz at 500 Hz)

@@ -105,7 +105,7 @@ def test_plant_killed_gives_failsafe_not_a_hang(sitl_factory):
     os.kill(sitl.plant_pid, signal.SIGKILL)
     text = wait_for(m, lambda t: "Plant link lost" in t.text, "STATUSTEXT", 15)
     assert text.severity <= MAV.MAV_SEVERITY_CRITICAL
-    hb = wait_for(m, lambda h: h.system_status == MAV.MAV_STATE_CRITICAL, "HEARTBEAT", 10)
+    wait_for(m, lambda h: h.system_status == MAV.MAV_STATE_CRITICAL, "HEARTBEAT", 10)
     # still serving the ground station: parameters answer, heartbeats keep coming
     m.mav.param_request_read_send(m.target_system, m.target_component, b"RTL_ALT", -1)
     wait_for(m, lambda p: p.param_id == "RTL_ALT", "PARAM_VALUE", 10)
@@ -145,7 +145,7 @@ def test_global_int_setpoint_and_condition_yaw(sitl_factory):
     m.mav.command_long_send(m.target_system, m.target_component, MAV.MAV_CMD_CONDITION_YAW,
                             0, 90.0, 0, 1, 0, 0, 0, 0)
     assert ack(m, MAV.MAV_CMD_CONDITION_YAW).result == MAV.MAV_RESULT_ACCEPTED
-    a = wait_for(m, lambda a: abs(a.yaw - math.pi / 2) < 0.02, "ATTITUDE", 60)
+    wait_for(m, lambda a: abs(a.yaw - math.pi / 2) < 0.02, "ATTITUDE", 60)
     g = wait_for(m, lambda _g: True, "GLOBAL_POSITION_INT")
     assert abs(g.lat - lat * 1e7) < 20 and abs(g.lon - lon * 1e7) < 20
     assert abs(g.hdg - 9000) < 150
