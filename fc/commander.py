@@ -139,6 +139,10 @@ class Commander:
         return self._executor.current_seq if self._executor is not None else 0
 
     @property
+    def mission_finished(self) -> bool:
+        return self._executor is not None and self._executor.finished
+
+    @property
     def target_pos_ned_m(self) -> Vec3 | None:
         return self._target_pos if self.armed and self.landed != LandedState.ON_GROUND else None
 

@@ -150,7 +150,7 @@ class FlightController:
             mission_current=c.mission_current,
             battery_remaining_pct=self._battery_remaining(s),
             fence_enabled=bool(self.params.get("FENCE_ENABLE")),
-            mission_finished=bool(c._executor is not None and c._executor.finished),
+            mission_finished=c.mission_finished,
             failsafe=",".join(name for name, on in (("gcs", c.failsafe.gcs_lost),
                                                      ("battery", c.failsafe.batt_low),
                                                      ("fence", c.failsafe.fence_breached)) if on))
