@@ -8,7 +8,6 @@ hover scenario in one process, with no sockets, and prints what happened.
 from __future__ import annotations
 
 import math
-import signal
 import sys
 import time
 
@@ -194,13 +193,6 @@ def _in_process_demo(store: ParamStore, airframe, plant: str, frame: str, rate_h
                f"(limits {airframe.omega_min_rad_s:g}..{airframe.omega_max_rad_s:g}); "
                f"mixer saturated {100 * log['sat'].mean():.1f} % of ticks")
     click.echo(f"  wall time {wall:.2f} s = {duration_s / wall:.1f}x real time")
-
-
-def install_stop_handlers(stop) -> None:
-    def handler(_signum, _frame):
-        stop()
-    signal.signal(signal.SIGINT, handler)
-    signal.signal(signal.SIGTERM, handler)
 
 
 if __name__ == "__main__":

@@ -13,7 +13,6 @@ from fc.commands import FlightMode
 from fc.status import FlightStatus, Severity, SystemStatus
 from mavlink_bridge import units as u
 from mavlink_bridge.dialect import mavlink as ml
-from vehicle.frames import euler_to_quat
 
 STATUSTEXT_LEN = 50           # characters (bytes) per STATUSTEXT message
 
@@ -335,11 +334,6 @@ def encode_mission_current(mav, status: FlightStatus, ctx: TelemetryContext):
     if total is None:
         total = ctx.mission_count
     return mission_current_message(mav, status, getattr(status, "mission_current", 0), total)
-
-
-def attitude_quaternion(status: FlightStatus) -> tuple[float, float, float, float]:
-    """q_nb of the estimate (FRD body to NED), as MAVLink's ATTITUDE_QUATERNION would carry it."""
-    return euler_to_quat(*status.sample.euler_rad)
 
 
 Encoder = Callable[[ml.MAVLink, FlightStatus, TelemetryContext], object]

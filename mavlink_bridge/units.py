@@ -115,13 +115,3 @@ def lla_to_ned(lat_deg: float, lon_deg: float, alt_m: float, home_lla: LatLonAlt
     """(lat deg, lon deg, alt m AMSL) -> local NED (m, origin home_lla)."""
     n, e, d = pymap3d.geodetic2ned(lat_deg, lon_deg, alt_m, home_lla[0], home_lla[1], home_lla[2])
     return float(n), float(e), float(d)
-
-
-def frac_to_permille(x: float) -> int:
-    """-1..1 -> -1000..1000 (MANUAL_CONTROL axes)."""
-    return clamp_int(x * 1000.0, -1000, 1000)
-
-
-def permille_to_frac(v: int) -> float:
-    """-1000..1000 -> -1..1."""
-    return v / 1000.0
