@@ -111,7 +111,6 @@ class Commander:
         self._armed_idle_since_s = 0.0
         self._rtl_phase = ""
         self._rtl_phase_since_s = 0.0
-        self._last_thrust_n = 0.0
         self._yaw_rate = 0.0
         self._tick_dt_s = 0.0
         self._loiter_moving = False
@@ -425,7 +424,6 @@ class Commander:
         self._tick_dt_s = max(0.0, sample.time_s - self._now) if self._sample else 0.0
         self._now = sample.time_s
         self._sample = sample
-        self._last_thrust_n = last_thrust_n
         if not self.armed:
             self._hold_here()
             return MotorsOff()
