@@ -96,6 +96,14 @@ def _parse_addr(text: str) -> tuple[str, int]:
               help="Write a MAVLink telemetry log (.tlog) here (with --log: DIR/flight.tlog).")
 @click.option("--plant-addr", "plant_addr", default=None, metavar="127.0.0.1:PORT",
               help="Attach to a plant already running (sitl-plant) instead of starting one.")
+@click.option("--plant-link", "plant_link", type=click.Choice(["shm", "udp"]), default=None,
+              help="Transport to the plant fc-sim starts: shared memory or loopback UDP "
+                   "[default: shm on x86-64 Linux with /dev/shm, else udp; --plant-addr: udp].")
+@click.option("--cpu-affinity", "cpu_affinity", type=click.Choice(["split", "same", "none"]),
+              default=None,
+              help="Pin fc-sim and its plant: split = one CPU each, same = both on one CPU, "
+                   "none = leave it to the scheduler [default: split for shm, none for udp; "
+                   "needs 2 usable CPUs, else none].")
 @click.option("--scenario", "scenario_file", type=click.Path(exists=True, dir_okay=False),
               default=None, help="JSON commands applied at simulation times (see fcsim/scenario.py).")
 @click.option("--in-process", "in_process", is_flag=True,
@@ -103,7 +111,7 @@ def _parse_addr(text: str) -> tuple[str, int]:
 def main(rate_hz, speedup, plant, frame, parm_file, params, airframe_file, home_text, gcs, sysid,
          duration_s, log_dir, plant_addr, scenario_file, in_process, param_store=None,
          no_param_store=False, signing_key_file=None, tlog_path=None,
-         plant_backend="python") -> None:
+         plant_backend="python", plant_link=None, cpu_affinity=None) -> None:
     """Fly the thesis's adaptive backstepping controller, reachable over MAVLink like an ArduCopter."""
     store = ParamStore()
     storage = None
@@ -137,6 +145,15 @@ def main(rate_hz, speedup, plant, frame, parm_file, params, airframe_file, home_
         _in_process_demo(store, airframe, plant, frame, rate_hz, duration_s or 20.0)
         return
     addr = _parse_addr(plant_addr) if plant_addr else None
+    if addr is not None and plant_link == "shm":
+        raise click.BadParameter("--plant-addr attaches over UDP; it excludes --plant-link shm",
+                                 param_hint="--plant-link")
+    if plant_link == "shm":
+        from vehicle.shm_link import ShmUnsupported, check_supported
+        try:
+            check_supported()
+        except ShmUnsupported as exc:
+            raise click.BadParameter(str(exc), param_hint="--plant-link") from None
     scenario = None
     if scenario_file:
         from fcsim.scenario import load_scenario
@@ -161,7 +178,8 @@ def main(rate_hz, speedup, plant, frame, parm_file, params, airframe_file, home_
     sys.exit(run_sitl(store, airframe, plant, frame, airframe_file, rate_hz, speedup, home,
                       endpoints, duration_s, log_dir, addr, scenario,
                       param_storage=storage, signing_key=signing_key, tlog_path=tlog_path,
-                      plant_backend=plant_backend))
+                      plant_backend=plant_backend, plant_link=plant_link,
+                      cpu_affinity=cpu_affinity))
 
 
 def _in_process_demo(store: ParamStore, airframe, plant: str, frame: str, rate_hz: float,

@@ -1,6 +1,7 @@
 """Wire the two-process SITL: plant process, flight-controller loop, MAVLink links."""
 from __future__ import annotations
 
+import os
 import signal
 
 import click
@@ -9,9 +10,11 @@ from fc.flight_controller import FlightController
 from fc.loop import FlightLoop
 from fc.params import ParamStore
 from fc.plant_port import PlantLostError, UdpPlantPort
+from fc.shm_plant_port import ShmPlantPort
 from sitl import process as plant_process
 from vehicle.airframe import Airframe
 from vehicle.geometry import frame_by_name
+from vehicle.shm_link import DEFAULT_SPIN_S, ShmChannel, shm_supported
 
 __version__ = (0, 1, 0)
 
@@ -22,27 +25,80 @@ def _param_set(fc: FlightController, param_storage, name: str, value: float) -> 
         param_storage.record(name, value)
 
 
+def choose_cpus(cpu_affinity: str | None, link: str) -> tuple[int | None, int | None, str]:
+    """(fc-sim's CPU, the plant's CPU, the mode applied) for --cpu-affinity.
+
+    Default: "split" for shm (both ends spin on their counter: one core each), "none"
+    for udp (measured: pinning UDP to one or two cores gains nothing). Pinning needs at
+    least 2 usable CPUs; with fewer it is "none" whatever was asked.
+    """
+    mode = cpu_affinity or ("split" if link == "shm" else "none")
+    try:
+        usable = sorted(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        usable = []
+    if mode == "none" or len(usable) < 2:
+        return None, None, "none"
+    if mode == "same":
+        return usable[0], usable[0], mode
+    return usable[0], usable[1], mode
+
+
+def _start_shm_plant(args: list[str], spin_s: float, plant_cpu: int | None
+                     ) -> tuple[ShmPlantPort, object]:
+    """Create the channel, start the plant on it, unlink the name once the plant has
+    attached; (port, plant process). spin_s: both ends' spin budget (0 on one core,
+    where spinning would only delay the peer it waits for)."""
+    channel = ShmChannel.create(spin_s=spin_s)
+    try:
+        proc = plant_process.start_shm(channel.path, *args, "--shm-spin-us",
+                                       f"{spin_s * 1e6:g}", cpu=plant_cpu)
+    except BaseException:
+        channel.close()
+        raise
+    channel.unlink()  # both ends have it mapped: from now on nothing can be left behind
+    return ShmPlantPort(channel, proc.pid), proc
+
+
 def run_sitl(store: ParamStore, airframe: Airframe, plant: str, frame: str,
              airframe_file: str | None, rate_hz: float, speedup: float,
              home: tuple[float, float, float], endpoints: list[str], duration_s: float | None,
              log_dir: str | None, plant_addr: tuple[str, int] | None, scenario,
              param_storage=None, signing_key: bytes | None = None,
-             tlog_path: str | None = None, plant_backend: str = "python") -> int:
+             tlog_path: str | None = None, plant_backend: str = "python",
+             plant_link: str | None = None, cpu_affinity: str | None = None) -> int:
     """Run fc-sim's main job; returns the process exit code.
+
+    plant_link: "shm", "udp" or None (shm when fc-sim starts the plant and the machine
+    supports it, else udp). cpu_affinity: "split", "same", "none" or None (split for shm,
+    none for udp); see ``choose_cpus``.
 
     ``param_storage`` (fcsim.param_storage.ParamStorage or None): each accepted PARAM_SET
     is saved to it synchronously (atomic file replace), after fc.params_changed().
     """
     fc = FlightController(store, airframe, frame_by_name(frame), rate_hz)
     proc = None
+    link = plant_link or ("udp" if plant_addr is not None or not shm_supported() else "shm")
+    fc_cpu, plant_cpu, affinity = choose_cpus(cpu_affinity, link)
+    # spinning pays only when each end has a core of its own
+    spin_s = DEFAULT_SPIN_S if affinity == "split" or (
+        affinity == "none" and len(os.sched_getaffinity(0)) >= 2) else 0.0
+    if fc_cpu is not None:
+        os.sched_setaffinity(0, {fc_cpu})
     if plant_addr is None:
         # the child plant exits by itself 3 s after the FC stops sending (even if the FC is killed)
         args = ["--model", plant, "--frame", frame, "--idle-timeout", "3",
                 "--backend", plant_backend if plant == "rigid_body" else "python"]
         if airframe_file:
             args += ["--airframe", airframe_file]
-        proc, plant_addr = plant_process.start(*args)
-    port = UdpPlantPort(plant_addr)
+        if link == "shm":
+            port, proc = _start_shm_plant(args, spin_s, plant_cpu)
+            where = f"over shm {port.channel.path}"
+        else:
+            proc, plant_addr = plant_process.start(*args, cpu=plant_cpu)
+    if link == "udp":
+        port = UdpPlantPort(plant_addr)
+        where = f"at {plant_addr[0]}:{plant_addr[1]}"
     links = []
     bridge = None
     if endpoints:
@@ -71,10 +127,12 @@ def run_sitl(store: ParamStore, airframe: Airframe, plant: str, frame: str,
         loop.stop()
     signal.signal(signal.SIGINT, stop)
     signal.signal(signal.SIGTERM, stop)
-    where = ", ".join(endpoints) if endpoints else "no MAVLink endpoint"
-    click.echo(f"fc-sim: {plant} plant at {plant_addr[0]}:{plant_addr[1]}"
+    gcs_where = ", ".join(endpoints) if endpoints else "no MAVLink endpoint"
+    pinned = ("" if fc_cpu is None else f", fc-sim on CPU {fc_cpu}"
+              + ("" if plant_cpu is None else f", plant on CPU {plant_cpu}"))
+    click.echo(f"fc-sim: {plant} plant {where}"
                f"{f' (pid {proc.pid})' if proc else ''}, {rate_hz:g} Hz, speedup "
-               f"{speedup:g}, MAVLink on {where}", err=True)
+               f"{speedup:g}, MAVLink on {gcs_where}{pinned}", err=True)
     code = 0
     try:
         timing = loop.run(duration_s)
@@ -101,6 +159,11 @@ def run_sitl(store: ParamStore, airframe: Airframe, plant: str, frame: str,
             f"{timing.lateness_median_s * 1e6:.1f} us p99 {timing.lateness_p99_s * 1e6:.1f} us "
             f"max {timing.lateness_max_s * 1e6:.1f} us, missed deadlines {timing.missed_deadlines}, "
             f"plant retransmits {timing.plant_retransmits}", err=True)
+        if isinstance(port, ShmPlantPort):
+            c = port.link_counters()
+            click.echo(f"fc-sim: shm plant link: {c['received']} replies, {c['spin_hits']} found "
+                       f"spinning, {c['blocked']} blocking waits, {c['lost_wakeups']} lost "
+                       f"wake-ups", err=True)
         if s is not None:
             click.echo(f"fc-sim: final NED ({s.pos_ned_m[0]:.3f}, {s.pos_ned_m[1]:.3f}, "
                        f"{s.pos_ned_m[2]:.3f}) m, armed {fc.commander.armed}, mode "

@@ -1,7 +1,9 @@
-"""Start ``sitl-plant`` as a child process, learn its port, stop it by its PID."""
+"""Start ``sitl-plant`` as a child process, learn its port (or attach it to a shared-memory
+channel), stop it by its PID."""
 from __future__ import annotations
 
 import contextlib
+import os
 import subprocess
 import sys
 from typing import Iterator
@@ -9,22 +11,50 @@ from typing import Iterator
 READY_PREFIX = "sitl-plant listening on "
 
 
-def start(*args: str) -> tuple[subprocess.Popen, tuple[str, int]]:
-    """Start the plant server on an ephemeral loopback port; return (process, address).
-
-    ``args`` are extra ``sitl-plant`` options (``--model``, ``--idle-timeout``, ...).
-    Raises RuntimeError (after killing it) if the server does not announce its port.
-    """
-    proc = subprocess.Popen([sys.executable, "-m", "sitl.server", "--bind", "127.0.0.1:0", *args],
+def _launch(argv: list[str], cpu: int | None) -> tuple[subprocess.Popen, str]:
+    """Start ``python -m sitl.server ARGV`` (pinned to ``cpu`` if given); (process, what it
+    announced after READY_PREFIX). Raises RuntimeError (after killing it) if it does not
+    announce itself."""
+    proc = subprocess.Popen([sys.executable, "-m", "sitl.server", *argv],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    if cpu is not None:
+        try:
+            os.sched_setaffinity(proc.pid, {cpu})
+        except OSError:
+            pass  # already gone: reported below
     line = proc.stdout.readline() if proc.stdout else ""
     if not line.startswith(READY_PREFIX):
         proc.kill()
         err = proc.stderr.read() if proc.stderr else ""
         stop(proc, 1.0)
         raise RuntimeError(f"plant process did not start: {line!r} {err!r}")
-    host, _, port = line[len(READY_PREFIX):].strip().rpartition(":")
+    return proc, line[len(READY_PREFIX):].strip()
+
+
+def start(*args: str, cpu: int | None = None) -> tuple[subprocess.Popen, tuple[str, int]]:
+    """Start the plant server on an ephemeral loopback port; return (process, address).
+
+    ``args`` are extra ``sitl-plant`` options (``--model``, ``--idle-timeout``, ...).
+    cpu: pin the process to this CPU (``os.sched_setaffinity``), or None.
+    Raises RuntimeError (after killing it) if the server does not announce its port.
+    """
+    proc, where = _launch(["--bind", "127.0.0.1:0", *args], cpu)
+    host, _, port = where.rpartition(":")
     return proc, (host, int(port))
+
+
+def start_shm(path: str, *args: str, cpu: int | None = None) -> subprocess.Popen:
+    """Start the plant server on the shared-memory channel at ``path`` (made by
+    ``vehicle.shm_link.ShmChannel.create``); return the process once it has attached.
+
+    Raises RuntimeError (after killing it) if the server does not announce itself.
+    """
+    proc, where = _launch(["--shm", path, *args], cpu)
+    if where != f"shm:{path}":
+        proc.kill()
+        stop(proc, 1.0)
+        raise RuntimeError(f"plant process announced {where!r}, expected shm:{path}")
+    return proc
 
 
 def stop(proc: subprocess.Popen, timeout_s: float = 3.0) -> int:

@@ -175,6 +175,33 @@ def serve(sock: socket.socket, lockstep: Lockstep, idle_timeout_s: float) -> str
             signal.signal(s, h)
 
 
+def serve_shm(channel: Any, lockstep: Lockstep, idle_timeout_s: float) -> str:
+    """Answer requests on a ``vehicle.shm_link.ShmChannel`` (server end) until BYE, idle
+    timeout or SIGTERM/SIGINT; the same rules and idle timeout as ``serve``.
+
+    Returns why it stopped.
+    """
+    handle, recv, send = lockstep.handle, channel.recv, channel.send
+    old = {}
+    if threading.current_thread() is threading.main_thread():  # signals: main thread only
+        old = {s: signal.signal(s, _raise_stop) for s in (signal.SIGTERM, signal.SIGINT)}
+    try:
+        data = recv(max(idle_timeout_s, FIRST_DATAGRAM_TIMEOUT_S))
+        while data is not None:
+            reply, bye = handle(data)
+            if bye:
+                return "bye"
+            if reply is not None:
+                send(reply)
+            data = recv(idle_timeout_s)
+        return "idle timeout"
+    except _Stop as stop:
+        return str(stop)
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+
+
 def parse_bind(text: str) -> tuple[str, int]:
     """'HOST:PORT' -> (host, port). The link is loopback-only (no authentication)."""
     host, sep, port_text = text.rpartition(":")
@@ -223,8 +250,15 @@ def battery_params(airframe_file: str | None, cells: int | None, capacity_mah: f
 
 
 @click.command(context_settings={"help_option_names": ["-h", "--help"]})
-@click.option("--bind", default=DEFAULT_BIND, show_default=True,
-              help="HOST:PORT to listen on (loopback only; port 0 = ephemeral).")
+@click.option("--bind", default=None,
+              help=f"HOST:PORT to listen on (loopback only; port 0 = ephemeral) [default: "
+                   f"{DEFAULT_BIND}].")
+@click.option("--shm", "shm_path", type=click.Path(dir_okay=False), default=None,
+              help="Serve over the shared-memory channel at this path (made by fc-sim, "
+                   "vehicle.shm_link) instead of UDP.")
+@click.option("--shm-spin-us", "shm_spin_us", type=click.FloatRange(min=0.0), default=200.0,
+              show_default=True,
+              help="With --shm: spin this long for the next request before blocking, µs.")
 @click.option("--model", type=click.Choice(MODELS), default="rigid_body", show_default=True)
 @click.option("--airframe", "airframe_file", type=click.Path(exists=True, dir_okay=False),
               default=None, help="Airframe TOML (default: thesis Table 3-1).")
@@ -253,10 +287,12 @@ def main(bind: str, model: str, airframe_file: str | None, frame: str, substeps:
          noise: bool, noise_seed: int, idle_timeout_s: float, initial_alt_m: float | None,
          battery_cells: int | None = None, battery_capacity_mah: float | None = None,
          battery_soc: float | None = None, no_battery: bool = False,
-         backend: str = "python") -> None:
-    """Run the plant as a UDP lockstep server (spec: docs/plant_link.md)."""
+         backend: str = "python", shm_path: str | None = None, shm_spin_us: float = 200.0) -> None:
+    """Run the plant as a lockstep server over UDP or shared memory (spec: docs/plant_link.md)."""
     try:
-        host, port = parse_bind(bind)
+        if shm_path is not None and bind is not None:
+            raise ValueError("--bind and --shm exclude each other")
+        host, port = parse_bind(bind or DEFAULT_BIND)
         airframe = load_airframe(airframe_file) if airframe_file else THESIS_AIRFRAME
         if initial_alt_m is not None and not math.isfinite(initial_alt_m):
             raise ValueError("--initial-alt must be finite")
@@ -266,6 +302,9 @@ def main(bind: str, model: str, airframe_file: str | None, frame: str, substeps:
     except (ValueError, OSError, ImportError) as exc:
         raise click.UsageError(str(exc)) from None
     lockstep = Lockstep(plant, DEFAULT_NOISE if noise else NO_NOISE, random.Random(noise_seed))
+    if shm_path is not None:
+        _main_shm(shm_path, shm_spin_us * 1e-6, lockstep, idle_timeout_s)
+        return
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     try:
         try:
@@ -281,6 +320,27 @@ def main(bind: str, model: str, airframe_file: str | None, frame: str, substeps:
         signal.signal(s, signal.SIG_IGN)
     print(f"sitl-plant stopped ({reason}): last_frame={lockstep.last_frame} "
           f"{lockstep.counters.line()}", flush=True)
+
+
+def _main_shm(path: str, spin_s: float, lockstep: Lockstep, idle_timeout_s: float) -> None:
+    """``sitl-plant --shm PATH``: attach, announce, serve, report (as the UDP path)."""
+    from vehicle.shm_link import ShmChannel
+    try:
+        channel = ShmChannel.attach(path, spin_s=spin_s)
+    except (OSError, ValueError) as exc:
+        raise click.ClickException(f"cannot attach {path}: {exc}") from None
+    try:
+        print(f"sitl-plant listening on shm:{path}", flush=True)
+        reason = serve_shm(channel, lockstep, idle_timeout_s)
+    finally:
+        c = channel.counters()
+        channel.close()  # unlinks the name if its creator (the FC) is gone
+    for s in (signal.SIGTERM, signal.SIGINT):  # finish the report even if signalled again
+        signal.signal(s, signal.SIG_IGN)
+    print(f"sitl-plant stopped ({reason}): last_frame={lockstep.last_frame} "
+          f"{lockstep.counters.line()} shm_spin_hits={c['spin_hits']} "
+          f"shm_blocked={c['blocked']} shm_wakeups={c['wakeups']} "
+          f"shm_lost_wakeups={c['lost_wakeups']}", flush=True)
 
 
 if __name__ == "__main__":

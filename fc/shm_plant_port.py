@@ -1,0 +1,110 @@
+"""``ShmPlantPort``: the FC's plant port over the shared-memory channel (``vehicle.shm_link``).
+
+Same ``PlantPort`` protocol and the same lost-plant rule as ``UdpPlantPort``
+(``fc/plant_port.py``): a request unanswered for ``lost_after_s`` raises
+``PlantLostError``; if the plant's PID is known, its exit ends the wait at once
+(pidfd) with the same error. The channel carries the datagrams of
+``vehicle.plant_link`` unchanged (spec: ``docs/plant_link.md``, "Shared-memory
+transport"). Shared memory loses nothing, so nothing is ever retransmitted
+(``retransmissions`` stays 0; the plant drops only malformed or refused requests, and
+an unanswered request ends in PlantLostError as over UDP).
+"""
+from __future__ import annotations
+
+import time
+
+from fc.plant_port import PlantLostError
+from vehicle.plant_link import (LinkError, StateFrame, decode, encode_bye, encode_hello,
+                                encode_servo)
+from vehicle.shm_link import PeerGone, ShmChannel
+from vehicle.types import SensorSample, Vec4, VehicleState
+
+
+class ShmPlantPort:
+    """Lockstep client of ``sitl-plant --shm PATH`` over a ``ShmChannel`` (role client).
+
+    channel: the channel this process created (``ShmChannel.create``); the port owns
+    it from now on and closes it in ``close``.
+    plant_pid: the plant process, watched for a quick PlantLostError (None: only the timeout).
+    lost_after_s: raise PlantLostError when a request is unanswered this long, s.
+
+    Counters: ``exchanges`` (completed), ``retransmissions`` (always 0), ``ignored``
+    (replies that were not the awaited STATE), and the channel's (``link_counters()``).
+    """
+
+    def __init__(self, channel: ShmChannel, plant_pid: int | None = None,
+                 lost_after_s: float = 1.0) -> None:
+        if not lost_after_s > 0.0:
+            raise ValueError("need lost_after_s > 0")
+        self.channel = channel
+        self.plant_pid = plant_pid
+        self.lost_after_s = float(lost_after_s)
+        self.exchanges = 0
+        self.retransmissions = 0
+        self.ignored = 0
+        self._lost: str | None = None
+        if plant_pid is not None:
+            try:
+                channel.watch_peer(plant_pid)
+            except PeerGone:
+                self._lost = f"plant process {plant_pid} is not running"
+
+    # ----------------------------------------------------------------- public
+    def hello(self) -> tuple[int, VehicleState, SensorSample]:
+        """Ask for the plant's current frame counter and state (answers any frame)."""
+        self.channel.discard()
+        reply = self._request(encode_hello(), None, "HELLO")
+        return reply.frame, reply.state, reply.sample
+
+    def exchange(self, frame: int, dt_s: float, omega: Vec4) -> tuple[VehicleState, SensorSample]:
+        """Send SERVO ``frame`` and wait for the STATE of that frame (others are ignored).
+
+        Raises LinkError (a ValueError) for non-finite dt_s or omega, PlantLostError
+        after lost_after_s without the answer or when the plant process exits.
+        """
+        reply = self._request(encode_servo(frame, dt_s, omega), frame, f"SERVO {frame}")
+        self.exchanges += 1
+        return reply.state, reply.sample
+
+    def bye(self) -> None:
+        """Send BYE (unacknowledged; a plant that misses it stops on its idle timeout)."""
+        if self._lost is None:
+            self.channel.send(encode_bye())
+
+    def close(self) -> None:
+        self.channel.close()
+
+    def link_counters(self) -> dict[str, int]:
+        return self.channel.counters()
+
+    def __enter__(self) -> "ShmPlantPort":
+        return self
+
+    def __exit__(self, *_exc: object) -> None:
+        self.close()
+
+    # ---------------------------------------------------------------- private
+    def _request(self, datagram: bytes, frame: int | None, what: str) -> StateFrame:
+        if self._lost is not None:
+            raise PlantLostError(f"no answer to {what}: {self._lost}")
+        ch = self.channel
+        give_up = time.monotonic() + self.lost_after_s
+        ch.send(datagram)
+        remaining = self.lost_after_s
+        while True:
+            try:
+                data = ch.recv(remaining) if remaining > 0 else None
+            except PeerGone:
+                self._lost = f"plant process {self.plant_pid} exited"
+                raise PlantLostError(f"no answer to {what}: {self._lost}") from None
+            if data is None:
+                raise PlantLostError(f"no answer to {what} from the plant over {ch.path} "
+                                     f"within {self.lost_after_s:g} s")
+            try:
+                msg = decode(data)
+            except LinkError:
+                msg = None
+            if type(msg) is StateFrame and (frame is None or msg.frame == frame):
+                return msg
+            self.ignored += 1
+            remaining = give_up - time.monotonic()  # keep waiting for the awaited answer
