@@ -13,13 +13,14 @@ SCENARIO = [
 ]
 
 
-def _fly(tmp_path, name, speedup, duration=5.0):
+def _fly(tmp_path, name, speedup, duration=5.0, extra=()):
+    """Fly SCENARIO with fc-sim (+ ``extra`` options); (flight.csv text, stderr)."""
     scen = tmp_path / "scenario.json"
     scen.write_text(json.dumps(SCENARIO))
     log_dir = tmp_path / name
     proc = subprocess.Popen([sys.executable, "-m", "fcsim.cli", "--speedup", str(speedup),
                              "--duration", str(duration), "--scenario", str(scen),
-                             "--log", str(log_dir)], stdout=subprocess.PIPE,
+                             "--log", str(log_dir), *extra], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
     try:
         out, err = proc.communicate(timeout=120)

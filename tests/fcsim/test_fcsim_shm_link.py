@@ -1,0 +1,35 @@
+"""fc-sim over the shared-memory plant link flies the same flight, bit for bit, as over UDP."""
+import subprocess
+import sys
+
+import pytest
+
+from test_fcsim_sitl_determinism import _fly  # the same scenario and fc-sim invocation
+from vehicle.shm_link import shm_supported
+
+pytestmark = pytest.mark.skipif(not shm_supported(), reason="shm plant link needs x86-64 and /dev/shm")
+
+
+def test_shm_and_udp_links_give_byte_identical_logs(tmp_path):
+    shm, err_shm = _fly(tmp_path, "shm", 0, extra=("--plant-link", "shm"))
+    udp, err_udp = _fly(tmp_path, "udp", 0, extra=("--plant-link", "udp"))
+    assert "plant over shm /dev/shm/qdst-link-" in err_shm and "shm plant link:" in err_shm
+    assert "plant at 127.0.0.1:" in err_udp
+    assert shm.count("\n") == 2501  # header + 5 s at 500 Hz
+    assert shm == udp
+
+
+@pytest.mark.parametrize("affinity", ["same", "none"])
+def test_shm_link_same_flight_with_other_affinities(tmp_path, affinity):
+    """One core (no spinning, every wait on the doorbell) or unpinned: still the same bits."""
+    udp, _ = _fly(tmp_path, "udp", 0, duration=1.0, extra=("--plant-link", "udp"))
+    shm, err = _fly(tmp_path, affinity, 0, duration=1.0,
+                    extra=("--plant-link", "shm", "--cpu-affinity", affinity))
+    assert shm == udp and "plant over shm" in err
+
+
+def test_plant_addr_excludes_shm():
+    r = subprocess.run([sys.executable, "-m", "fcsim.cli", "--no-param-store", "--plant-link",
+                        "shm", "--plant-addr", "127.0.0.1:9810", "--duration", "1"],
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and "--plant-addr attaches over UDP" in r.stderr
