@@ -85,3 +85,24 @@ def running(*args: str) -> Iterator[tuple[subprocess.Popen, int]]:
         if proc.poll() is None:
             proc.terminate()
         stop(proc, 3.0)
+
+
+@contextlib.contextmanager
+def running_shm(*args: str, spin_s: float | None = None) -> Iterator[tuple[subprocess.Popen, object]]:
+    """Context manager: a plant server on a new shared-memory channel for the block; yields
+    (process, the channel's client end, ``vehicle.shm_link.ShmChannel``, name already
+    unlinked); terminated and closed after."""
+    from vehicle.shm_link import DEFAULT_SPIN_S, ShmChannel
+    spin = DEFAULT_SPIN_S if spin_s is None else spin_s
+    channel = ShmChannel.create(spin_s=spin)
+    try:
+        proc = start_shm(channel.path, *args, "--shm-spin-us", f"{spin * 1e6:g}")
+        channel.unlink()
+        try:
+            yield proc, channel
+        finally:
+            if proc.poll() is None:
+                proc.terminate()
+            stop(proc, 3.0)
+    finally:
+        channel.close()
