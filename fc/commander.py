@@ -39,6 +39,16 @@ TAKEOFF_DONE_M = 0.1
 MANUAL_STALE_S = 0.5
 ATTITUDE_TIMEOUT_S = 1.0
 
+# ArduCopter evaluates these failsafes in scheduler tasks, not in its fast loop
+# (ArduCopter/Copter.cpp: update_batt_compass at 10 Hz reads the battery monitor,
+# which runs the battery failsafe; fence_check at 25 Hz; three_hz_loop ->
+# failsafe_gcs_check at 3 Hz). The commander runs them at the same rates in
+# simulation time: a check runs on the first tick of each 1/rate slot of sim time
+# (docs/safety.md), so a flight stays independent of the wall clock.
+BATT_CHECK_HZ = 10.0
+FENCE_CHECK_HZ = 25.0
+GCS_CHECK_HZ = 3.0
+
 
 # --- what the commander asks of the control laws each tick --------------------------
 @dataclass(frozen=True, slots=True)
@@ -72,12 +82,39 @@ class FlyAttitude:
 
 
 Demand = MotorsOff | MotorsIdle | FlyPosition | FlyAttitude
+_MOTORS_OFF, _MOTORS_IDLE = MotorsOff(), MotorsIdle()   # fieldless: one instance each
 
 _FLY_METHOD = {mode: "_fly_" + mode.name for mode in FlightMode}  # the per-tick mode handler
 
 
 def _finite(*values: float) -> bool:
-    return all(math.isfinite(v) for v in values)
+    return all(map(math.isfinite, values))
+
+
+@dataclass(frozen=True, slots=True)
+class _Cfg:
+    """The parameters the commander reads every tick, in the units it uses (one ParamStore version)."""
+
+    disarm_delay_s: float
+    land_speed_m_s: float
+    half_accel_m_s2: float      # WPNAV_ACCEL / 2: the stopping point's deceleration
+    pilot_up_m_s: float
+    pilot_dn_m_s: float
+    max_tilt_rad: float
+    stick_yaw_rate_rad_s: float
+    loit_speed_m_s: float
+    arm_volt: float
+
+    @staticmethod
+    def of(p: ParamStore) -> "_Cfg":
+        up = p.get("PILOT_SPEED_UP") / 100.0
+        # each value is computed with the same operations as the reads it replaces
+        return _Cfg(p.get("DISARM_DELAY"), p.get("LAND_SPEED") / 100.0,
+                    0.5 * p.get("WPNAV_ACCEL") / 100.0, up,
+                    p.get("PILOT_SPEED_DN") / 100.0 or up,
+                    math.radians(p.get("ANGLE_MAX") / 100.0), math.radians(p.get("ACRO_Y_RATE")),
+                    p.get("LOIT_SPEED") / 100.0,
+                    p.get("BATT_ARM_VOLT") or p.get("BATT_LOW_VOLT"))
 
 
 def _rejected(result: Result, reason: str) -> CommandResult:
@@ -120,16 +157,32 @@ class Commander:
         self.reached: list[int] = []
         self.failsafe = FailsafeState()
         self.gcs_age_s: float | None = None   # wall seconds since the last GCS heartbeat
+        self._cfg_version = -1                # ParamStore.version self._cfg_cache was made at
+        self._cfg_cache: _Cfg | None = None
+        self._check_slots = [None, None, None]  # last sim-time slot of the GCS, battery, fence checks
+        self._last_demand: FlyPosition | None = None
+        self._fly = {mode: getattr(self, name) for mode, name in _FLY_METHOD.items()}
+
+    def _cfg(self) -> _Cfg:
+        """The per-tick parameters, re-read only when the ParamStore version moved."""
+        if self._cfg_version != self.params.version:
+            self._cfg_cache = _Cfg.of(self.params)
+            self._cfg_version = self.params.version
+        return self._cfg_cache
 
     # ------------------------------------------------------------------ reporting
     def say(self, text: str, severity: Severity = Severity.INFO) -> None:
         self.events.append(StatusText(severity, text))
 
     def drain_events(self) -> list[StatusText]:
+        if not self.events:
+            return []
         out, self.events = self.events, []
         return out
 
     def drain_reached(self) -> list[int]:
+        if not self.reached:
+            return []
         out, self.reached = self.reached, []
         return out
 
@@ -165,7 +218,7 @@ class Commander:
             return False, f"mode {self.mode.name} not armable"
         if self.mode in MANUAL_THROTTLE_MODES and self._manual is not None and self._manual.z > 0.05:
             return False, "throttle too high"
-        arm_v = self.params.get("BATT_ARM_VOLT") or self.params.get("BATT_LOW_VOLT")
+        arm_v = self._cfg().arm_volt
         if math.isfinite(s.battery_v) and arm_v > 0 and s.battery_v < arm_v:
             return False, f"battery {s.battery_v:.2f} V below {arm_v:.2f} V"
         if not fence_ok_to_arm(s.pos_ned_m, self.home_ned_m, self.params):
@@ -387,7 +440,7 @@ class Commander:
 
     def _stopping_point(self, s: SensorSample) -> Vec3:
         """Where the vehicle stops braking at WPNAV_ACCEL/2 (ArduCopter's stopping point)."""
-        a = 0.5 * self.params.get("WPNAV_ACCEL") / 100.0
+        a = self._cfg().half_accel_m_s2
         vn, ve = s.vel_ned_m_s[0], s.vel_ned_m_s[1]
         k = math.hypot(vn, ve) / (2.0 * a)
         return (s.pos_ned_m[0] + vn * k, s.pos_ned_m[1] + ve * k, s.pos_ned_m[2])
@@ -426,43 +479,63 @@ class Commander:
         self._sample = sample
         if not self.armed:
             self._hold_here()
-            return MotorsOff()
+            return _MOTORS_OFF
         self._update_landed(sample, last_thrust_n, weight_n)
         self._check_failsafes(sample)
         if not self.armed:
-            return MotorsOff()
+            return _MOTORS_OFF
         if self.landed == LandedState.ON_GROUND:
-            delay = self.params.get("DISARM_DELAY")
+            delay = self._cfg().disarm_delay_s
             if delay > 0 and self._now - self._armed_idle_since_s > delay:
                 self._disarm("Auto-disarm: landed")
-                return MotorsOff()
+                return _MOTORS_OFF
             if self.mode in MANUAL_THROTTLE_MODES or self.mode == FlightMode.LOITER:
                 throttle = self._sticks().z
                 if throttle > 0.55 or (self.mode == FlightMode.STABILIZE and throttle > 0.05):
                     self.landed = LandedState.TAKEOFF  # pilot takes off
                     self._alt_hold_m = -sample.pos_ned_m[2]
                 else:
-                    return MotorsIdle()
+                    return _MOTORS_IDLE
             elif self.mode == FlightMode.AUTO:
                 demand = self._fly_AUTO(sample)
                 sp = getattr(demand, "setpoint", None)
                 if sp is None or sp.pos_ned_m is None or sp.pos_ned_m[2] > sample.pos_ned_m[2] - 0.3:
-                    return MotorsIdle()  # the mission does not ask to climb (yet)
+                    return _MOTORS_IDLE  # the mission does not ask to climb (yet)
                 self.landed = LandedState.TAKEOFF
                 self._landed_since_s = None
                 return demand
             else:
                 self._hold_here()
-                return MotorsIdle()
-        return getattr(self, _FLY_METHOD[self.mode])(sample)
+                return _MOTORS_IDLE
+        return self._fly[self.mode](sample)
 
     def _check_failsafes(self, s: SensorSample) -> None:
-        """GCS, battery and fence failsafes (fc.failsafe); each action announced."""
+        """GCS, battery and fence failsafes (fc.failsafe) at their ArduCopter rates; each action announced.
+
+        Each check runs on the first tick of every 1/rate slot of simulation time
+        (GCS_CHECK_HZ, BATT_CHECK_HZ, FENCE_CHECK_HZ); in a tick where several run,
+        they are evaluated in that order against the same state, then acted upon.
+        """
+        t = s.time_s
+        slots = self._check_slots
+        g_slot, b_slot, f_slot = (int(t * GCS_CHECK_HZ + 1e-9), int(t * BATT_CHECK_HZ + 1e-9),
+                                  int(t * FENCE_CHECK_HZ + 1e-9))
+        if g_slot == slots[0] and b_slot == slots[1] and f_slot == slots[2]:
+            return                                  # nothing due this tick
         fs = self.failsafe
-        fs, gcs = check_gcs(fs, self.gcs_age_s, self.params, self.mode, self.armed)
-        fs, batt = check_battery(fs, s, self.params, self.armed)
-        fs, fence = check_fence(fs, s.pos_ned_m, self.home_ned_m, self.params, self.armed)
+        gcs = batt = fence = None
+        if g_slot != slots[0]:
+            slots[0] = g_slot
+            fs, gcs = check_gcs(fs, self.gcs_age_s, self.params, self.mode, self.armed)
+        if b_slot != slots[1]:
+            slots[1] = b_slot
+            fs, batt = check_battery(fs, s, self.params, self.armed)
+        if f_slot != slots[2]:
+            slots[2] = f_slot
+            fs, fence = check_fence(fs, s.pos_ned_m, self.home_ned_m, self.params, self.armed)
         self.failsafe = fs
+        if gcs is None and batt is None and fence is None:
+            return
         for action in (gcs, batt, fence):
             if action is None:
                 continue
@@ -486,12 +559,13 @@ class Commander:
             elif self._target_pos is not None and \
                     abs(s.pos_ned_m[2] - self._target_pos[2]) < TAKEOFF_DONE_M:
                 self.landed = LandedState.IN_AIR
-        descending_mode = self.mode == FlightMode.LAND or (
-            self.mode == FlightMode.RTL and self._rtl_phase == "land") or (
-            self.mode == FlightMode.AUTO and self._auto_descending)
-        still = abs(s.vel_ned_m_s[2]) < 0.15 and math.hypot(s.vel_ned_m_s[0], s.vel_ned_m_s[1]) < 0.3
-        low_thrust = thrust_n < 0.75 * weight_n
-        if still and low_thrust and self.landed != LandedState.TAKEOFF:
+        # cheapest test first: in flight the thrust is near the weight
+        v = s.vel_ned_m_s
+        if thrust_n < 0.75 * weight_n and self.landed != LandedState.TAKEOFF \
+                and abs(v[2]) < 0.15 and math.hypot(v[0], v[1]) < 0.3:
+            descending_mode = self.mode == FlightMode.LAND or (
+                self.mode == FlightMode.RTL and self._rtl_phase == "land") or (
+                self.mode == FlightMode.AUTO and self._auto_descending)
             if self._landed_since_s is None:
                 self._landed_since_s = self._now
             elif self._now - self._landed_since_s >= LANDED_CONFIRM_S:
@@ -512,8 +586,8 @@ class Commander:
         return self._manual
 
     def _climb_from_throttle(self, z: float) -> float:
-        up = self.params.get("PILOT_SPEED_UP") / 100.0
-        dn = self.params.get("PILOT_SPEED_DN") / 100.0 or up
+        cfg = self._cfg()
+        up, dn = cfg.pilot_up_m_s, cfg.pilot_dn_m_s
         dead = 0.1
         if z > 0.5 + dead:
             return up * (z - 0.5 - dead) / (0.5 - dead)
@@ -522,11 +596,11 @@ class Commander:
         return 0.0
 
     def _stick_attitude(self, sticks: ManualControl) -> tuple[float, float]:
-        max_tilt = math.radians(self.params.get("ANGLE_MAX") / 100.0)
+        max_tilt = self._cfg().max_tilt_rad
         return sticks.y * max_tilt, -sticks.x * max_tilt
 
     def _stick_yaw(self, sticks: ManualControl, dt_s: float) -> float:
-        rate = sticks.r * math.radians(self.params.get("ACRO_Y_RATE"))
+        rate = sticks.r * self._cfg().stick_yaw_rate_rad_s
         if rate:
             self._target_yaw = wrap_pi(self._target_yaw + rate * dt_s)
         return self._target_yaw
@@ -550,7 +624,7 @@ class Commander:
         sticks = self._sticks()
         dt = self._dt(s)
         yaw = self._stick_yaw(sticks, dt)
-        vmax = self.params.get("LOIT_SPEED") / 100.0
+        vmax = self._cfg().loit_speed_m_s
         fwd, right = sticks.x * vmax, sticks.y * vmax
         vn = math.cos(yaw) * fwd - math.sin(yaw) * right
         ve = math.sin(yaw) * fwd + math.cos(yaw) * right
@@ -586,9 +660,21 @@ class Commander:
             self._hold_here()  # velocity target timed out: stop (GUID_TIMEOUT)
         if self._yaw_rate:
             self._target_yaw = wrap_pi(self._target_yaw + self._yaw_rate * self._dt(s))
-        sp = PositionSetpoint(self._target_pos, self._target_vel if self._target_pos is None
-                              else ZERO3, yaw_rad=self._target_yaw)
-        return FlyPosition(sp, self.speed_m_s)
+        return self._fly_to(self._target_pos, self._target_vel if self._target_pos is None
+                            else ZERO3, self._target_yaw)
+
+    def _fly_to(self, pos: Vec3 | None, vel: Vec3, yaw: float) -> FlyPosition:
+        """FlyPosition(PositionSetpoint(pos, vel, yaw_rad=yaw), speed_m_s), reusing the last one
+        when nothing changed (a hover asks the same every tick)."""
+        d = self._last_demand
+        if d is not None:
+            sp = d.setpoint
+            if sp.pos_ned_m is pos and sp.vel_ned_m_s is vel and sp.yaw_rad == yaw \
+                    and d.speed_m_s == self.speed_m_s:
+                return d
+        d = FlyPosition(PositionSetpoint(pos, vel, yaw_rad=yaw), self.speed_m_s)
+        self._last_demand = d
+        return d
 
     def _fly_AUTO(self, s: SensorSample) -> Demand:
         from fc.mission import Descend
@@ -615,15 +701,13 @@ class Commander:
         if d is None:  # mission finished: hold where we are (ArduCopter loiters in AUTO)
             if self._target_pos is None:
                 self._hold_here()
-            return FlyPosition(PositionSetpoint(self._target_pos, yaw_rad=self._target_yaw),
-                               self.speed_m_s)
+            return self._fly_to(self._target_pos, ZERO3, self._target_yaw)
         sp = d.setpoint
         self._target_pos = sp.pos_ned_m if sp.pos_ned_m is not None else self._target_pos
         return d
 
     def _fly_BRAKE(self, s: SensorSample) -> Demand:
-        return FlyPosition(PositionSetpoint(self._target_pos, yaw_rad=self._target_yaw),
-                           self.speed_m_s)
+        return self._fly_to(self._target_pos, ZERO3, self._target_yaw)
 
     def _descend(self, s: SensorSample) -> Demand:
         """Hold the horizontal position and descend at LAND_SPEED until the ground stops us."""
@@ -631,7 +715,7 @@ class Commander:
         self._target_pos = (n, e, s.pos_ned_m[2])
         below = (n, e, s.pos_ned_m[2] + 50.0)  # far below: the descent limit sets the rate
         return FlyPosition(PositionSetpoint(below, yaw_rad=self._target_yaw), self.speed_m_s,
-                           descent_m_s=self.params.get("LAND_SPEED") / 100.0)
+                           descent_m_s=self._cfg().land_speed_m_s)
 
     def _fly_LAND(self, s: SensorSample) -> Demand:
         if self.landed == LandedState.IN_AIR:
@@ -663,8 +747,7 @@ class Commander:
         else:  # land
             self.landed = LandedState.LANDING
             return self._descend(s)
-        return FlyPosition(PositionSetpoint(self._target_pos, yaw_rad=self._target_yaw),
-                           self.speed_m_s)
+        return self._fly_to(self._target_pos, ZERO3, self._target_yaw)
 
     def _rtl_next(self, phase: str) -> None:
         self._rtl_phase = phase

@@ -12,6 +12,10 @@ Battery: a threshold (voltage or remaining mAh) must be crossed continuously for
 BATT_LOW_TIMER seconds of simulation time; low and critical latch until disarm.
 Geofence: maximum altitude above home and a circle around home (FENCE_TYPE bits
 1 and 2); a breach latches until the vehicle is FENCE_MARGIN back inside.
+
+The functions do not know how often they are called. The commander calls them at
+ArduCopter's scheduler rates in simulation time (``fc.commander``: battery 10 Hz,
+fence 25 Hz, GCS 3 Hz; docs/safety.md).
 """
 from __future__ import annotations
 
@@ -147,5 +151,11 @@ def check_fence(state: FailsafeState, pos_ned_m: Vec3, home_ned_m: Vec3, params:
 
 
 def fence_ok_to_arm(pos_ned_m: Vec3, home_ned_m: Vec3, params: ParamStore) -> bool:
-    s, _ = check_fence(FailsafeState(), pos_ned_m, home_ned_m, params, armed=True)
-    return not s.fence_breached
+    """False if an enabled fence would count the position as a breach (``check_fence``'s test)."""
+    if int(params.get("FENCE_ENABLE")) == 0:
+        return True
+    kinds = int(params.get("FENCE_TYPE"))
+    if kinds & 1 and home_ned_m[2] - pos_ned_m[2] > params.get("FENCE_ALT_MAX"):
+        return False
+    return not (kinds & 2 and math.hypot(pos_ned_m[0] - home_ned_m[0], pos_ned_m[1] - home_ned_m[1])
+                > params.get("FENCE_RADIUS"))

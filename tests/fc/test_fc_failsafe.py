@@ -73,3 +73,54 @@ def test_fence_altitude_and_radius_breach_then_clear_with_margin():
     assert st.fence_breached and "radius" in act.text
     p.set("FENCE_ENABLE", 0)
     assert check_fence(FailsafeState(), (400.0, 0.0, -500.0), home, p, True)[1] is None
+
+
+# ---------------------------------------------------------------- check rates (Commander)
+def _flying_commander(**params):
+    from fc.commander import Commander
+    from fc.commands import Arm, SetMode, Takeoff
+    c = Commander(ParamStore(overrides=params))
+    c.step(sample(0.0, pos=(0.0, 0.0, 0.0)), 0.0, 4.8)
+    assert c.handle(SetMode(FlightMode.GUIDED)).ok and c.handle(Arm()).ok
+    assert c.handle(Takeoff(5.0)).ok
+    return c
+
+
+def _first_action_time(c, t0, t1, make_sample, text):
+    """Step the commander at 500 Hz from t0 to t1; sim time of the first event containing text."""
+    k = 0
+    while True:
+        t = round(t0 + k * 0.002, 6)
+        if t > t1:
+            return None
+        c.step(make_sample(t), 4.8, 4.8)
+        if any(text in e.text for e in c.drain_events()):
+            return t
+        k += 1
+
+
+def test_battery_failsafe_is_evaluated_at_10_hz_of_simulation_time():
+    # BATT_LOW_TIMER 0: the first evaluation that sees the low voltage acts
+    c = _flying_commander(BATT_LOW_TIMER=0, BATT_LOW_VOLT=11.0, BATT_CRT_VOLT=0)
+    assert _first_action_time(c, 0.002, 1.0, lambda t: sample(t, v=12.0), "Battery") is None
+    # the voltage drops just after the check of the slot starting at 1.0 s: seen at 1.1 s
+    t = _first_action_time(c, 1.002, 2.0, lambda t: sample(t, v=10.8), "Battery low")
+    assert t == pytest.approx(1.1, abs=1e-9)
+    assert c.failsafe.batt_low and c.mode == FlightMode.RTL
+
+
+def test_fence_is_evaluated_at_25_hz_of_simulation_time():
+    c = _flying_commander(FENCE_ALT_MAX=20)
+    assert _first_action_time(c, 0.002, 1.0, lambda t: sample(t, pos=(0, 0, -19.0)), "Fence") is None
+    t = _first_action_time(c, 1.002, 2.0, lambda t: sample(t, pos=(0, 0, -21.0)), "Fence breach")
+    assert t == pytest.approx(1.04, abs=1e-9)
+    assert c.failsafe.fence_breached and c.mode == FlightMode.RTL
+
+
+def test_gcs_failsafe_is_evaluated_at_3_hz_of_simulation_time():
+    c = _flying_commander()
+    c.gcs_age_s = 1.0
+    assert _first_action_time(c, 0.002, 1.1, lambda t: sample(t), "GCS") is None
+    c.gcs_age_s = 6.0                  # older than FS_GCS_TIMEOUT from 1.1 s on
+    t = _first_action_time(c, 1.102, 2.0, lambda t: sample(t), "GCS Failsafe")
+    assert t == pytest.approx(1.334, abs=1e-9)    # the first tick of the slot starting at 4/3 s
