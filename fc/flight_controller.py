@@ -4,17 +4,24 @@
 the same commands at the same simulation times it returns the same motor
 commands, bit for bit. It owns no clock and no socket; ``fc.loop`` paces it and
 moves its inputs and outputs.
+
+Two backends (``fc.backend``), bit-identical: ``"python"`` (default, the reference:
+``fc.controller`` and ``mixer``) and ``"numba"`` (``fc.laws_jit``: the laws and the
+unsaturated mixer in one compiled call per tick; the memory of the laws then lives
+in a float64 array and ``memory`` is built from it only when read).
 """
 from __future__ import annotations
 
 import math
 from dataclasses import replace
 
+from fc.backend import load_kernel, resolve_backend
 from fc.commander import Commander, Demand, FlyAttitude, FlyPosition, MotorsIdle, MotorsOff
 from fc.command_filter import FilterState
 from fc.controller import (FlightMemory, ReferenceFilters, backstepping_step, initial_memory,
                            position_control_step, shape_references)
 from fc.estimates import AdaptiveEstimates
+from fc.position import PositionMemory
 from fc.params import ControllerGains, ParamStore, controller_gains
 from fc.status import FlightStatus, LoopTiming, SystemStatus
 from mixer import Mixer
@@ -23,11 +30,38 @@ from vehicle.geometry import PLUS, FrameGeometry
 from vehicle.types import ControlOutput, MotorCommand, NO_LIMITS, SensorSample, ZERO3
 
 
+# where the numba backend's memory of the laws is (FlightController._mem_src)
+_MEM_NONE, _MEM_IDLE, _MEM_OBJECT, _MEM_ARRAYS = 0, 1, 2, 3
+
+
+def memory_from_state(state) -> FlightMemory:
+    """The FlightMemory held in a ``fc.laws_jit`` state array (S[:N_MEMORY])."""
+    e1, e2, rho, eta, mu, a0, a1, a2, r0, r1, r2, p0, p1, p2, y0, y1, y2, vi_n, vi_e = \
+        state[:19].tolist()
+    return FlightMemory(AdaptiveEstimates(e1, e2, rho, eta, mu),
+                        ReferenceFilters(FilterState(a0, a1, a2), FilterState(r0, r1, r2),
+                                         FilterState(p0, p1, p2), FilterState(y0, y1, y2)),
+                        PositionMemory(vi_n, vi_e))
+
+
+def memory_to_state(mem: FlightMemory, state) -> None:
+    """Write a FlightMemory into a ``fc.laws_jit`` state array."""
+    e, f, p = mem.estimates, mem.filters, mem.position
+    state[:19] = (e.eps1, e.eps2, e.rho, e.eta, e.mu,
+                  f.alt.value, f.alt.rate, f.alt.accel, f.roll.value, f.roll.rate, f.roll.accel,
+                  f.pitch.value, f.pitch.rate, f.pitch.accel, f.yaw.value, f.yaw.rate, f.yaw.accel,
+                  p.vel_int_n_m_s2, p.vel_int_e_m_s2)
+
+
 class FlightController:
-    """Commander, control laws and mixer wired for one tick."""
+    """Commander, control laws and mixer wired for one tick.
+
+    backend: ``"python"`` (default), ``"numba"`` (ImportError without numba) or
+    ``"auto"`` (``fc.backend.resolve_backend``); ``self.backend`` is the one in use.
+    """
 
     def __init__(self, params: ParamStore, model: Airframe, geometry: FrameGeometry = PLUS,
-                 rate_hz: float = 500.0) -> None:
+                 rate_hz: float = 500.0, backend: str = "python") -> None:
         self.params = params
         self.model = model
         self.dt_s = 1.0 / rate_hz
@@ -35,7 +69,16 @@ class FlightController:
         self.commander = Commander(params)
         self._gains_cache: dict[tuple[float, float | None], ControllerGains] = {}
         self._base_gains = controller_gains(params)
-        self.memory: FlightMemory | None = None
+        self._memory: FlightMemory | None = None
+        self.backend = resolve_backend(backend)
+        self._jit = load_kernel() if self.backend == "numba" else None
+        if self._jit is not None:
+            self._state = self._jit.new_state()
+            self._jit_params = self._jit.pack_params(self._base_gains, model, self.mixer,
+                                                     self.dt_s)
+            self._mem_src = _MEM_NONE
+            self._mem_cache: FlightMemory | None = None
+            self._idle_sample: SensorSample | None = None
         self.last_cmd = MotorCommand(0.0, (0.0, 0.0, 0.0, 0.0), NO_LIMITS,
                                      ControlOutput(0.0, 0.0, ZERO3))
         self.last_sample: SensorSample | None = None
@@ -47,6 +90,37 @@ class FlightController:
         """Rebuild the gains after a parameter set (takes effect at the next tick)."""
         self._base_gains = controller_gains(self.params)
         self._gains_cache.clear()
+        if self._jit is not None:
+            self._jit_params = self._jit.pack_params(self._base_gains, self.model, self.mixer,
+                                                     self.dt_s)
+
+    @property
+    def memory(self) -> FlightMemory | None:
+        """Everything the laws remember (None before the first flying tick)."""
+        if self._jit is not None:
+            src = self._mem_src
+            if src == _MEM_ARRAYS:
+                m = self._mem_cache
+                if m is None:
+                    m = self._mem_cache = memory_from_state(self._state)
+                return m
+            if src == _MEM_IDLE:
+                self._memory = initial_memory(self._idle_sample)
+                self._mem_src = _MEM_OBJECT
+        return self._memory
+
+    @memory.setter
+    def memory(self, mem: FlightMemory | None) -> None:
+        self._memory = mem
+        if self._jit is not None:
+            self._mem_src = _MEM_NONE if mem is None else _MEM_OBJECT
+
+    def _estimates(self) -> AdaptiveEstimates:
+        """memory.estimates without building the whole memory (status, every few ticks)."""
+        if self._jit is not None and self._mem_src == _MEM_ARRAYS:
+            return AdaptiveEstimates(*self._state[:5].tolist())
+        mem = self.memory
+        return mem.estimates if mem is not None else AdaptiveEstimates()
 
     def _gains(self, speed_m_s: float, descent_m_s: float | None) -> ControllerGains:
         key = (speed_m_s, descent_m_s)
@@ -79,28 +153,84 @@ class FlightController:
         self.last_demand = demand
         limits = last_cmd.limits
         if isinstance(demand, (MotorsOff, MotorsIdle)):
-            self.memory = initial_memory(sample)
+            if self._jit is None:
+                self._memory = initial_memory(sample)
+            else:  # initial_memory(sample), built only if someone reads it
+                self._idle_sample = sample
+                self._mem_src = _MEM_IDLE
             w = 0.0 if isinstance(demand, MotorsOff) else self._idle_speed()
             omega = (w, w, w, w)
             forces = self.mixer.speeds_to_forces(omega)
             cmd = MotorCommand(sample.time_s, omega, NO_LIMITS,
                                self.mixer.forces_to_control(forces, sample.time_s))
+        elif self._jit is not None:
+            cmd = self._fly_jit(sample, demand, limits)
         else:
-            if self.memory is None:
-                self.memory = initial_memory(sample)
+            if self._memory is None:
+                self._memory = initial_memory(sample)
             if isinstance(demand, FlyPosition):
                 gains = self._gains(demand.speed_m_s, demand.descent_m_s)
-                u, self.memory, _ = position_control_step(sample, demand.setpoint, self.memory,
-                                                          gains, self.model, limits, self.dt_s)
+                u, self._memory, _ = position_control_step(sample, demand.setpoint, self._memory,
+                                                           gains, self.model, limits, self.dt_s)
             else:
                 u = self._fly_attitude(sample, demand, limits)
             cmd = self.mixer.mix(u)
         self.last_cmd = cmd
         return cmd
 
+    def _fly_jit(self, sample: SensorSample, demand: FlyPosition | FlyAttitude,
+                 limits) -> MotorCommand:
+        """The numba backend's flying tick: the same laws and mixer as the Python branch
+        (position_control_step / _fly_attitude, then Mixer.mix) in one compiled call."""
+        jit, state = self._jit, self._state
+        src = self._mem_src
+        if src != _MEM_ARRAYS:        # engage: the memory the Python path would hold now
+            if src == _MEM_OBJECT:
+                memory_to_state(self._memory, state)
+            else:
+                s = sample if src == _MEM_NONE else self._idle_sample
+                _, _, pd0 = s.pos_ned_m
+                r0, p0, y0 = s.euler_rad
+                jit.init_state(state, pd0, r0, p0, y0)
+            self._mem_src = _MEM_ARRAYS
+        self._mem_cache = None
+        pn, pe, pd = sample.pos_ned_m
+        vn, ve, vd = sample.vel_ned_m_s
+        roll, pitch, yaw = sample.euler_rad
+        gp, gq, gr = sample.gyro_b_rad_s
+        lim = 0 if limits is NO_LIMITS else jit.limits_code(limits)
+        if isinstance(demand, FlyPosition):
+            sp = demand.setpoint
+            pos = sp.pos_ned_m
+            if pos is None:
+                spn = spe = spd = 0.0
+            else:
+                spn, spe, spd = pos
+            svn, sve, svd = sp.vel_ned_m_s
+            san, sae, sad = sp.acc_ned_m_s2
+            sy = sp.yaw_rad
+            descent = demand.descent_m_s
+            if descent is None:
+                descent = self._base_gains.position.descent_max_m_s
+            r = jit.fly_position(state, self._jit_params, pn, pe, pd, vn, ve, vd, roll, pitch,
+                                 yaw, gp, gq, gr, pos is not None, spn, spe, spd, svn, sve, svd,
+                                 san, sae, sad, sy is not None, 0.0 if sy is None else sy,
+                                 demand.speed_m_s, descent, lim)
+        else:
+            alt, tf = demand.alt_m, demand.thrust_frac
+            r = jit.fly_attitude(state, self._jit_params, pn, pe, pd, vn, ve, vd, roll, pitch,
+                                 yaw, gp, gq, gr, demand.roll_rad, demand.pitch_rad,
+                                 demand.yaw_rad, alt is not None, 0.0 if alt is None else alt,
+                                 tf is not None, 0.0 if tf is None else tf, lim)
+        t = sample.time_s
+        if r[0]:  # the kernel's mix would saturate (or is not its case): Python mixer
+            return self.mixer.mix(ControlOutput(t, r[9], (r[10], r[11], r[12])))
+        return MotorCommand(t, (r[1], r[2], r[3], r[4]), NO_LIMITS,
+                            ControlOutput(t, r[5], (r[6], r[7], r[8])))
+
     def _fly_attitude(self, sample: SensorSample, d: FlyAttitude, limits) -> ControlOutput:
         gains = self._base_gains
-        mem = self.memory
+        mem = self._memory
         alt = d.alt_m if d.alt_m is not None else -sample.pos_ned_m[2]
         filters = mem.filters
         if d.alt_m is None:  # thrust given directly: keep the altitude filter on the vehicle
@@ -117,7 +247,7 @@ class FlightController:
                               u.torque_b_nm)
             est = AdaptiveEstimates(mem.estimates.eps1, mem.estimates.eps2, est.rho, est.eta,
                                     est.mu)
-        self.memory = FlightMemory(est, filters, mem.position)
+        self._memory = FlightMemory(est, filters, mem.position)
         return u
 
     def _battery_remaining(self, s: SensorSample) -> int:
@@ -145,7 +275,7 @@ class FlightController:
             motor_omega_rad_s=cmd.omega_rad_s, limits=cmd.limits, prearm_ok=ok,
             prearm_reason=reason, plant_link_ok=plant_link_ok,
             target_pos_ned_m=c.target_pos_ned_m, target_yaw_rad=c.target_yaw_rad,
-            estimates=self.memory.estimates if self.memory else AdaptiveEstimates(),
+            estimates=self._estimates(),
             timing=timing, speed_m_s=c.speed_m_s, mission_count=len(c.mission),
             mission_current=c.mission_current,
             battery_remaining_pct=self._battery_remaining(s),

@@ -9,6 +9,11 @@ time. Every tick:
     plant.step(cmd.omega_rad_s, dt)                   (sitl, RK4 sub-stepped)
 
 and the limits the mixer hit are fed back to the next controller tick.
+
+Backends: ``SimConfig.fc_backend`` selects the control laws of ``position_tick``
+("python", the reference, or "numba", ``fc.laws_jit``: laws and unsaturated mixer in
+one compiled call, bit-identical; "auto": numba if importable) and
+``SimConfig.plant_backend`` the plant's integrator (``sitl.Plant(backend=...)``).
 """
 from __future__ import annotations
 
@@ -18,6 +23,7 @@ from typing import Callable
 
 import numpy as np
 
+from fc.backend import load_kernel, resolve_backend
 from fc.controller import (CONTROLLERS, FlightMemory, filters_at, initial_memory,
                            position_control_step, shape_references)
 from fc.estimates import AdaptiveEstimates
@@ -27,7 +33,8 @@ from sitl import Plant, SensorNoise, Uncertainty, sense
 from vehicle.airframe import THESIS_AIRFRAME, Airframe
 from vehicle.geometry import PLUS, FrameGeometry
 from vehicle.types import (AttitudeAltitudeTarget, ControlOutput, MixerLimits, NO_LIMITS,
-                           PositionSetpoint, Reference, SensorSample, VehicleState)
+                           MotorCommand, PositionSetpoint, Reference, SensorSample,
+                           VehicleState)
 
 LOG_FIELDS = ("t", "n", "e", "d", "vn", "ve", "vd", "roll", "pitch", "yaw", "p", "q", "r",
               "w1", "w2", "w3", "w4", "U1", "tx", "ty", "tz",
@@ -37,7 +44,11 @@ LOG_FIELDS = ("t", "n", "e", "d", "vn", "ve", "vd", "roll", "pitch", "yaw", "p",
 
 @dataclass(frozen=True)
 class SimConfig:
-    """What to simulate. rate_hz is the controller rate; plant_substeps RK4 steps per tick."""
+    """What to simulate. rate_hz is the controller rate; plant_substeps RK4 steps per tick.
+
+    fc_backend: control laws of ``position_tick`` ("python", "numba", "auto");
+    plant_backend: the plant's integrator (``sitl.Plant``'s backend). Both bit-identical.
+    """
 
     plant_model: str = "rigid_body"
     rate_hz: float = 500.0
@@ -50,6 +61,8 @@ class SimConfig:
     uncertainty: Uncertainty = field(default_factory=Uncertainty)
     noise: SensorNoise = field(default_factory=SensorNoise)
     seed: int = 0
+    fc_backend: str = "python"
+    plant_backend: str = "python"
 
 
 @dataclass
@@ -74,12 +87,22 @@ def simulate(cfg: SimConfig, tick: TickFn, duration_s: float,
     """Run ``tick`` (one controller tick) against the plant for duration_s of simulated time."""
     dt = 1.0 / cfg.rate_hz
     plant = Plant(cfg.plant_model, cfg.airframe, cfg.geometry, cfg.uncertainty, cfg.full_terms,
-                  cfg.ideal_actuator, cfg.plant_substeps, initial)
-    mixer = Mixer.from_airframe(cfg.airframe, cfg.geometry, ideal=cfg.ideal_actuator)
+                  cfg.ideal_actuator, cfg.plant_substeps, initial, backend=cfg.plant_backend)
     rng = random.Random(cfg.seed)
+    n_ticks = int(round(duration_s * cfg.rate_hz))
+    if isinstance(tick, JitPositionTick):
+        rows = _run_jit(cfg, tick, plant, rng, n_ticks, dt)
+    else:
+        rows = _run(cfg, tick, plant, rng, n_ticks, dt)
+    arr = np.array(rows, dtype=float).reshape(-1, len(LOG_FIELDS))
+    return SimLog({name: arr[:, i] for i, name in enumerate(LOG_FIELDS)})
+
+
+def _run(cfg: SimConfig, tick: TickFn, plant: Plant, rng, n_ticks: int, dt: float) -> list[tuple]:
+    """The loop for any TickFn: laws, then the Python mixer; one log row per tick."""
+    mixer = Mixer.from_airframe(cfg.airframe, cfg.geometry, ideal=cfg.ideal_actuator)
     limits = NO_LIMITS
     rows: list[tuple] = []
-    n_ticks = int(round(duration_s * cfg.rate_hz))
     for _ in range(n_ticks):
         state = plant.state
         sample = sense(state, cfg.airframe, cfg.noise, rng, plant.accel_ned_m_s2)
@@ -92,8 +115,31 @@ def simulate(cfg: SimConfig, tick: TickFn, duration_s: float,
                      target.alt.value, target.roll.value, target.pitch.value, target.yaw.value,
                      e.eps1, e.eps2, e.rho, e.eta, e.mu, float(limits.any)))
         plant.step(cmd.omega_rad_s, dt)
-    arr = np.array(rows, dtype=float).reshape(-1, len(LOG_FIELDS))
-    return SimLog({name: arr[:, i] for i, name in enumerate(LOG_FIELDS)})
+    return rows
+
+
+def _run_jit(cfg: SimConfig, tick: "JitPositionTick", plant: Plant, rng, n_ticks: int,
+             dt: float) -> list[tuple]:
+    """The same loop for a numba position tick: laws and mixer in one call (``mix_step``),
+    target and estimates read from its state array; the same log rows as ``_run``."""
+    limits = NO_LIMITS
+    rows: list[tuple] = []
+    airframe, noise = cfg.airframe, cfg.noise
+    mix_step, state = tick.mix_step, tick.state
+    t0, e0 = tick.jit.S_TGT, tick.jit.S_EPS1
+    i_alt, i_roll, i_pitch, i_yaw = t0, t0 + 3, t0 + 6, t0 + 9
+    for _ in range(n_ticks):
+        st = plant.state
+        sample = sense(st, airframe, noise, rng, plant.accel_ned_m_s2)
+        cmd, thrust, tx, ty, tz = mix_step(sample, limits)
+        limits = cmd.limits
+        s = state.tolist()
+        rows.append((st.time_s, *st.pos_ned_m, *st.vel_ned_m_s, *st.euler_rad,
+                     *st.rates_b_rad_s, *st.rotor_omega_rad_s, thrust, tx, ty, tz,
+                     s[i_alt], s[i_roll], s[i_pitch], s[i_yaw], *s[e0:e0 + 5],
+                     float(limits.any)))
+        plant.step(cmd.omega_rad_s, dt)
+    return rows
 
 
 def attitude_tick(cfg: SimConfig, raw_target: Callable[[float], tuple], law_gains,
@@ -127,9 +173,83 @@ def attitude_tick(cfg: SimConfig, raw_target: Callable[[float], tuple], law_gain
     return tick
 
 
+class JitPositionTick:
+    """``position_tick`` on the compiled laws (``fc.laws_jit.fly_position``).
+
+    A TickFn like the Python one (``tick(sample, limits) -> (u, target, estimates)``);
+    ``simulate`` calls ``mix_step`` instead, which also mixes (``Mixer.mix``'s
+    unsaturated path in the kernel, the Python mixer when it would saturate).
+    The memory of the laws is the float64 array ``state`` (layout ``fc.laws_jit.S_*``).
+    """
+
+    def __init__(self, cfg: SimConfig, gains: ControllerGains,
+                 setpoint: Callable[[float], PositionSetpoint]) -> None:
+        self.jit = jit = load_kernel()
+        self.mixer = Mixer.from_airframe(cfg.airframe, cfg.geometry, ideal=cfg.ideal_actuator)
+        self.params = jit.pack_params(gains, cfg.controller_model or cfg.airframe, self.mixer,
+                                      1.0 / cfg.rate_hz)
+        self.state = jit.new_state()
+        self.setpoint = setpoint
+        self.speed_m_s = gains.position.max_speed_xy_m_s
+        self.descent_m_s = gains.position.descent_max_m_s
+        self._started = False
+
+    def _laws(self, sample: SensorSample, limits: MixerLimits) -> tuple:
+        jit, state = self.jit, self.state
+        pn, pe, pd = sample.pos_ned_m
+        vn, ve, vd = sample.vel_ned_m_s
+        roll, pitch, yaw = sample.euler_rad
+        gp, gq, gr = sample.gyro_b_rad_s
+        if not self._started:            # initial_memory(sample)
+            jit.init_state(state, pd, roll, pitch, yaw)
+            self._started = True
+        sp = self.setpoint(sample.time_s)
+        pos = sp.pos_ned_m
+        if pos is None:
+            spn = spe = spd = 0.0
+        else:
+            spn, spe, spd = pos
+        svn, sve, svd = sp.vel_ned_m_s
+        san, sae, sad = sp.acc_ned_m_s2
+        sy = sp.yaw_rad
+        lim = 0 if limits is NO_LIMITS else jit.limits_code(limits)
+        return jit.fly_position(state, self.params, pn, pe, pd, vn, ve, vd, roll, pitch, yaw,
+                                gp, gq, gr, pos is not None, spn, spe, spd, svn, sve, svd,
+                                san, sae, sad, sy is not None, 0.0 if sy is None else sy,
+                                self.speed_m_s, self.descent_m_s, lim)
+
+    def mix_step(self, sample: SensorSample, limits: MixerLimits
+                 ) -> tuple[MotorCommand, float, float, float, float]:
+        """Laws and mixer: (MotorCommand, U1, τx, τy, τz) of the laws' output."""
+        r = self._laws(sample, limits)
+        t = sample.time_s
+        if r[0]:   # would saturate (or ideal actuator): the Python mixer
+            cmd = self.mixer.mix(ControlOutput(t, r[9], (r[10], r[11], r[12])))
+        else:
+            cmd = MotorCommand(t, (r[1], r[2], r[3], r[4]), NO_LIMITS,
+                               ControlOutput(t, r[5], (r[6], r[7], r[8])))
+        return cmd, r[9], r[10], r[11], r[12]
+
+    def __call__(self, sample: SensorSample, limits: MixerLimits):
+        r = self._laws(sample, limits)
+        s = self.state.tolist()
+        t0, e0 = self.jit.S_TGT, self.jit.S_EPS1
+        target = AttitudeAltitudeTarget(Reference(*s[t0:t0 + 3]), Reference(*s[t0 + 3:t0 + 6]),
+                                        Reference(*s[t0 + 6:t0 + 9]),
+                                        Reference(*s[t0 + 9:t0 + 12]))
+        return (ControlOutput(sample.time_s, r[9], (r[10], r[11], r[12])), target,
+                AdaptiveEstimates(*s[e0:e0 + 5]))
+
+
 def position_tick(cfg: SimConfig, gains: ControllerGains,
-                  setpoint: Callable[[float], PositionSetpoint]) -> TickFn:
-    """A tick that flies a time-varying PositionSetpoint through the full position loop."""
+                  setpoint: Callable[[float], PositionSetpoint],
+                  backend: str | None = None) -> TickFn:
+    """A tick that flies a time-varying PositionSetpoint through the full position loop.
+
+    backend: "python", "numba" or "auto"; None: ``cfg.fc_backend``.
+    """
+    if resolve_backend(cfg.fc_backend if backend is None else backend) == "numba":
+        return JitPositionTick(cfg, gains, setpoint)
     model = cfg.controller_model or cfg.airframe
     dt = 1.0 / cfg.rate_hz
     box: dict[str, FlightMemory | None] = {"mem": None}

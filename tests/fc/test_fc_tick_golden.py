@@ -8,11 +8,19 @@ to the last bit of one rotor speed on one tick, changes a digest.
 If a *deliberate* behaviour change (or a change of the plant model in sitl/)
 moves a digest, recompute them with ``python tests/fc/test_fc_tick_golden.py``
 and paste the new values, after checking the flights are still right.
+
+The scenarios the compiled control laws cover (``FlightController`` and
+``position_tick``) run on both backends, "python" and "numba" (``fc.laws_jit``),
+against the *same* digests: the numba backend is bit-identical. The numba variant is
+skipped only when numba is not importable.
 """
 from __future__ import annotations
 
 import hashlib
 
+import pytest
+
+from fc.backend import numba_available
 from fc.commands import (Arm, AttitudeTarget, FlightMode, GuidedTarget, LoadMission,
                          ManualControl, SetMode, Takeoff)
 from fc.flight_controller import FlightController
@@ -44,9 +52,17 @@ def _mission() -> Mission:
     return Mission(items)
 
 
-def _fly_fc(commands, duration_s: float, every=()) -> str:
+BACKENDS = [
+    "python",
+    pytest.param("numba", marks=pytest.mark.skipif(not numba_available(),
+                                                   reason="numba is not installed")),
+]
+
+
+def _fly_fc(commands, duration_s: float, every=(), backend: str = "python") -> str:
     """Fly FlightController through FlightLoop(speedup=0); digest of every tick and the end."""
-    fc = FlightController(ParamStore(), THESIS_AIRFRAME)
+    fc = FlightController(ParamStore(), THESIS_AIRFRAME, backend=backend)
+    assert fc.backend == backend
     port = InProcessPlantPort(Plant("rigid_body"),
                               SensorNoise(0.01, 0.01, 0.001, 0.002, 0.02), seed=7)
     scen = ScenarioLink([TimedCommand(t, c) for t, c in commands], fc.commander.handle)
@@ -77,17 +93,17 @@ def _fly_fc(commands, duration_s: float, every=()) -> str:
     return h.hexdigest()
 
 
-def digest_fc_modes() -> str:
+def digest_fc_modes(backend: str = "python") -> str:
     """GUIDED take-off and goto, LOITER, AUTO mission, RTL (20 s)."""
     cmds = [(0.05, LoadMission(_mission())), (0.1, SetMode(FlightMode.GUIDED)), (0.2, Arm()),
             (0.3, Takeoff(5.0)),
             (4.0, GuidedTarget(pos_ned_m=(5.0, 3.0, -6.0), yaw_rad=1.0)),
             (9.0, SetMode(FlightMode.LOITER)), (11.0, SetMode(FlightMode.AUTO)),
             (16.0, SetMode(FlightMode.RTL))]
-    return _fly_fc(cmds, 20.0)
+    return _fly_fc(cmds, 20.0, backend=backend)
 
 
-def digest_fc_attitude_modes() -> str:
+def digest_fc_attitude_modes(backend: str = "python") -> str:
     """STABILIZE take-off, ALT_HOLD and LOITER sticks, GUIDED attitude target (12 s)."""
     cmds = [(0.1, SetMode(FlightMode.STABILIZE)), (0.2, Arm()),
             (3.0, SetMode(FlightMode.ALT_HOLD)), (6.0, SetMode(FlightMode.LOITER)),
@@ -97,7 +113,7 @@ def digest_fc_attitude_modes() -> str:
              (3.0, 6.0, ManualControl(-0.2, 0.3, 0.8, -0.3)),
              (6.0, 7.0, ManualControl(0.5, 0.0, 0.5, 0.0)),
              (8.5, 10.0, AttitudeTarget(0.05, -0.1, 0.0, 0.0, 0.55))]
-    return _fly_fc(cmds, 12.0, every)
+    return _fly_fc(cmds, 12.0, every, backend=backend)
 
 
 def _log_digest(log) -> str:
@@ -108,9 +124,10 @@ def _log_digest(log) -> str:
     return h.hexdigest()
 
 
-def digest_closed_loop_position() -> str:
+def digest_closed_loop_position(backend: str = "python") -> str:
     """fcsim.closed_loop.simulate + position_tick, rigid body, saturating mixer (10 s)."""
-    cfg = SimConfig(noise=SensorNoise(0.01, 0.01, 0.001, 0.002, 0.02), seed=3)
+    cfg = SimConfig(noise=SensorNoise(0.01, 0.01, 0.001, 0.002, 0.02), seed=3,
+                    fc_backend=backend)
     gains = controller_gains(ParamStore())
 
     def setpoint(t):
@@ -140,16 +157,19 @@ DIGESTS = {
 }
 
 
-def test_fc_modes_golden():
-    assert digest_fc_modes() == GOLDEN["fc_modes"]
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_fc_modes_golden(backend):
+    assert digest_fc_modes(backend) == GOLDEN["fc_modes"]
 
 
-def test_fc_attitude_modes_golden():
-    assert digest_fc_attitude_modes() == GOLDEN["fc_attitude_modes"]
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_fc_attitude_modes_golden(backend):
+    assert digest_fc_attitude_modes(backend) == GOLDEN["fc_attitude_modes"]
 
 
-def test_closed_loop_position_golden():
-    assert digest_closed_loop_position() == GOLDEN["closed_loop_position"]
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_closed_loop_position_golden(backend):
+    assert digest_closed_loop_position(backend) == GOLDEN["closed_loop_position"]
 
 
 def test_thesis_cases_golden():
