@@ -158,12 +158,26 @@ def encode_local_position_ned(mav, status: FlightStatus, ctx=None):
     return mav.local_position_ned_encode(u.s_to_ms_u32(status.time_s), x, y, z, vx, vy, vz)
 
 
+_LLA_MEMO: list = [None, None, None]   # [status, home_lla, (lat, lon, alt)]: the last conversion
+
+
+def _vehicle_lla(status: FlightStatus, ctx: TelemetryContext) -> u.LatLonAlt:
+    """The vehicle's (lat, lon, alt AMSL); converted once per status snapshot (GLOBAL_POSITION_INT,
+    GPS_RAW_INT and VFR_HUD often go out in the same tick)."""
+    memo = _LLA_MEMO
+    if memo[0] is status and memo[1] == ctx.home_lla:
+        return memo[2]
+    lla = u.ned_to_lla(status.sample.pos_ned_m, ctx.home_lla)
+    memo[0], memo[1], memo[2] = status, ctx.home_lla, lla
+    return lla
+
+
 def _alt_above_home_m(status: FlightStatus) -> float:
     return status.home_ned_m[2] - status.sample.pos_ned_m[2]
 
 
 def encode_global_position_int(mav, status: FlightStatus, ctx: TelemetryContext):
-    lat, lon, alt = u.ned_to_lla(status.sample.pos_ned_m, ctx.home_lla)
+    lat, lon, alt = _vehicle_lla(status, ctx)
     vn, ve, vd = status.sample.vel_ned_m_s
     return mav.global_position_int_encode(
         u.s_to_ms_u32(status.time_s), u.deg_to_e7(lat), u.deg_to_e7(lon), u.m_to_mm(alt),
@@ -177,7 +191,7 @@ def _ground_speed(status: FlightStatus) -> float:
 
 
 def encode_gps_raw_int(mav, status: FlightStatus, ctx: TelemetryContext):
-    lat, lon, alt = u.ned_to_lla(status.sample.pos_ned_m, ctx.home_lla)
+    lat, lon, alt = _vehicle_lla(status, ctx)
     vn, ve, _ = status.sample.vel_ned_m_s
     cog = u.heading_cdeg(math.atan2(ve, vn)) if _ground_speed(status) > 0.01 else 0
     # eph/epv: HDOP/VDOP x100; the simulated receiver reports 1.0.
@@ -192,7 +206,7 @@ def _throttle_frac(status: FlightStatus, ctx: TelemetryContext) -> float:
 
 
 def encode_vfr_hud(mav, status: FlightStatus, ctx: TelemetryContext):
-    _, _, alt = u.ned_to_lla(status.sample.pos_ned_m, ctx.home_lla)
+    _, _, alt = _vehicle_lla(status, ctx)
     gs = _ground_speed(status)
     # No wind model: airspeed = ground speed.
     return mav.vfr_hud_encode(gs, gs, u.heading_deg(status.sample.euler_rad[2]),

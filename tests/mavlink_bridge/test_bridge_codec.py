@@ -90,11 +90,25 @@ def test_pwm():
 @settings(max_examples=50)
 @given(st.floats(-5000, 5000), st.floats(-5000, 5000), st.floats(-500, 100))
 def test_geodetic_round_trip_vs_pymap3d(n, e, d):
+    # ned_to_lla is pymap3d's algorithm on Python floats: the same to rounding (1e-9 deg
+    # is 0.1 mm; the altitude, a difference of numbers near 6.4e6 m, to 1 µm)
     lat, lon, alt = u.ned_to_lla((n, e, d), HOME)
     elat, elon, ealt = pymap3d.ned2geodetic(n, e, d, *HOME)
-    assert (lat, lon, alt) == pytest.approx((elat, elon, ealt), abs=1e-9)
+    assert (lat, lon) == pytest.approx((elat, elon), abs=1e-9)
+    assert alt == pytest.approx(ealt, abs=1e-6)
     back = u.lla_to_ned(lat, lon, alt, HOME)
     assert back == pytest.approx((n, e, d), abs=1e-4)
+
+
+@pytest.mark.parametrize("home", [HOME, (-35.363261, 149.16523, 584.0), (0.0, 0.0, 0.0),
+                                  (-89.99, 179.99, 5000.0), (90.0, 0.0, 0.0)])
+def test_geodetic_on_the_wire_is_pymap3d_s(home):
+    # what ground tools see (degE7, mm) is what pymap3d gives, also near and at a pole
+    for n, e, d in ((0.0, 0.0, 0.0), (123.4, -56.7, -30.0), (-4000.0, 2500.0, 80.0)):
+        lat, lon, alt = u.ned_to_lla((n, e, d), home)
+        elat, elon, ealt = pymap3d.ned2geodetic(n, e, d, *home)
+        assert (u.deg_to_e7(lat), u.deg_to_e7(lon), u.m_to_mm(alt)) == \
+            (u.deg_to_e7(elat), u.deg_to_e7(elon), u.m_to_mm(ealt))
 
 
 # ------------------------------------------------------------------ encoders
