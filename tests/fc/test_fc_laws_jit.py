@@ -1,0 +1,226 @@
+"""The numba control-law backend (fc.laws_jit) against the Python reference, tick by tick.
+
+Two FlightControllers, one per backend, get the same sensor samples and the same
+commands and parameter sets at the same ticks; every motor command (speeds, limits,
+achieved output) and, every few ticks, the whole memory of the laws must be equal
+bit for bit (compared by ``repr``, which also tells 0.0 from -0.0). The plant is
+driven by the Python controller's commands.
+"""
+from __future__ import annotations
+
+import math
+import random
+
+import pytest
+
+from fc.backend import BACKENDS, numba_available, resolve_backend
+from fc.commands import (Arm, AttitudeTarget, Disarm, FlightMode, GuidedTarget, Land,
+                         ManualControl, SetMode, Takeoff)
+from fc.flight_controller import FlightController
+from fc.params import ParamStore, controller_gains, with_feasible_accel_limits
+from fcsim.closed_loop import SimConfig, position_tick, simulate
+from sitl import Plant, SensorNoise, sense
+from vehicle.airframe import THESIS_AIRFRAME
+from vehicle.types import MixerLimits, NO_LIMITS, PositionSetpoint, SensorSample
+
+needs_numba = pytest.mark.skipif(not numba_available(), reason="numba is not installed")
+NOISE = SensorNoise(0.01, 0.01, 0.001, 0.002, 0.02)
+DT = 0.002
+
+
+def _twin(events, repeat, n_ticks: int, memory_every: int = 5, seed: int = 1):
+    """Fly python and numba FlightControllers side by side; assert equality every tick.
+
+    events: {tick: [fn(fc)]} applied to both before the tick's sample; repeat:
+    [(k0, k1, fn)] applied on every tick in [k0, k1). Returns (python fc, numba fc,
+    number of ticks the mixer saturated on, set of demand kinds flown).
+    """
+    fcs = [FlightController(ParamStore(), THESIS_AIRFRAME, backend=b) for b in ("python", "numba")]
+    assert [fc.backend for fc in fcs] == ["python", "numba"]
+    plant = Plant("rigid_body")
+    rng = random.Random(seed)
+    saturated = 0
+    kinds = set()
+    for k in range(n_ticks):
+        for fn in events.get(k, ()):
+            for fc in fcs:
+                fn(fc)
+        for k0, k1, fn in repeat:
+            if k0 <= k < k1:
+                for fc in fcs:
+                    fn(fc)
+        sample = sense(plant.state, THESIS_AIRFRAME, NOISE, rng, plant.accel_ned_m_s2)
+        cmd_py, cmd_jit = (fc.tick(sample) for fc in fcs)
+        assert repr(cmd_jit) == repr(cmd_py), f"tick {k}"
+        kinds.add(type(fcs[0].last_demand).__name__)
+        saturated += cmd_py.limits.any
+        if k % memory_every == 0:
+            assert repr(fcs[1].memory) == repr(fcs[0].memory), f"tick {k}"
+            assert repr(fcs[1].status()) == repr(fcs[0].status()), f"tick {k}"
+        plant.step(cmd_py.omega_rad_s, DT)
+    assert repr(fcs[1].memory) == repr(fcs[0].memory)
+    return fcs[0], fcs[1], saturated, kinds
+
+
+def _cmd(c):
+    return lambda fc: fc.commander.handle(c)
+
+
+def _param(name, value):
+    def apply(fc):
+        fc.params.set(name, value)
+        fc.params_changed()
+    return apply
+
+
+def _tick(t_s: float) -> int:
+    return int(round(t_s / DT))
+
+
+def test_resolve_backend():
+    assert resolve_backend("python") == "python"
+    assert resolve_backend("auto") == ("numba" if numba_available() else "python")
+    assert set(BACKENDS) == {"auto", "python", "numba"}
+    with pytest.raises(ValueError):
+        resolve_backend("fortran")
+    assert FlightController(ParamStore(), THESIS_AIRFRAME).backend == "python"
+
+
+@needs_numba
+def test_mode_flips_and_parameter_changes_mid_flight():
+    """GUIDED take-off and goto (saturating climb), WPNAV_SPEED and ABS_* gains changed in
+    flight, the thesis altitude law, adaptation off and on, LOITER, ALT_HOLD and STABILIZE
+    sticks (FlyAttitude with and without alt_m, thrust override), GUIDED attitude target,
+    LAND (descent override), disarm on the ground and a second flight."""
+    e = {
+        _tick(0.1): [_cmd(SetMode(FlightMode.GUIDED))], _tick(0.2): [_cmd(Arm())],
+        _tick(0.3): [_cmd(Takeoff(4.0))],
+        _tick(2.5): [_cmd(GuidedTarget(pos_ned_m=(12.0, -6.0, -5.0), yaw_rad=2.5))],
+        _tick(3.0): [_param("WPNAV_SPEED", 300.0), _param("ABS_C1", 12.0)],
+        _tick(3.6): [_param("ABS_ALT_LAW", 0), _param("ABS_LAM1", 0.05), _param("ABS_C6", 45.0)],
+        _tick(4.2): [_param("ABS_ADAPT", 0)],
+        _tick(4.6): [_param("ABS_ADAPT", 1), _param("ABS_ALT_LAW", 1), _param("ABS_LAM3", 0.01),
+                     _param("ABS_ATT_WN", 18.0), _param("PSC_VELXY_IMAX", 0.0)],
+        _tick(5.0): [_cmd(GuidedTarget(vel_ned_m_s=(1.0, -0.5, -0.3), yaw_rad=-3.0))],
+        _tick(5.6): [_cmd(SetMode(FlightMode.LOITER)), _param("WPNAV_SPEED_DN", 90.0)],
+        _tick(6.4): [_cmd(SetMode(FlightMode.ALT_HOLD))],
+        _tick(7.2): [_cmd(SetMode(FlightMode.STABILIZE))],
+        _tick(8.0): [_cmd(SetMode(FlightMode.GUIDED))],
+        _tick(9.2): [_cmd(Land())],
+    }
+    repeat = [(_tick(5.6), _tick(6.2), _cmd(ManualControl(0.6, -0.4, 0.5, 0.7))),
+              (_tick(6.4), _tick(7.2), _cmd(ManualControl(-0.3, 0.5, 0.7, -0.4))),
+              (_tick(7.2), _tick(8.0), _cmd(ManualControl(0.2, 0.2, 0.62, 0.3))),
+              (_tick(8.3), _tick(9.0), _cmd(AttitudeTarget(0.1, -0.15, 0.4, 0.0, 0.6)))]
+    py, jit, saturated, kinds = _twin(e, repeat, _tick(12.0))
+    assert kinds >= {"MotorsOff", "MotorsIdle", "FlyPosition", "FlyAttitude"}
+    assert saturated > 0                       # the Python-mixer fallback ran
+    assert py.commander.mode == FlightMode.LAND
+
+
+@needs_numba
+def test_rearm_and_memory_set_from_outside():
+    """Disarm in flight (laws reset on the idle ticks), re-arm; FlightController.memory
+    assigned from outside (the numba backend loads it into its arrays)."""
+    def copy_memory(fc):
+        fc.memory = fc._twin_memory
+    mem_box = {}
+
+    def grab(fc):        # the Python controller's memory, handed to both
+        if fc.backend == "python":
+            mem_box["m"] = fc.memory
+        fc._twin_memory = mem_box["m"]
+
+    e = {_tick(0.1): [_cmd(SetMode(FlightMode.GUIDED))], _tick(0.2): [_cmd(Arm())],
+         _tick(0.3): [_cmd(Takeoff(2.0))],
+         _tick(2.0): [grab, copy_memory],
+         _tick(2.5): [_cmd(Disarm(force=True))],
+         _tick(3.0): [_cmd(Arm()), _cmd(Takeoff(1.5))],
+         _tick(4.0): [_cmd(GuidedTarget(pos_ned_m=(2.0, 1.0, -2.0)))]}
+    py, jit, _, kinds = _twin(e, [], _tick(5.0), memory_every=3)
+    assert "MotorsOff" in kinds and "FlyPosition" in kinds
+
+
+@needs_numba
+def test_memory_read_between_ticks_does_not_change_the_flight():
+    """Reading fc.memory (the numba backend builds it lazily) is side-effect free."""
+    e = {_tick(0.1): [_cmd(SetMode(FlightMode.GUIDED))], _tick(0.2): [_cmd(Arm())],
+         _tick(0.3): [_cmd(Takeoff(3.0))]}
+    repeat = [(0, _tick(3.0), lambda fc: fc.memory)]
+    _twin(e, repeat, _tick(3.0), memory_every=1)
+
+
+def _closed_loop(backend: str, setpoint, gains=None, **cfg_kw):
+    cfg = SimConfig(noise=NOISE, seed=4, fc_backend=backend, **cfg_kw)
+    gains = gains or controller_gains(ParamStore())
+    return simulate(cfg, position_tick(cfg, gains, setpoint), 6.0)
+
+
+def _same_logs(a, b):
+    for name in a.columns:
+        assert a.columns[name].tobytes() == b.columns[name].tobytes(), name
+
+
+@needs_numba
+def test_closed_loop_non_finite_setpoints_velocity_only_and_accel_limits():
+    """position_tick: NaN and inf setpoints (brake and hold), velocity-only setpoints,
+    yaw None and across ±π, feasible acceleration limits on the references."""
+    def setpoint(t):
+        if t < 1.5:
+            return PositionSetpoint((0.0, 0.0, -2.0), yaw_rad=3.1)
+        if t < 2.0:
+            return PositionSetpoint((math.nan, 0.0, -2.0))
+        if t < 2.5:
+            return PositionSetpoint((3.0, 2.0, -3.0), vel_ned_m_s=(0.0, math.inf, 0.0))
+        if t < 4.0:
+            return PositionSetpoint(None, vel_ned_m_s=(-1.0, 1.5, 0.4), yaw_rad=-3.1)
+        return PositionSetpoint((4.0, -4.0, -6.0), acc_ned_m_s2=(0.5, 0.0, 0.0))
+    gains = with_feasible_accel_limits(controller_gains(ParamStore()), THESIS_AIRFRAME)
+    _same_logs(_closed_loop("python", setpoint, gains), _closed_loop("numba", setpoint, gains))
+
+
+@needs_numba
+def test_closed_loop_saturating_and_ideal_mixer():
+    """A fast gain and a far step saturate the motors (Python-mixer fallback); with the
+    ideal actuator every tick falls back."""
+    store = ParamStore()
+    store.set("ABS_C2", 200.0)
+    gains = controller_gains(store)
+
+    def setpoint(t):
+        return PositionSetpoint((20.0, 10.0, -8.0), yaw_rad=1.0)
+    py = _closed_loop("python", setpoint, gains)
+    assert py["sat"].sum() > 100
+    _same_logs(py, _closed_loop("numba", setpoint, gains))
+    _same_logs(_closed_loop("python", setpoint, gains, ideal_actuator=True),
+               _closed_loop("numba", setpoint, gains, ideal_actuator=True))
+
+
+@needs_numba
+def test_jit_tick_fn_protocol_matches_python():
+    """The numba position_tick is also a plain TickFn: (u, target, estimates) as Python's."""
+    cfg = SimConfig()
+    gains = controller_gains(ParamStore())
+    sp = lambda t: PositionSetpoint((1.0, -1.0, -2.0), yaw_rad=0.5)  # noqa: E731
+    ticks = [position_tick(cfg, gains, sp, backend=b) for b in ("python", "numba")]
+    limits = [NO_LIMITS, MixerLimits(thrust_high=True), MixerLimits(roll_pitch=True),
+              MixerLimits(yaw=True), MixerLimits(thrust_low=True, yaw=True)]
+    for k in range(40):
+        s = SensorSample(k * DT, (0.01 * k, -0.02 * k, -0.05 * k), (0.1, -0.2, -0.3),
+                         (0.01, -0.02, 0.03 * k), (0.1, 0.05, -0.2))
+        lim = limits[k % len(limits)]
+        assert repr(ticks[1](s, lim)) == repr(ticks[0](s, lim)), k
+
+
+def test_python_backend_needs_no_numba():
+    """The reference path never imports the kernel."""
+    import subprocess
+    import sys
+    code = ("import sys\n"
+            "from fc.flight_controller import FlightController\n"
+            "from fc.params import ParamStore\n"
+            "from fcsim.closed_loop import SimConfig, position_tick\n"
+            "from vehicle.airframe import THESIS_AIRFRAME\n"
+            "FlightController(ParamStore(), THESIS_AIRFRAME)\n"
+            "assert 'numba' not in sys.modules and 'fc.laws_jit' not in sys.modules\n")
+    subprocess.run([sys.executable, "-c", code], check=True)
