@@ -1,9 +1,20 @@
-"""A PlantPort over an in-process ``sitl.Plant``: the same lockstep contract, no sockets (for tests)."""
+"""A PlantPort over an in-process ``sitl.Plant``: the same lockstep contract, no sockets (for tests).
+
+Each exchange steps the plant with ``Plant.advance`` and builds the (state, sample)
+pair from the plant's observation (``Plant.observation``: the 35 values of a STATE
+datagram), the sample through ``sitl.sensors.add_noise`` when there is noise: the
+same objects, bit for bit, as ``plant.state`` and ``sitl.sensors.sense``. Without
+noise the pair is cached until the plant's observation changes (a retransmission or
+``hello`` returns the same objects); with noise every call draws afresh, as ``sense``
+did.
+"""
 from __future__ import annotations
 
 import random
 
-from sitl import Plant, SensorNoise, sense
+from sitl import Plant, SensorNoise
+from sitl.sensors import NO_NOISE, add_noise
+from vehicle.plant_link import sample_from_values
 from vehicle.types import SensorSample, Vec4, VehicleState
 
 
@@ -16,18 +27,26 @@ class InProcessPlantPort:
         self.rng = random.Random(seed)
         self.frame = 0
         self.retransmissions = 0
+        self._noisy = noise != NO_NOISE
+        self._pair: tuple[VehicleState, SensorSample] | None = None
+        self._pair_of: tuple | None = None  # the observation self._pair was built from
 
     def _sample(self) -> tuple[VehicleState, SensorSample]:
-        st = self.plant.state
         p = self.plant
-        return st, sense(st, p.airframe, self.noise, self.rng, p.accel_ned_m_s2, p.battery_reading)
+        v = p.observation()  # a new tuple after every step or reset of the plant
+        if self._noisy:
+            return p.state, sample_from_values(add_noise(v, self.noise, self.rng), p.on_ground)
+        if v is not self._pair_of:
+            self._pair = (p.state, sample_from_values(v, p.on_ground))
+            self._pair_of = v
+        return self._pair
 
     def hello(self) -> tuple[int, VehicleState, SensorSample]:
         return (self.frame, *self._sample())
 
     def exchange(self, frame: int, dt_s: float, omega: Vec4) -> tuple[VehicleState, SensorSample]:
         if frame != self.frame:  # a retransmission (same frame) does not step again
-            self.plant.step(omega, dt_s)
+            self.plant.advance(omega, dt_s)
             self.frame = frame
         return self._sample()
 

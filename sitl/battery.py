@@ -133,11 +133,23 @@ class Battery:
 
     params: ``BatteryParams``. kd_nm_s2_rad2: the airframe's rotor drag-torque
     coefficient Kd. The reading starts as the pack at rest under the avionics load.
+
+    ``voltage_v`` and ``current_a`` hold the last reading's values; ``reading`` builds
+    the ``BatteryReading`` from them on first access after an update (the plant's hot
+    path calls ``step`` and never builds one unless asked).
     """
 
     def __init__(self, params: BatteryParams, kd_nm_s2_rad2: float) -> None:
         self.params = params.validate()
         self.kd = float(kd_nm_s2_rad2)
+        p = self.params
+        # constants of the hot path, computed as the properties compute them
+        self._cells = p.cells
+        self._capacity = p.capacity_mah
+        self._soc0 = p.initial_soc
+        self._r = p.resistance_ohm
+        self._eff = p.motor_efficiency
+        self._av = p.avionics_a
         self.reset()
 
     def reset(self, omega_rad_s: Sequence[float] = (0.0, 0.0, 0.0, 0.0)) -> None:
@@ -161,17 +173,49 @@ class Battery:
         power = motor_power_w(omega_rad_s, self.kd, p.motor_efficiency)
         return pack_current_a(power, self.ocv_v, p.resistance_ohm, p.avionics_a)
 
+    @property
+    def reading(self) -> BatteryReading:
+        """The last reading (built on first access after an update, then the same object)."""
+        r = self._reading
+        if r is None:
+            r = self._reading = BatteryReading(self.voltage_v, self.current_a, self.used_mah)
+        return r
+
+    @reading.setter
+    def reading(self, value: BatteryReading) -> None:
+        self.voltage_v, self.current_a = value.voltage_v, value.current_a
+        self._reading = value
+
     def update(self, omega_rad_s: Sequence[float], dt_s: float) -> BatteryReading:
         """One explicit Euler step of dt_s seconds at these rotor speeds; returns the reading.
 
         The current is computed at the charge before the step; the reported voltage is
         the terminal voltage at the charge after it under that current.
         """
-        current = self.current_for(omega_rad_s)
-        self.used_mah += current * dt_s / 3.6
-        voltage = self.ocv_v - current * self.params.resistance_ohm
-        self.reading = BatteryReading(voltage, current, self.used_mah)
+        w1, w2, w3, w4 = omega_rad_s
+        self.step(w1, w2, w3, w4, dt_s)
         return self.reading
+
+    def step(self, w1: float, w2: float, w3: float, w4: float, dt_s: float) -> None:
+        """``update`` for four rotor speeds, without building the reading.
+
+        The same floating-point operations as ``current_for`` / ``ocv_v`` (written out:
+        ``motor_power_w``, ``ocv_cell_v``, ``pack_current_a``), so the same results bit
+        for bit (the sum of ``motor_power_w`` starts from the integer 0, and 0 + a == a
+        for the non-negative a here).
+        """
+        power = (abs(w1) ** 3 + abs(w2) ** 3 + abs(w3) ** 3 + abs(w4) ** 3) * self.kd / self._eff
+        r, av = self._r, self._av
+        e = self._cells * ocv_cell_v(self._soc0 - self.used_mah / self._capacity) - av * r
+        disc = e * e - 4.0 * r * power
+        if disc < 0.0:
+            current = e / (2.0 * r) + av
+        else:
+            current = 2.0 * power / (e + math.sqrt(disc)) + av
+        self.used_mah = used = self.used_mah + current * dt_s / 3.6
+        self.voltage_v = self._cells * ocv_cell_v(self._soc0 - used / self._capacity) - current * r
+        self.current_a = current
+        self._reading = None
 
 
 def load_battery(path: str | Path | None) -> BatteryParams:

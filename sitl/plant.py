@@ -25,6 +25,14 @@ Backend (rigid body only): ``backend="python"`` runs the plain-Python model abov
 compiled (``sitl.models.rigid_body_jit``, needs the ``fast`` extra); ``"auto"``
 (default) uses numba if it is importable, else Python. Both give the same states
 bit for bit (``docs/plant.md``, "Compiled backend"). The thesis model is always Python.
+
+Fast path (``docs/plant.md``, "Fast paths"): ``advance`` steps without building any
+object; ``state``, ``accel_ned_m_s2``, ``battery_reading`` and ``observation`` (the
+35 values of a plant-link STATE datagram: true state and noise-free sensor sample)
+are computed or built on first access after a step and cached until the next one;
+``state_datagram(frame)`` is the noise-free STATE datagram itself. With numba the
+whole step (commands, sub-steps, ground, battery, observation) is one compiled call
+writing the datagram's values in place.
 """
 from __future__ import annotations
 
@@ -34,9 +42,13 @@ from typing import Sequence
 from vehicle.airframe import THESIS_AIRFRAME, Airframe
 from vehicle.frames import euler_to_quat, quat_to_euler
 from vehicle.geometry import PLUS, FrameGeometry
+from vehicle.plant_link import (STATE_FLAGS_OFFSET, STATE_VALUE_COUNT, STATE_VALUES_OFFSET,
+                                encode_state_values, set_frame, state_from_values,
+                                state_template)
 from vehicle.types import Vec3, VehicleState
 
 from sitl.battery import DEFAULT_BATTERY, Battery, BatteryParams, BatteryReading
+from sitl.sensors import observation as _observation
 from sitl.integrator import rk4_step
 from sitl.models import rigid_body, thesis
 from sitl.uncertainty import Uncertainty
@@ -74,11 +86,11 @@ class Plant:
         on the ground.
     battery: ``sitl.battery.BatteryParams`` of the pack (default 3S 2200 mAh), or
         None for no battery (``battery_reading`` is then None).
-    backend: ``"python"``, ``"numba"`` (compiled rigid-body sub-steps; ImportError
+    backend: ``"python"``, ``"numba"`` (compiled rigid-body steps; ImportError
         without numba; ValueError for the thesis model) or ``"auto"`` (numba for the
         rigid body if importable, else Python). ``self.backend`` is the one in use.
-        Default "python": numba's import and cache load cost ~1-2 s per process, which a
-        1-substep step (~25 µs saved) only earns back after ~100 s of simulated flight.
+        Default "python": numba's import and cache load cost ~0.5-1 s per process
+        (``docs/plant.md``, "Fast paths").
     """
 
     def __init__(self, model: str = "rigid_body", airframe: Airframe = THESIS_AIRFRAME,
@@ -100,7 +112,10 @@ class Plant:
         self.geometry = geometry
         self.ideal_actuator = bool(ideal_actuator)
         self.substeps = substeps
-        if model == "rigid_body":
+        self._lo, self._hi = airframe.omega_min_rad_s, airframe.omega_max_rad_s
+        self._rigid = model == "rigid_body"
+        self._jit = None
+        if self._rigid:
             if not uncertainty.is_zero:
                 raise ValueError("uncertainty terms belong to the thesis model, not the rigid body")
             self.params = rigid_body.RigidBodyParams(airframe, geometry, motor_lag=not ideal_actuator)
@@ -108,16 +123,22 @@ class Plant:
             self._post = rigid_body.normalize_quaternion
             jit = _load_jit(required=backend == "numba") if backend != "python" else None
             if jit is not None:
-                self._jit_steps = jit.plant_steps
-                self._jit_params = jit.pack_params(self.params, ground=True)
-                self._np_array = jit.np.array
+                self._jit = jit
+                self._tick = jit.plant_tick
+                self._jit_params = jit.pack_params(self.params, ground=True,
+                                                   ideal_actuator=self.ideal_actuator,
+                                                   substeps=substeps, battery=battery)
+                self._w = jit.np.zeros(jit.W_SIZE)
+                self._wire = state_template()
+                self._obs = jit.np.frombuffer(self._wire, jit.np.float64, STATE_VALUE_COUNT,
+                                              STATE_VALUES_OFFSET)
             self.backend = "numba" if jit is not None else "python"
         else:
             self.backend = "python"
             self.params = thesis.ThesisParams(airframe, geometry, uncertainty, full_terms)
             self._deriv = thesis.state_derivative
             self._post = None
-        self.battery = Battery(battery, airframe.kd_nm_s2_rad2) if battery is not None else None
+        self._battery = Battery(battery, airframe.kd_nm_s2_rad2) if battery is not None else None
         self.reset(initial if initial is not None else VehicleState(time_s=0.0))
 
     # ------------------------------------------------------------------ state
@@ -126,15 +147,39 @@ class Plant:
         self._t = float(state.time_s)
         self._cmd = [float(w) for w in state.rotor_omega_rad_s]
         self._on_ground = False
-        if self.model == "rigid_body":
+        if self._rigid:
             self._x = rigid_body.from_vehicle_state(state)
             rigid_body.normalize_quaternion(self._x)
             if self._x[2] >= 0.0:
                 self._put_on_ground()
         else:
             self._x = thesis.from_vehicle_state(state)
-        if self.battery is not None:
-            self.battery.reset(self.state.rotor_omega_rad_s)
+        self._invalidate()
+        if self._battery is not None:
+            self._battery.reset(self._rotors())
+        if self._jit is not None:
+            jit, w = self._jit, self._w
+            w[jit.W_X:jit.W_X + 17] = self._x
+            w[jit.W_CMD:jit.W_CMD + 4] = self._cmd
+            w[jit.W_T] = self._t
+            w[jit.W_GROUND] = 1.0 if self._on_ground else 0.0
+            b = self._battery
+            if b is not None:
+                w[jit.W_USED], w[jit.W_VOLT], w[jit.W_AMP] = b.used_mah, b.voltage_v, b.current_a
+            self._x = w[jit.W_X:jit.W_X + 17]        # the kernel's state, a view
+            self._tick(w, self._obs, self._jit_params, -1.0, 0.0, 0.0, 0.0, 0.0)
+            self._wire[STATE_FLAGS_OFFSET] = 1 if self._on_ground else 0
+
+    def _invalidate(self) -> None:
+        """Forget what was derived from the previous state (built again on demand)."""
+        self._state = self._accel = self._values = self._reading = None
+
+    def _rotors(self) -> tuple[float, float, float, float]:
+        """The rotor speeds of ``state``, rad/s (the thesis model's are the command)."""
+        x = self._x
+        if self._rigid:
+            return (x[13], x[14], x[15], x[16])
+        return tuple(self._cmd)
 
     @property
     def time_s(self) -> float:
@@ -147,43 +192,106 @@ class Plant:
     @property
     def command_rad_s(self) -> tuple[float, float, float, float]:
         """The last command as applied (after clipping and NaN handling), rad/s."""
+        if self._jit is not None:
+            c = self._jit.W_CMD
+            return tuple(self._w[c:c + 4].tolist())
         return tuple(self._cmd)
 
     @property
     def state(self) -> VehicleState:
-        """True vehicle state now."""
-        if self.model == "rigid_body":
-            return rigid_body.to_vehicle_state(self._x, self._t, self._on_ground)
-        return thesis.to_vehicle_state(self._x, self._cmd, self._t)
+        """True vehicle state now (built on first access after a step, then the same object)."""
+        st = self._state
+        if st is None:
+            if self._jit is not None:
+                st = state_from_values(self.observation(), self._on_ground)
+            elif self._rigid:
+                st = rigid_body.to_vehicle_state(self._x, self._t, self._on_ground)
+            else:
+                st = thesis.to_vehicle_state(self._x, self._cmd, self._t)
+            self._state = st
+        return st
+
+    @property
+    def battery(self) -> Battery | None:
+        """The pack (None: no battery). With numba its charge lives in the kernel's work
+        array and is copied into this object when it is read: read it, do not modify it."""
+        b = self._battery
+        if b is not None and self._jit is not None:
+            jit, w = self._jit, self._w
+            b.used_mah, b.voltage_v, b.current_a = (float(w[jit.W_USED]), float(w[jit.W_VOLT]),
+                                                    float(w[jit.W_AMP]))
+            b._reading = self.battery_reading
+        return b
 
     @property
     def battery_reading(self) -> BatteryReading | None:
         """The battery monitor's reading after the last step (None: no battery)."""
-        return self.battery.reading if self.battery is not None else None
+        if self._battery is None:
+            return None
+        if self._jit is None:
+            return self._battery.reading
+        r = self._reading
+        if r is None:
+            jit, w = self._jit, self._w
+            r = self._reading = BatteryReading(float(w[jit.W_VOLT]), float(w[jit.W_AMP]),
+                                               float(w[jit.W_USED]))
+        return r
 
     @property
     def accel_ned_m_s2(self) -> Vec3:
         """Acceleration of the centre of mass in NED now (for the accelerometer), m/s²."""
-        if self._on_ground:
-            return (0.0, 0.0, 0.0)
-        dx = self._deriv(self._x, self._cmd, self.params)
-        if self.model == "rigid_body":
-            return (dx[3], dx[4], dx[5])
-        return (dx[1], dx[3], dx[5])
+        a = self._accel
+        if a is None:
+            if self._jit is not None:
+                i = self._jit.W_ACC
+                a = tuple(self._w[i:i + 3].tolist())
+            elif self._on_ground:
+                a = (0.0, 0.0, 0.0)
+            else:
+                dx = self._deriv(self._x, self._cmd, self.params)
+                a = (dx[3], dx[4], dx[5]) if self._rigid else (dx[1], dx[3], dx[5])
+            self._accel = a
+        return a
+
+    def observation(self) -> tuple:
+        """The 35 values of a plant-link STATE datagram now (``vehicle.plant_link``): the
+        true state, then the noise-free sensor sample with the battery reading (NaN: no
+        battery); equal bit for bit to ``sitl.sensors.observation`` of ``state``,
+        ``accel_ned_m_s2`` and ``battery_reading``. Cached until the next step."""
+        v = self._values
+        if v is None:
+            if self._jit is not None:
+                v = tuple(self._obs.tolist())
+            else:
+                v = _observation(self.state, self.airframe, self.accel_ned_m_s2,
+                                 self.battery_reading)
+            self._values = v
+        return v
+
+    def state_datagram(self, frame: int) -> bytes:
+        """The STATE datagram answering SERVO ``frame`` with noise-free sensors: the bytes of
+        ``vehicle.plant_link.encode_state(frame, state, sense(state, ..., NO_NOISE, ...))``.
+        With numba the kernel has already written the values into a reusable buffer."""
+        if self._jit is not None:
+            wire = self._wire
+            set_frame(wire, frame)
+            return bytes(wire)
+        return encode_state_values(frame, self.observation(), self._on_ground)
 
     # ------------------------------------------------------------------- step
     def _sanitize(self, omega_cmd: Sequence[float]) -> list[float]:
         """Clip to the motor range (unless ideal); a non-finite command becomes omega_min."""
         if len(omega_cmd) != 4:
             raise ValueError(f"need 4 rotor speed commands, got {len(omega_cmd)}")
-        lo, hi = self.airframe.omega_min_rad_s, self.airframe.omega_max_rad_s
+        lo, hi, ideal = self._lo, self._hi, self.ideal_actuator
         out = []
         for w in omega_cmd:
             w = float(w)
-            if not math.isfinite(w):
+            if not _isfinite(w):
                 w = lo
-            elif not self.ideal_actuator:
-                w = min(max(w, lo), hi)
+            elif not ideal:  # min(max(w, lo), hi), written out (same result, -0.0 included)
+                w = lo if lo > w else w
+                w = hi if hi < w else w
             out.append(w)
         return out
 
@@ -194,34 +302,44 @@ class Plant:
         applied after each. Then the battery is discharged by dt_s at the rotor
         speeds of the new state. Returns the new state.
         """
+        self.advance(omega_cmd_rad_s, dt_s)
+        return self.state
+
+    def advance(self, omega_cmd_rad_s: Sequence[float], dt_s: float) -> None:
+        """``step`` without building the returned state (the fast path): the same state,
+        clock, battery and errors. Read ``state``, ``observation()`` etc. afterwards."""
         dt_s = float(dt_s)
-        if not math.isfinite(dt_s) or dt_s < 0.0:
+        if not _isfinite(dt_s) or dt_s < 0.0:
             raise ValueError(f"dt_s must be finite and >= 0, got {dt_s}")
+        if self._jit is not None:
+            if len(omega_cmd_rad_s) != 4:
+                raise ValueError(f"need 4 rotor speed commands, got {len(omega_cmd_rad_s)}")
+            c1, c2, c3, c4 = omega_cmd_rad_s
+            status = self._tick(self._w, self._obs, self._jit_params, dt_s, float(c1),
+                                float(c2), float(c3), float(c4))
+            if dt_s != 0.0:
+                self._t = self._t + dt_s
+            self._on_ground = g = bool(status & 1)
+            self._wire[STATE_FLAGS_OFFSET] = 1 if g else 0
+            self._state = self._accel = self._values = self._reading = None
+            if status > 1:
+                self._raise_battery_error(status)
+            return
         cmd = self._sanitize(omega_cmd_rad_s)
         self._cmd = cmd
+        self._state = self._accel = self._values = None
+        battery = self._battery
         if dt_s == 0.0:
-            state = self.state
-            if self.battery is not None:  # the thesis model's rotor speed is the command
-                self.battery.update(state.rotor_omega_rad_s, 0.0)
-            return state
-        if self.backend == "numba":
-            x, on_ground = self._jit_steps(self._np_array(self._x, dtype=float),
-                                           self._np_array(cmd, dtype=float), dt_s,
-                                           self.substeps, self._jit_params)
-            self._x = x.tolist()
-            self._on_ground = bool(on_ground)
-            self._t = self._t + dt_s
-            state = self.state
-            if self.battery is not None:
-                self.battery.update(state.rotor_omega_rad_s, dt_s)
-            return state
+            if battery is not None:  # the thesis model's rotor speed is the command
+                battery.step(*self._rotors(), 0.0)
+            return
         h = dt_s / self.substeps
         deriv, params, post = self._deriv, self.params, self._post
 
         def f(_t: float, x: Sequence[float]) -> list[float]:
             return deriv(x, cmd, params)
 
-        rigid = self.model == "rigid_body"
+        rigid = self._rigid
         lagged = rigid and params.has_lag
         t0 = self._t
         for i in range(self.substeps):
@@ -231,10 +349,14 @@ class Plant:
             if rigid:
                 self._ground_contact()
         self._t = t0 + dt_s
-        state = self.state
-        if self.battery is not None:
-            self.battery.update(state.rotor_omega_rad_s, dt_s)
-        return state
+        if battery is not None:
+            battery.step(*self._rotors(), dt_s)
+
+    def _raise_battery_error(self, status: int) -> None:
+        """The exception the Python battery update raises where the kernel flagged it."""
+        if status & self._jit.ST_OVERFLOW:
+            raise OverflowError(34, "Numerical result out of range")  # float ** int overflow
+        raise ZeroDivisionError("float division by zero")
 
     # ----------------------------------------------------------------- ground
     def _ground_contact(self) -> None:
@@ -257,3 +379,6 @@ class Plant:
         x[6:10] = euler_to_quat(0.0, 0.0, yaw)
         x[10] = x[11] = x[12] = 0.0
         self._on_ground = True
+
+
+_isfinite = math.isfinite

@@ -44,9 +44,11 @@ def _noisy(v: Vec3, std: float, rng: Any) -> Vec3:
 
 def specific_force_b(state: VehicleState, airframe: Airframe, accel_ned: Vec3) -> Vec3:
     """Accelerometer reading without noise: R_nbᵀ·(a_ned - g·e_z), FRD, m/s²."""
-    rows = rotation_nb(*state.euler_rad)
-    s = (accel_ned[0], accel_ned[1], accel_ned[2] - airframe.gravity_m_s2)
-    return tuple(rows[0][j] * s[0] + rows[1][j] * s[1] + rows[2][j] * s[2] for j in range(3))
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = rotation_nb(*state.euler_rad)
+    s0, s1, s2 = accel_ned[0], accel_ned[1], accel_ned[2] - airframe.gravity_m_s2
+    return (r00 * s0 + r10 * s1 + r20 * s2,
+            r01 * s0 + r11 * s1 + r21 * s2,
+            r02 * s0 + r12 * s1 + r22 * s2)
 
 
 def sense(state: VehicleState, airframe: Airframe, noise: SensorNoise, rng: Any,
@@ -75,3 +77,38 @@ def sense(state: VehicleState, airframe: Airframe, noise: SensorNoise, rng: Any,
         battery_a=battery.current_a if battery is not None else math.nan,
         battery_used_mah=battery.used_mah if battery is not None else math.nan,
     )
+
+
+# ------------------------------------------------------------- array-level sampling
+# The plant's fast paths (``Plant.observation``, ``sitl.server.Lockstep``,
+# ``fcsim.inprocess_port``) carry a state and its sample as the 35 values of a STATE
+# datagram (``vehicle.plant_link``, wire order): time, pos, vel, euler, rates, rotors,
+# then the sample's pos, vel, euler, gyro, accel, battery V, A, mAh. These give the
+# same values as ``sense`` bit for bit.
+
+_NAN3 = (math.nan, math.nan, math.nan)
+
+
+def observation(state: VehicleState, airframe: Airframe, accel_ned: Vec3,
+                battery: Any = None) -> tuple:
+    """The 35 STATE values of ``state`` and its noise-free sample (``sense`` with ``NO_NOISE``)."""
+    s = state
+    bat = _NAN3 if battery is None else (battery.voltage_v, battery.current_a, battery.used_mah)
+    return (s.time_s, *s.pos_ned_m, *s.vel_ned_m_s, *s.euler_rad, *s.rates_b_rad_s,
+            *s.rotor_omega_rad_s, *s.pos_ned_m, *s.vel_ned_m_s, *s.euler_rad, *s.rates_b_rad_s,
+            *specific_force_b(state, airframe, accel_ned), *bat)
+
+
+def add_noise(values: tuple, noise: SensorNoise, rng: Any) -> tuple:
+    """The 35 STATE values with ``noise`` added to the sample part, drawing from ``rng`` in
+    ``sense``'s order (attitude, position, velocity, gyro, accelerometer; yaw wrapped when
+    the attitude is noisy), so the same stream gives the same sample bit for bit."""
+    v = values
+    euler = _noisy(v[23:26], noise.attitude_rad, rng)
+    pos = _noisy(v[17:20], noise.pos_m, rng)
+    vel = _noisy(v[20:23], noise.vel_m_s, rng)
+    if noise.attitude_rad:
+        euler = (euler[0], euler[1], wrap_pi(euler[2]))
+    gyro = _noisy(v[26:29], noise.gyro_rad_s, rng)
+    accel = _noisy(v[29:32], noise.accel_m_s2, rng)
+    return (*v[:17], *pos, *vel, *euler, *gyro, *accel, *v[32:35])

@@ -15,6 +15,7 @@ import math
 import random
 import signal
 import socket
+import struct
 import threading
 from dataclasses import dataclass, fields, replace
 from typing import Any
@@ -23,13 +24,13 @@ import click
 
 from vehicle.airframe import THESIS_AIRFRAME, Airframe, load_airframe
 from vehicle.geometry import FRAMES, frame_by_name
-from vehicle.plant_link import (MAX_DATAGRAM, ByeFrame, HelloFrame, LinkError, ServoFrame,
-                                decode, encode_state)
+from vehicle.plant_link import (MAGIC, MAX_DATAGRAM, MSG_SERVO, SERVO_SIZE, VERSION, ByeFrame,
+                                HelloFrame, LinkError, ServoFrame, decode, encode_state_values)
 from vehicle.types import VehicleState
 
 from sitl.battery import DEFAULT_BATTERY, BatteryParams, load_battery
 from sitl.plant import BACKENDS, MODELS, Plant
-from sitl.sensors import NO_NOISE, SensorNoise, sense
+from sitl.sensors import NO_NOISE, SensorNoise, add_noise
 
 DEFAULT_BIND = "127.0.0.1:9810"
 FIRST_DATAGRAM_TIMEOUT_S = 30.0  # idle limit before anything has arrived
@@ -60,12 +61,23 @@ class LinkCounters:
         return " ".join(f"{f.name}={getattr(self, f.name)}" for f in fields(self))
 
 
+_unpack_servo = struct.Struct("<IHHQ5dI").unpack_from
+_isfinite = math.isfinite
+
+
 class Lockstep:
     """The plant side of the lockstep rules, without a socket.
 
     plant: the ``Plant`` to step. noise, rng: sensor noise and its seeded generator
     (``sitl.sensors.sense``). ``last_frame`` starts at 0 and the cached STATE
     (frame 0) holds the initial state.
+
+    Hot path: a well-formed SERVO is unpacked here (the checks of
+    ``vehicle.plant_link.decode``, without building a ServoFrame), the plant steps with
+    ``Plant.advance`` and the reply is ``Plant.state_datagram`` (noise-free: with numba
+    the kernel wrote it in place) or, with noise, the plant's observation plus noise
+    drawn as ``sense`` draws it. The bytes are those of ``encode_state(frame, state,
+    sense(...))`` either way.
     """
 
     def __init__(self, plant: Plant, noise: SensorNoise = NO_NOISE, rng: Any = None) -> None:
@@ -74,16 +86,26 @@ class Lockstep:
         self.rng = rng
         self.counters = LinkCounters()
         self.last_frame = 0
+        self._noisy = noise != NO_NOISE
         self.cached_state = self._state_datagram(0)
 
     def _state_datagram(self, frame: int) -> bytes:
         p = self.plant
-        state = p.state
-        return encode_state(frame, state, sense(state, p.airframe, self.noise, self.rng,
-                                                p.accel_ned_m_s2, p.battery_reading))
+        if not self._noisy:
+            return p.state_datagram(frame)
+        return encode_state_values(frame, add_noise(p.observation(), self.noise, self.rng),
+                                   p.on_ground)
 
     def handle(self, data: bytes) -> tuple[bytes | None, bool]:
         """Apply one datagram. Returns (reply datagram or None, True if it was a BYE)."""
+        if len(data) == SERVO_SIZE:  # the hot path: decode's checks, no ServoFrame
+            magic, version, msg_type, frame, dt_s, w1, w2, w3, w4, _ = _unpack_servo(data)
+            if magic == MAGIC and version == VERSION and msg_type == MSG_SERVO:
+                if not (_isfinite(dt_s) and _isfinite(w1) and _isfinite(w2) and _isfinite(w3)
+                        and _isfinite(w4)):
+                    self.counters.malformed += 1
+                    return None, False
+                return self._servo(frame, dt_s, (w1, w2, w3, w4)), False
         c = self.counters
         try:
             msg = decode(data)
@@ -91,7 +113,7 @@ class Lockstep:
             c.malformed += 1
             return None, False
         if type(msg) is ServoFrame:
-            return self._servo(msg), False
+            return self._servo(msg.frame, msg.dt_s, msg.omega_rad_s), False
         if type(msg) is HelloFrame:
             c.hellos += 1
             return self.cached_state, False
@@ -100,13 +122,12 @@ class Lockstep:
         c.unexpected += 1
         return None, False
 
-    def _servo(self, msg: ServoFrame) -> bytes | None:
+    def _servo(self, frame: int, dt_s: float, omega: tuple) -> bytes | None:
         c = self.counters
-        dt_s = msg.dt_s
         if not (0.0 < dt_s <= MAX_DT_S):  # finite: the codec rejects NaN/inf
             c.bad_dt += 1
             return None
-        frame, last = msg.frame, self.last_frame
+        last = self.last_frame
         if frame == last:
             c.resent += 1
             return self.cached_state
@@ -114,7 +135,7 @@ class Lockstep:
             c.stale += 1
             return None
         try:
-            self.plant.step(msg.omega_rad_s, dt_s)
+            self.plant.advance(omega, dt_s)
             reply = self._state_datagram(frame)
         except (ValueError, ArithmeticError, LinkError):
             c.plant_errors += 1

@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import math
 import struct
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 from vehicle.types import SensorSample, Vec4, VehicleState
 
@@ -52,6 +52,125 @@ _unpack_servo = _SERVO.unpack_from
 _BYE_BYTES = _HEADER.pack(MAGIC, VERSION, MSG_BYE, 0)
 _isfinite = math.isfinite
 _nan = math.nan
+
+
+# The 35 float64 values of STATE start at byte 16; the u32 flags follow them.
+STATE_VALUES_OFFSET = HEADER_SIZE   # 16
+STATE_VALUE_COUNT = 35
+STATE_FLAGS_OFFSET = HEADER_SIZE + 8 * STATE_VALUE_COUNT  # 296
+_FRAME = struct.Struct("<Q")
+
+
+def _slot_setters(cls, names: tuple[str, ...]):
+    """The slot descriptors' setters of the frozen, slotted dataclass ``cls``, or None if
+    it no longer has exactly the fields ``names`` (as slots) and no ``__post_init__``."""
+    if (tuple(f.name for f in fields(cls)) != names or getattr(cls, "__slots__", None) != names
+            or hasattr(cls, "__post_init__")):
+        return None
+    return [getattr(cls, n).__set__ for n in names]
+
+
+# Positional constructors of VehicleState and SensorSample that fill the slots directly
+# (object.__new__ + the slot descriptors): the generated __init__ of a frozen dataclass
+# goes through object.__setattr__ per field and costs about twice as much. The result
+# is the same object (type, fields, equality, hash, repr). If the classes change, the
+# plain constructors are used.
+_new = object.__new__
+_vs = _slot_setters(VehicleState, ("time_s", "pos_ned_m", "vel_ned_m_s", "euler_rad",
+                                   "rates_b_rad_s", "rotor_omega_rad_s", "on_ground"))
+_ss = _slot_setters(SensorSample, ("time_s", "pos_ned_m", "vel_ned_m_s", "euler_rad",
+                                   "gyro_b_rad_s", "accel_b_m_s2", "rotor_omega_rad_s",
+                                   "on_ground", "battery_v", "battery_a", "battery_used_mah"))
+if _vs is None:
+    new_vehicle_state = VehicleState
+else:
+    _v0, _v1, _v2, _v3, _v4, _v5, _v6 = _vs
+
+    def new_vehicle_state(time_s, pos_ned_m, vel_ned_m_s, euler_rad, rates_b_rad_s,
+                          rotor_omega_rad_s, on_ground) -> VehicleState:
+        """VehicleState(...) (all seven fields, positional), built without its __init__."""
+        o = _new(VehicleState)
+        _v0(o, time_s)
+        _v1(o, pos_ned_m)
+        _v2(o, vel_ned_m_s)
+        _v3(o, euler_rad)
+        _v4(o, rates_b_rad_s)
+        _v5(o, rotor_omega_rad_s)
+        _v6(o, on_ground)
+        return o
+if _ss is None:
+    new_sensor_sample = SensorSample
+else:
+    _s0, _s1, _s2, _s3, _s4, _s5, _s6, _s7, _s8, _s9, _s10 = _ss
+
+    def new_sensor_sample(time_s, pos_ned_m, vel_ned_m_s, euler_rad, gyro_b_rad_s,
+                          accel_b_m_s2, rotor_omega_rad_s, on_ground, battery_v, battery_a,
+                          battery_used_mah) -> SensorSample:
+        """SensorSample(...) (all eleven fields, positional), built without its __init__."""
+        o = _new(SensorSample)
+        _s0(o, time_s)
+        _s1(o, pos_ned_m)
+        _s2(o, vel_ned_m_s)
+        _s3(o, euler_rad)
+        _s4(o, gyro_b_rad_s)
+        _s5(o, accel_b_m_s2)
+        _s6(o, rotor_omega_rad_s)
+        _s7(o, on_ground)
+        _s8(o, battery_v)
+        _s9(o, battery_a)
+        _s10(o, battery_used_mah)
+        return o
+
+
+def state_from_values(v: tuple, on_ground: bool) -> VehicleState:
+    """The VehicleState of STATE's 35 values ``v`` (a tuple, wire order) and its flag."""
+    return new_vehicle_state(v[0], v[1:4], v[4:7], v[7:10], v[10:13], v[13:17], on_ground)
+
+
+def sample_from_values(v: tuple, on_ground: bool) -> SensorSample:
+    """The SensorSample of STATE's 35 values ``v`` (a tuple, wire order) and its flag.
+
+    A NaN battery field ("no monitor") becomes the ``math.nan`` object, the
+    SensorSample default, so a sample without a monitor compares equal to one built
+    without battery fields.
+    """
+    bv, ba, bm = v[32], v[33], v[34]
+    return new_sensor_sample(v[0], v[17:20], v[20:23], v[23:26], v[26:29], v[29:32], v[13:17],
+                             on_ground, bv if bv == bv else _nan, ba if ba == ba else _nan,
+                             bm if bm == bm else _nan)
+
+
+def state_values(state: VehicleState, sample: SensorSample) -> tuple:
+    """The 35 STATE values of a (state, sample) pair, in wire order."""
+    s, m = state, sample
+    return (s.time_s, *s.pos_ned_m, *s.vel_ned_m_s, *s.euler_rad, *s.rates_b_rad_s,
+            *s.rotor_omega_rad_s, *m.pos_ned_m, *m.vel_ned_m_s, *m.euler_rad, *m.gyro_b_rad_s,
+            *m.accel_b_m_s2, m.battery_v, m.battery_a, m.battery_used_mah)
+
+
+def state_template() -> bytearray:
+    """A STATE datagram buffer (frame 0, values 0, flags 0) to fill in place: the values at
+    ``STATE_VALUES_OFFSET`` (35 little-endian float64), the flags at ``STATE_FLAGS_OFFSET``,
+    the frame with ``set_frame``."""
+    return bytearray(_STATE.pack(MAGIC, VERSION, MSG_STATE, 0, *([0.0] * STATE_VALUE_COUNT), 0))
+
+
+def set_frame(buf: bytearray, frame: int) -> None:
+    """Write the u64 frame counter into a datagram buffer (LinkError outside u64)."""
+    try:
+        _FRAME.pack_into(buf, 8, frame)
+    except struct.error as exc:
+        raise LinkError(f"cannot encode frame {frame!r}: {exc}") from None
+
+
+def encode_state_values(frame: int, values, on_ground: bool) -> bytes:
+    """STATE datagram from its 35 values in wire order (``state_values``) and the flag:
+    the same bytes as ``encode_state`` of the corresponding state and sample."""
+    try:
+        return _STATE.pack(MAGIC, VERSION, MSG_STATE, frame, *values,
+                           STATE_FLAG_ON_GROUND if on_ground else 0)
+    except struct.error as exc:
+        raise LinkError(f"cannot encode STATE: {exc}") from None
 
 
 class LinkError(ValueError):
@@ -162,13 +281,13 @@ def decode(data: bytes) -> Frame:
         on_ground = bool(v[39] & STATE_FLAG_ON_GROUND)
         t = v[4]
         rotor = v[17:21]
-        state = VehicleState(t, v[5:8], v[8:11], v[11:14], v[14:17], rotor, on_ground)
+        state = _new_state(t, v[5:8], v[8:11], v[11:14], v[14:17], rotor, on_ground)
         # a NaN battery field ("no monitor") decodes as the math.nan object, the
         # SensorSample default, so a sample without a monitor round-trips equal
         bv, ba, bm = v[36], v[37], v[38]
-        sample = SensorSample(t, v[21:24], v[24:27], v[27:30], v[30:33], v[33:36], rotor,
-                              on_ground, bv if bv == bv else _nan, ba if ba == ba else _nan,
-                              bm if bm == bm else _nan)
+        sample = _new_sample(t, v[21:24], v[24:27], v[27:30], v[30:33], v[33:36], rotor,
+                             on_ground, bv if bv == bv else _nan, ba if ba == ba else _nan,
+                             bm if bm == bm else _nan)
         return StateFrame(frame, state, sample)
     if msg_type == MSG_SERVO:
         _check_size(n, SERVO_SIZE, "SERVO")
@@ -184,6 +303,9 @@ def decode(data: bytes) -> Frame:
         _check_size(n, HEADER_SIZE, "BYE")
         return ByeFrame(frame)
     raise LinkError(f"unknown message type {msg_type}")
+
+
+_new_state, _new_sample = new_vehicle_state, new_sensor_sample
 
 
 def _check_size(n: int, expected: int, name: str) -> None:

@@ -28,14 +28,45 @@ P_IX, P_IY, P_IZ, P_IXI, P_IYI, P_IZI = 5, 6, 7, 8, 9, 10
 P_KAX, P_KAY, P_KAZ, P_INV_TAU = 11, 12, 13, 14
 P_KP, P_WEIGHT, P_GROUND = 15, 16, 17   # ground contact: Kp (N per (rad/s)²), weight (N), on/off
 P_ROT = 18                               # 4 rotors x (kx, ky, kz, kh)
-N_PARAMS = P_ROT + 16
+# plant_tick only: command limits, sub-steps, battery (sitl.battery), OCV table
+P_LO, P_HI, P_IDEAL, P_SUBSTEPS = 34, 35, 36, 37
+P_BAT, P_CELLS, P_CAP, P_SOC0, P_RES, P_EFF, P_AV, P_KD = 38, 39, 40, 41, 42, 43, 44, 45
+P_OCV_S = 46                             # 12 state-of-charge points
+P_OCV_V = 58                             # 12 cell voltages
+N_OCV = 12
+N_PARAMS = P_OCV_V + N_OCV
+
+# plant_tick's work array (one per Plant, float64)
+W_X = 0                  # the 17 states
+W_CMD = 17               # the 4 commands as applied (sanitised)
+W_T = 21                 # plant clock, s
+W_GROUND = 22            # on_ground (0.0 / 1.0)
+W_USED, W_VOLT, W_AMP = 23, 24, 25   # battery: mAh used, V, A (the last reading)
+W_ACC = 26               # true acceleration in NED (Plant.accel_ned_m_s2), 3
+W_SCRATCH = 29           # k1, k2, k3, k4, trial state: 5 x 17
+W_SIZE = W_SCRATCH + 5 * STATE_SIZE
+
+# plant_tick's observation array: the 35 float64 of a STATE datagram (vehicle.plant_link):
+# time, pos, vel, euler, rates, rotors (the true state), then the noise-free sensor
+# sample: pos, vel, euler, gyro, accel (specific force, FRD), battery V, A, mAh
+O_COUNT = 35
+
+# plant_tick's status bits
+ST_ON_GROUND = 1
+ST_OVERFLOW = 2          # the battery's abs(w) ** 3 overflowed (Python: OverflowError)
+ST_ZERO_DIV = 4          # the battery's current divided by zero (Python: ZeroDivisionError)
 
 
-def pack_params(params: RigidBodyParams, ground: bool = True) -> np.ndarray:
+def pack_params(params: RigidBodyParams, ground: bool = True, ideal_actuator: bool = False,
+                substeps: int = 1, battery=None) -> np.ndarray:
     """RigidBodyParams -> the kernel's float64 parameter array (built once per plant).
 
     ground: apply the plant's ground contact after every sub-step (``sitl.plant``).
+    ideal_actuator, substeps, battery (a ``sitl.battery.BatteryParams`` or None): only
+    ``plant_tick`` reads them (``Plant``'s options of the same names; the battery's Kd
+    is the airframe's).
     """
+    from sitl.battery import OCV_CELL_V, OCV_SOC
     (kp_m, g, kfx, kfy, kfz, r1, r2, r3, r4, ix, iy, iz, ixi, iyi, izi,
      kax, kay, kaz, inv_tau) = params._c
     a = params.airframe
@@ -44,6 +75,15 @@ def pack_params(params: RigidBodyParams, ground: bool = True) -> np.ndarray:
                    a.kp_n_s2_rad2, a.weight_n, 1.0 if ground else 0.0)
     for i, rc in enumerate((r1, r2, r3, r4)):
         out[P_ROT + 4 * i:P_ROT + 4 * i + 4] = rc
+    out[P_LO], out[P_HI] = a.omega_min_rad_s, a.omega_max_rad_s
+    out[P_IDEAL] = 1.0 if ideal_actuator else 0.0
+    out[P_SUBSTEPS] = substeps
+    if battery is not None:
+        b = battery.validate()
+        out[P_BAT:P_KD + 1] = (1.0, b.cells, b.capacity_mah, b.initial_soc, b.resistance_ohm,
+                               b.motor_efficiency, b.avionics_a, float(a.kd_nm_s2_rad2))
+    out[P_OCV_S:P_OCV_S + N_OCV] = OCV_SOC
+    out[P_OCV_V:P_OCV_V + N_OCV] = OCV_CELL_V
     return out
 
 
@@ -202,3 +242,201 @@ def plant_steps(x, omega_cmd, dt, substeps, params):
     """``rk4_steps`` plus ``Plant``'s ground contact after every sub-step (if the params
     enable it); returns (x_new, on_ground after the last sub-step)."""
     return _advance(x, omega_cmd, dt, substeps, params, params[P_GROUND] != 0.0)
+
+
+# ---------------------------------------------------------------- Plant.step, compiled
+@njit(cache=True, fastmath=False)
+def _atan2(y, x):
+    """CPython's math.atan2: a NaN argument gives the canonical NaN, else libm's atan2."""
+    if x != x or y != y:
+        return math.nan
+    return math.atan2(y, x)
+
+
+@njit(cache=True, fastmath=False)
+def _sanitize(c, lo, hi, ideal):
+    """Plant._sanitize of one command: non-finite -> lo; else min(max(c, lo), hi) unless ideal."""
+    if not math.isfinite(c):
+        return lo
+    if ideal:
+        return c
+    m = lo if lo > c else c          # max(c, lo): the first unless lo > c
+    return hi if hi < m else m       # min(m, hi): the first unless hi < m
+
+
+@njit(cache=True, fastmath=False)
+def _ocv_cell(soc, p):
+    """sitl.battery.ocv_cell_v."""
+    if not soc > 0.0:
+        return p[P_OCV_V]
+    if soc >= 1.0:
+        return p[P_OCV_V + N_OCV - 1]
+    i = 1
+    while not p[P_OCV_S + i] > soc:  # bisect_right
+        i += 1
+    s0, s1 = p[P_OCV_S + i - 1], p[P_OCV_S + i]
+    v0, v1 = p[P_OCV_V + i - 1], p[P_OCV_V + i]
+    return v0 + (v1 - v0) * (soc - s0) / (s1 - s0)
+
+
+@njit(cache=True, fastmath=False)
+def _cube(w):
+    """abs(w) ** 3 as CPython computes it (libm pow); -1.0 where CPython raises OverflowError."""
+    a = abs(w)
+    r = math.pow(a, 3.0)
+    if math.isinf(r) and math.isfinite(a):
+        return -1.0
+    return r
+
+
+@njit(cache=True, fastmath=False)
+def _battery(w, p, dt):
+    """sitl.battery.Battery.step at the rotor speeds w[13:17]; returns 0 or an error bit
+    (nothing is committed then, as the Python path raises before it changes anything)."""
+    a1 = _cube(w[13])
+    a2 = _cube(w[14])
+    a3 = _cube(w[15])
+    a4 = _cube(w[16])
+    if a1 < 0.0 or a2 < 0.0 or a3 < 0.0 or a4 < 0.0:
+        return ST_OVERFLOW
+    power = (a1 + a2 + a3 + a4) * p[P_KD] / p[P_EFF]
+    r, av, cells, cap, soc0 = p[P_RES], p[P_AV], p[P_CELLS], p[P_CAP], p[P_SOC0]
+    e = cells * _ocv_cell(soc0 - w[W_USED] / cap, p) - av * r
+    disc = e * e - 4.0 * r * power
+    if disc < 0.0:
+        den = 2.0 * r
+        num = e
+    else:
+        den = e + math.sqrt(disc)
+        num = 2.0 * power
+    if den == 0.0:
+        return ST_ZERO_DIV
+    current = num / den + av
+    used = w[W_USED] + current * dt / 3.6
+    w[W_USED] = used
+    w[W_VOLT] = cells * _ocv_cell(soc0 - used / cap, p) - current * r
+    w[W_AMP] = current
+    return 0
+
+
+@njit(cache=True, fastmath=False)
+def _observe(w, obs, p):
+    """The STATE datagram's 35 values (true state, noise-free sensor sample, battery) and
+    Plant.accel_ned_m_s2 (into w[W_ACC:])."""
+    x = w[W_X:W_X + STATE_SIZE]
+    qw, qx, qy, qz = x[6], x[7], x[8], x[9]
+    # vehicle.frames.quat_to_euler
+    roll = _atan2(2.0 * (qw * qx + qy * qz), 1.0 - 2.0 * (qx * qx + qy * qy))
+    s = 2.0 * (qw * qy - qz * qx)
+    s = s if s < 1.0 else 1.0        # min(1.0, s)
+    s = s if s > -1.0 else -1.0      # max(-1.0, s)
+    pitch = math.asin(s)
+    yaw = _atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+    # Plant.accel_ned_m_s2
+    if w[W_GROUND] != 0.0:
+        a0 = a1 = a2 = 0.0
+    else:
+        k = w[W_SCRATCH:W_SCRATCH + STATE_SIZE]
+        _derivative(x, w[W_CMD:W_CMD + 4], p, k)
+        a0, a1, a2 = k[3], k[4], k[5]
+    w[W_ACC] = a0
+    w[W_ACC + 1] = a1
+    w[W_ACC + 2] = a2
+    # sitl.sensors.specific_force_b: R_nb^T (a - g e_z), R_nb = vehicle.frames.rotation_nb
+    cf, sf = math.cos(roll), math.sin(roll)
+    ct, st = math.cos(pitch), math.sin(pitch)
+    cp, sp = math.cos(yaw), math.sin(yaw)
+    s2 = a2 - p[P_G]
+    f0 = (ct * cp) * a0 + (ct * sp) * a1 + (-st) * s2
+    f1 = (sf * st * cp - cf * sp) * a0 + (sf * st * sp + cf * cp) * a1 + (sf * ct) * s2
+    f2 = (cf * st * cp + sf * sp) * a0 + (cf * st * sp - sf * cp) * a1 + (cf * ct) * s2
+    obs[0] = w[W_T]
+    for j in range(3):
+        obs[1 + j] = x[j]            # position
+        obs[4 + j] = x[3 + j]        # velocity
+        obs[10 + j] = x[10 + j]      # body rates
+        obs[17 + j] = x[j]
+        obs[20 + j] = x[3 + j]
+        obs[26 + j] = x[10 + j]
+    for j in range(4):
+        obs[13 + j] = x[13 + j]      # rotors
+    obs[7] = obs[23] = roll
+    obs[8] = obs[24] = pitch
+    obs[9] = obs[25] = yaw
+    obs[29] = f0
+    obs[30] = f1
+    obs[31] = f2
+    if p[P_BAT] != 0.0:
+        obs[32] = w[W_VOLT]
+        obs[33] = w[W_AMP]
+        obs[34] = w[W_USED]
+    else:
+        obs[32] = obs[33] = obs[34] = math.nan
+
+
+@njit(cache=True, fastmath=False)
+def plant_tick(w, obs, p, dt, c1, c2, c3, c4):
+    """One ``Plant.step`` of the rigid body in place: commands, sub-steps, ground, battery,
+    observation. Returns the status bits (ST_*).
+
+    w: the work array (W_* layout: state, command, clock, ground flag, battery, scratch);
+    obs: float64[35], receives the observation (``_observe``); p: ``pack_params(...,
+    ideal_actuator, substeps, battery)``; dt: s, >= 0 (checked by the caller), or < 0 to
+    only recompute the observation (after a reset); c1..c4: raw commands, rad/s.
+    On an error bit the state and clock have advanced and the battery has not (as
+    the Python path, which raises in the battery update).
+    """
+    status = 0
+    if dt >= 0.0:
+        lo, hi, ideal = p[P_LO], p[P_HI], p[P_IDEAL] != 0.0
+        w[W_CMD] = _sanitize(c1, lo, hi, ideal)
+        w[W_CMD + 1] = _sanitize(c2, lo, hi, ideal)
+        w[W_CMD + 2] = _sanitize(c3, lo, hi, ideal)
+        w[W_CMD + 3] = _sanitize(c4, lo, hi, ideal)
+        if dt > 0.0:
+            _advance_inplace(w, dt, int(p[P_SUBSTEPS]), p)
+            w[W_T] = w[W_T] + dt
+        if p[P_BAT] != 0.0:
+            status = _battery(w, p, dt)
+    _observe(w, obs, p)
+    if w[W_GROUND] != 0.0:
+        status |= ST_ON_GROUND
+    return status
+
+
+@njit(cache=True, fastmath=False)
+def _advance_inplace(w, dt, substeps, p):
+    """_advance on w's state with w's scratch rows (no allocation); sets w[W_GROUND]."""
+    n = STATE_SIZE
+    xs = w[W_X:W_X + n]
+    c = w[W_CMD:W_CMD + 4]
+    b = W_SCRATCH
+    k1 = w[b:b + n]
+    k2 = w[b + n:b + 2 * n]
+    k3 = w[b + 2 * n:b + 3 * n]
+    k4 = w[b + 3 * n:b + 4 * n]
+    tmp = w[b + 4 * n:b + 5 * n]
+    h = dt / substeps
+    h2 = 0.5 * h
+    h6 = h / 6.0
+    lagged = p[P_INV_TAU] != 0.0
+    ground = p[P_GROUND] != 0.0
+    for _ in range(substeps):
+        if not lagged:
+            for j in range(4):
+                xs[13 + j] = c[j]
+        _derivative(xs, c, p, k1)
+        for j in range(n):
+            tmp[j] = xs[j] + h2 * k1[j]
+        _derivative(tmp, c, p, k2)
+        for j in range(n):
+            tmp[j] = xs[j] + h2 * k2[j]
+        _derivative(tmp, c, p, k3)
+        for j in range(n):
+            tmp[j] = xs[j] + h * k3[j]
+        _derivative(tmp, c, p, k4)
+        for j in range(n):
+            xs[j] = xs[j] + h6 * (k1[j] + 2.0 * (k2[j] + k3[j]) + k4[j])
+        _normalize(xs)
+        if ground:
+            w[W_GROUND] = 1.0 if _ground_contact(xs, p) else 0.0
