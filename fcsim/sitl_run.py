@@ -44,15 +44,17 @@ def choose_cpus(cpu_affinity: str | None, link: str) -> tuple[int | None, int | 
     return usable[0], usable[1], mode
 
 
-def _start_shm_plant(args: list[str], spin_s: float, plant_cpu: int | None
+def _start_shm_plant(args: list[str], spin_yield: bool, plant_cpu: int | None
                      ) -> tuple[ShmPlantPort, object]:
     """Create the channel, start the plant on it, unlink the name once the plant has
-    attached; (port, plant process). spin_s: both ends' spin budget (0 on one core,
-    where spinning would only delay the peer it waits for)."""
-    channel = ShmChannel.create(spin_s=spin_s)
+    attached; (port, plant process). spin_yield: both ends spin with sched_yield() (they
+    may share a CPU: a busy spin would hold it from the peer it waits for)."""
+    channel = ShmChannel.create(spin_s=DEFAULT_SPIN_S, spin_yield=spin_yield)
     try:
         proc = plant_process.start_shm(channel.path, *args, "--shm-spin-us",
-                                       f"{spin_s * 1e6:g}", cpu=plant_cpu)
+                                       f"{DEFAULT_SPIN_S * 1e6:g}",
+                                       *(["--shm-spin-yield"] if spin_yield else []),
+                                       cpu=plant_cpu)
     except BaseException:
         channel.close()
         raise
@@ -80,9 +82,8 @@ def run_sitl(store: ParamStore, airframe: Airframe, plant: str, frame: str,
     proc = None
     link = plant_link or ("udp" if plant_addr is not None or not shm_supported() else "shm")
     fc_cpu, plant_cpu, affinity = choose_cpus(cpu_affinity, link)
-    # spinning pays only when each end has a core of its own
-    spin_s = DEFAULT_SPIN_S if affinity == "split" or (
-        affinity == "none" and len(os.sched_getaffinity(0)) >= 2) else 0.0
+    # a busy spin only when each end has a CPU of its own; else spin with sched_yield()
+    spin_yield = affinity != "split"
     if fc_cpu is not None:
         os.sched_setaffinity(0, {fc_cpu})
     if plant_addr is None:
@@ -92,7 +93,7 @@ def run_sitl(store: ParamStore, airframe: Airframe, plant: str, frame: str,
         if airframe_file:
             args += ["--airframe", airframe_file]
         if link == "shm":
-            port, proc = _start_shm_plant(args, spin_s, plant_cpu)
+            port, proc = _start_shm_plant(args, spin_yield, plant_cpu)
             where = f"over shm {port.channel.path}"
         else:
             proc, plant_addr = plant_process.start(*args, cpu=plant_cpu)

@@ -88,15 +88,17 @@ def running(*args: str) -> Iterator[tuple[subprocess.Popen, int]]:
 
 
 @contextlib.contextmanager
-def running_shm(*args: str, spin_s: float | None = None) -> Iterator[tuple[subprocess.Popen, object]]:
+def running_shm(*args: str, spin_s: float | None = None, spin_yield: bool = True
+                ) -> Iterator[tuple[subprocess.Popen, object]]:
     """Context manager: a plant server on a new shared-memory channel for the block; yields
     (process, the channel's client end, ``vehicle.shm_link.ShmChannel``, name already
-    unlinked); terminated and closed after."""
+    unlinked); terminated and closed after. spin_s, spin_yield: both ends' spinning."""
     from vehicle.shm_link import DEFAULT_SPIN_S, ShmChannel
     spin = DEFAULT_SPIN_S if spin_s is None else spin_s
-    channel = ShmChannel.create(spin_s=spin)
+    channel = ShmChannel.create(spin_s=spin, spin_yield=spin_yield)
     try:
-        proc = start_shm(channel.path, *args, "--shm-spin-us", f"{spin * 1e6:g}")
+        proc = start_shm(channel.path, *args, "--shm-spin-us", f"{spin * 1e6:g}",
+                         *(["--shm-spin-yield"] if spin_yield else []))
         channel.unlink()
         try:
             yield proc, channel

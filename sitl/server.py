@@ -280,6 +280,8 @@ def battery_params(airframe_file: str | None, cells: int | None, capacity_mah: f
 @click.option("--shm-spin-us", "shm_spin_us", type=click.FloatRange(min=0.0), default=200.0,
               show_default=True,
               help="With --shm: spin this long for the next request before blocking, µs.")
+@click.option("--shm-spin-yield", "shm_spin_yield", is_flag=True, default=False,
+              help="With --shm: sched_yield() while spinning (when the FC may share this CPU).")
 @click.option("--model", type=click.Choice(MODELS), default="rigid_body", show_default=True)
 @click.option("--airframe", "airframe_file", type=click.Path(exists=True, dir_okay=False),
               default=None, help="Airframe TOML (default: thesis Table 3-1).")
@@ -308,7 +310,8 @@ def main(bind: str, model: str, airframe_file: str | None, frame: str, substeps:
          noise: bool, noise_seed: int, idle_timeout_s: float, initial_alt_m: float | None,
          battery_cells: int | None = None, battery_capacity_mah: float | None = None,
          battery_soc: float | None = None, no_battery: bool = False,
-         backend: str = "python", shm_path: str | None = None, shm_spin_us: float = 200.0) -> None:
+         backend: str = "python", shm_path: str | None = None, shm_spin_us: float = 200.0,
+         shm_spin_yield: bool = False) -> None:
     """Run the plant as a lockstep server over UDP or shared memory (spec: docs/plant_link.md)."""
     try:
         if shm_path is not None and bind is not None:
@@ -324,7 +327,7 @@ def main(bind: str, model: str, airframe_file: str | None, frame: str, substeps:
         raise click.UsageError(str(exc)) from None
     lockstep = Lockstep(plant, DEFAULT_NOISE if noise else NO_NOISE, random.Random(noise_seed))
     if shm_path is not None:
-        _main_shm(shm_path, shm_spin_us * 1e-6, lockstep, idle_timeout_s)
+        _main_shm(shm_path, shm_spin_us * 1e-6, shm_spin_yield, lockstep, idle_timeout_s)
         return
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     try:
@@ -343,11 +346,12 @@ def main(bind: str, model: str, airframe_file: str | None, frame: str, substeps:
           f"{lockstep.counters.line()}", flush=True)
 
 
-def _main_shm(path: str, spin_s: float, lockstep: Lockstep, idle_timeout_s: float) -> None:
+def _main_shm(path: str, spin_s: float, spin_yield: bool, lockstep: Lockstep,
+              idle_timeout_s: float) -> None:
     """``sitl-plant --shm PATH``: attach, announce, serve, report (as the UDP path)."""
     from vehicle.shm_link import ShmChannel
     try:
-        channel = ShmChannel.attach(path, spin_s=spin_s)
+        channel = ShmChannel.attach(path, spin_s=spin_s, spin_yield=spin_yield)
     except (OSError, ValueError) as exc:
         raise click.ClickException(f"cannot attach {path}: {exc}") from None
     try:

@@ -156,6 +156,9 @@ class ShmChannel:
     (bytes, or None after timeout_s).
 
     spin_s: spin budget of a wait before it blocks, s (0: block at once).
+    spin_yield: call ``os.sched_yield()`` between two looks at the counter while spinning
+    (for ends that may share a CPU: the peer, or anyone else, runs first); False: a busy
+    spin (fastest when each end has a CPU of its own).
     block_s: longest single blocking poll, s; a wake-up that was lost (or never rung)
     costs at most this and is counted in ``lost_wakeups``.
     peer_pid: if given, a wait ends with PeerGone as soon as that process exits (pidfd).
@@ -168,7 +171,7 @@ class ShmChannel:
     """
 
     def __init__(self, path: str, fd: int, role: str, creator: bool, spin_s: float,
-                 block_s: float, peer_pid: int | None) -> None:
+                 block_s: float, peer_pid: int | None, spin_yield: bool = False) -> None:
         if not (spin_s >= 0.0 and block_s > 0.0):
             raise ValueError("need spin_s >= 0 and block_s > 0")
         self.path = path
@@ -176,6 +179,7 @@ class ShmChannel:
         self.creator = creator
         self.spin_s = float(spin_s)
         self.block_s = float(block_s)
+        self.spin_yield = bool(spin_yield)
         self._unlinked = False
         self._closed = False
         try:
@@ -212,7 +216,8 @@ class ShmChannel:
     # ------------------------------------------------------------ construction
     @classmethod
     def create(cls, directory: str = SHM_DIR, spin_s: float = DEFAULT_SPIN_S,
-               block_s: float = DEFAULT_BLOCK_S, peer_pid: int | None = None) -> "ShmChannel":
+               block_s: float = DEFAULT_BLOCK_S, peer_pid: int | None = None,
+               spin_yield: bool = False) -> "ShmChannel":
         """New channel file in ``directory`` (unique name, mode 0600); this end is the CLIENT."""
         check_supported(directory)
         sweep_stale(directory)
@@ -232,14 +237,14 @@ class ShmChannel:
             os.unlink(path)
             raise
         try:
-            return cls(path, fd, CLIENT, True, spin_s, block_s, peer_pid)
+            return cls(path, fd, CLIENT, True, spin_s, block_s, peer_pid, spin_yield)
         except BaseException:
             os.unlink(path)
             raise
 
     @classmethod
     def attach(cls, path: str, spin_s: float = DEFAULT_SPIN_S, block_s: float = DEFAULT_BLOCK_S,
-               peer_pid: int | None = None) -> "ShmChannel":
+               peer_pid: int | None = None, spin_yield: bool = False) -> "ShmChannel":
         """Map the channel at ``path`` made by ``create``; this end is the SERVER.
 
         Raises ValueError if the file is not such a channel, OSError if it cannot be opened.
@@ -260,7 +265,7 @@ class ShmChannel:
         except BaseException:
             os.close(fd)
             raise
-        return cls(path, fd, SERVER, False, spin_s, block_s, peer_pid)
+        return cls(path, fd, SERVER, False, spin_s, block_s, peer_pid, spin_yield)
 
     @property
     def creator_pid(self) -> int:
@@ -331,11 +336,20 @@ class ShmChannel:
         now = clock()
         deadline = now + timeout_s
         spin_end = now + min(self.spin_s, timeout_s)
-        while now < spin_end:
-            if q[i] != last:
-                self.spin_hits += 1
-                return True
-            now = clock()
+        if self.spin_yield:
+            yield_ = os.sched_yield
+            while now < spin_end:
+                if q[i] != last:
+                    self.spin_hits += 1
+                    return True
+                yield_()  # a peer (or anyone) waiting for this CPU runs first
+                now = clock()
+        else:
+            while now < spin_end:
+                if q[i] != last:
+                    self.spin_hits += 1
+                    return True
+                now = clock()
         self.blocked += 1
         q[self._my_wait_i] = 1
         poll, pidfd = self._poll.poll, self._pidfd
@@ -412,9 +426,9 @@ class ShmChannel:
 
 
 # ---------------------------------------------------------------- ping-pong ceiling
-def _echo_server(path: str, spin_s: float) -> None:
+def _echo_server(path: str, spin_s: float, spin_yield: bool) -> None:
     """Answer every request with a reply of the size it names in its first 2 bytes."""
-    ch = ShmChannel.attach(path, spin_s=spin_s)
+    ch = ShmChannel.attach(path, spin_s=spin_s, spin_yield=spin_yield)
     try:
         print("ready", flush=True)
         buf = bytes(CAPACITY)
@@ -428,7 +442,8 @@ def _echo_server(path: str, spin_s: float) -> None:
 
 
 def pingpong_us(n: int = 20000, size_out: int = 60, size_back: int = 300,
-                cpus: tuple[int, int] | None = None, spin_s: float = DEFAULT_SPIN_S) -> float:
+                cpus: tuple[int, int] | None = None, spin_s: float = DEFAULT_SPIN_S,
+                spin_yield: bool = False) -> float:
     """Mean shm round trip, µs, between this process and a child echo process.
 
     cpus: (this process's CPU, the child's CPU) for ``os.sched_setaffinity``, or None.
@@ -437,8 +452,9 @@ def pingpong_us(n: int = 20000, size_out: int = 60, size_back: int = 300,
     import subprocess
     import sys
     old = os.sched_getaffinity(0)
-    ch = ShmChannel.create(spin_s=spin_s)
-    proc = subprocess.Popen([sys.executable, "-m", "vehicle.shm_link", ch.path, str(spin_s)],
+    ch = ShmChannel.create(spin_s=spin_s, spin_yield=spin_yield)
+    proc = subprocess.Popen([sys.executable, "-m", "vehicle.shm_link", ch.path, str(spin_s),
+                             "1" if spin_yield else "0"],
                             stdout=subprocess.PIPE, text=True)
     try:
         if proc.stdout.readline().strip() != "ready":
@@ -472,10 +488,10 @@ def pingpong_us(n: int = 20000, size_out: int = 60, size_back: int = 300,
 
 if __name__ == "__main__":
     import sys
-    if len(sys.argv) == 3 and sys.argv[1] not in ("-h", "--help"):
-        _echo_server(sys.argv[1], float(sys.argv[2]))
+    if len(sys.argv) == 4 and sys.argv[1] not in ("-h", "--help"):
+        _echo_server(sys.argv[1], float(sys.argv[2]), sys.argv[3] == "1")
     else:
-        print(f"usage: python -m vehicle.shm_link CHANNEL_PATH SPIN_S  (echo server for "
+        print(f"usage: python -m vehicle.shm_link CHANNEL_PATH SPIN_S YIELD(0|1)  (echo server for "
               f"pingpong_us); or python -c 'from vehicle.shm_link import pingpong_us; "
               f"print(pingpong_us())'", file=sys.stderr)
         sys.exit(2)

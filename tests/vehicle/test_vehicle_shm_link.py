@@ -14,12 +14,13 @@ from vehicle.shm_link import (CAPACITY, MAGIC, OFF_REQ_DATA, OFF_REQ_LEN, OFF_RE
 pytestmark = pytest.mark.skipif(not shm_supported(), reason="shm link needs x86-64 and /dev/shm")
 
 # The peer: attach, answer each request with its bytes reversed; b"stop" ends it.
-# argv: path, spin_s, ring (1/0), delay_s before each answer, exit_without_answer (1/0)
+# argv: path, spin_s, ring (1/0), delay_s before each answer, exit_without_answer (1/0),
+# spin_yield (1/0)
 PEER = r"""
 import sys, time
 from vehicle.shm_link import ShmChannel
 path, spin_s, ring, delay_s, mute = sys.argv[1], float(sys.argv[2]), sys.argv[3] == "1", float(sys.argv[4]), sys.argv[5] == "1"
-ch = ShmChannel.attach(path, spin_s=spin_s)
+ch = ShmChannel.attach(path, spin_s=spin_s, spin_yield=sys.argv[6] == "1")
 print("attached", flush=True)
 while True:
     data = ch.recv(30.0)
@@ -34,10 +35,11 @@ ch.close()
 
 
 class Peer:
-    def __init__(self, ch, spin_s=200e-6, ring=True, delay_s=0.0, mute=False):
+    def __init__(self, ch, spin_s=200e-6, ring=True, delay_s=0.0, mute=False, spin_yield=False):
         self.proc = subprocess.Popen(
             [sys.executable, "-c", PEER, ch.path, str(spin_s), "1" if ring else "0", str(delay_s),
-             "1" if mute else "0"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+             "1" if mute else "0", "1" if spin_yield else "0"],
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         assert self.proc.stdout.readline().strip() == "attached", self.proc.stderr.read()
 
     def stop(self, ch=None):
@@ -78,6 +80,25 @@ def test_round_trips_spinning(channel):
     assert peer.proc.returncode == 0, err
     assert channel.received == 2001 and channel.skipped == 0 and channel.timeouts == 0
     assert "received=2002" in out  # 2001 requests + stop
+
+
+def test_round_trips_yield_spinning_on_one_cpu(channel):
+    """Both ends on one CPU, spinning with sched_yield(): each lets the other run."""
+    old = os.sched_getaffinity(0)
+    cpu = min(old)
+    channel.spin_yield = True
+    peer = Peer(channel, spin_yield=True)
+    try:
+        os.sched_setaffinity(peer.proc.pid, {cpu})
+        os.sched_setaffinity(0, {cpu})
+        for i in range(500):
+            channel.send(i.to_bytes(8, "little"))
+            assert channel.recv(10.0) == i.to_bytes(8, "little")[::-1]
+    finally:
+        os.sched_setaffinity(0, old)
+        out, err = peer.stop(channel)
+    assert peer.proc.returncode == 0, err
+    assert channel.received == 500 and channel.spin_hits + channel.blocked == 500
 
 
 def test_blocking_fallback_both_sides(channel):
