@@ -7,7 +7,7 @@ moves its inputs and outputs.
 
 Two backends (``fc.backend``), bit-identical: ``"python"`` (default, the reference:
 ``fc.controller`` and ``mixer``) and ``"numba"`` (``fc.laws_jit``: the laws and the
-unsaturated mixer in one compiled call per tick; the memory of the laws then lives
+mixer in one compiled call per tick; the memory of the laws then lives
 in a float64 array and ``memory`` is built from it only when read).
 """
 from __future__ import annotations
@@ -223,9 +223,9 @@ class FlightController:
                                  demand.yaw_rad, alt is not None, 0.0 if alt is None else alt,
                                  tf is not None, 0.0 if tf is None else tf, lim)
         t = sample.time_s
-        if r[0]:  # the kernel's mix would saturate (or is not its case): Python mixer
+        if r[0]:  # non-finite, huge or ideal: not the kernel's case, the Python mixer
             return self.mixer.mix(ControlOutput(t, r[9], (r[10], r[11], r[12])))
-        return MotorCommand(t, (r[1], r[2], r[3], r[4]), NO_LIMITS,
+        return MotorCommand(t, (r[1], r[2], r[3], r[4]), jit.LIMITS_BY_CODE[r[13]],
                             ControlOutput(t, r[5], (r[6], r[7], r[8])))
 
     def _fly_attitude(self, sample: SensorSample, d: FlyAttitude, limits) -> ControlOutput:

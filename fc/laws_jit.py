@@ -21,11 +21,12 @@ of two floats (``_py_max``/``_py_min``: first argument kept on ties and NaN), an
 correctly rounded ``vector_norm`` (``_py_hypot``, CPython 3.11's algorithm). The Python path
 stays the reference.
 
-The mixer's saturated case is *not* transcribed: when ``F = A·u`` leaves
-[F_min, F_max] on some rotor, or the input is non-finite or beyond 1e100, or the
-mixer is ideal, the kernel returns ``flag = 1`` and the caller runs the Python
-``Mixer.mix`` on the kernel's U1..U4 for that tick (the desaturation logic lives in
-one place).
+The mixer is transcribed with its desaturation (``Mixer._mix_saturated``, the
+lexicographic roll/pitch > thrust > yaw priority; docs/mixer.md). Only the rare
+inputs it does not cover fall back: non-finite U1..U4, a component beyond 1e100
+(the Python mixer pre-scales those), or an ideal mixer: the kernel then returns
+``flag = 1`` and the caller runs the Python ``Mixer.mix`` on the kernel's U1..U4
+for that tick.
 
 Data layouts (float64 arrays, named indices below):
 
@@ -39,9 +40,10 @@ Data layouts (float64 arrays, named indices below):
   Airframe, Mixer and dt): the ``P_*`` indices below. Booleans are 0.0/1.0.
 * limits: the previous tick's MixerLimits as an int bit mask (``limits_code``).
 
-Returned tuple of both entry points (13 floats): ``(flag, ω1..ω4, U1a, τxa, τya, τza,
-U1, τx, τy, τz)``: flag 0.0 = mixed here (ω rad/s and the achieved output, limits
-none), 1.0 = the caller must mix ``(U1, τx, τy, τz)`` in Python.
+Returned tuple of both entry points (14 numbers): ``(flag, ω1..ω4, U1a, τxa, τya,
+τza, U1, τx, τy, τz, limits)``: flag 0.0 = mixed here (ω rad/s, the achieved output
+B·F, the limits hit as a ``limits_code``), 1.0 = the caller must mix
+``(U1, τx, τy, τz)`` (the laws' output, N and N·m) in Python.
 
 Importing this module imports numba (``ImportError`` without it) and compiles the
 kernels, or loads them from numba's on-disk cache (``cache=True``).
@@ -57,6 +59,7 @@ from fc.altitude import MIN_TILT_COS
 from fc.params import ControllerGains
 from fc.position import HOLD_RADIUS_M, HOLD_SPEED_M_S
 from vehicle.airframe import Airframe
+from vehicle.types import NO_LIMITS, MixerLimits
 
 # ----------------------------------------------------------------------------- layouts
 # state S
@@ -81,7 +84,8 @@ P_MASS, P_G, P_IX, P_IY, P_IZ, P_WEIGHT, P_DT = 37, 38, 39, 40, 41, 42, 43
 # mixer (mixer.mix.Mixer): ideal flag, A (row-major 4x4, F_i per u_j), B (row-major 4x4)
 P_IDEAL, P_A, P_B = 44, 45, 61
 P_F_MIN, P_F_MAX, P_KP, P_W_MIN, P_W_MAX = 77, 78, 79, 80, 81
-N_PARAMS = 82
+P_L, P_H = 82, 86        # per rotor: F_min / c0_i and F_max / c0_i (Mixer._l, Mixer._h)
+N_PARAMS = 90
 
 # limits bit mask (vehicle.types.MixerLimits)
 L_THRUST_HIGH, L_THRUST_LOW, L_ROLL_PITCH, L_YAW = 1, 2, 4, 8
@@ -93,6 +97,14 @@ def limits_code(limits) -> int:
     """MixerLimits -> the kernels' bit mask."""
     return ((L_THRUST_HIGH if limits.thrust_high else 0) | (L_THRUST_LOW if limits.thrust_low else 0)
             | (L_ROLL_PITCH if limits.roll_pitch else 0) | (L_YAW if limits.yaw else 0))
+
+
+# the kernels' bit mask -> MixerLimits (0 is NO_LIMITS itself)
+LIMITS_BY_CODE = tuple(
+    NO_LIMITS if code == 0 else
+    MixerLimits(thrust_high=bool(code & L_THRUST_HIGH), thrust_low=bool(code & L_THRUST_LOW),
+                roll_pitch=bool(code & L_ROLL_PITCH), yaw=bool(code & L_YAW))
+    for code in range(16))
 
 
 def pack_params(gains: ControllerGains, model: Airframe, mixer, dt_s: float) -> np.ndarray:
@@ -129,6 +141,9 @@ def pack_params(gains: ControllerGains, model: Airframe, mixer, dt_s: float) -> 
             p[P_B + 4 * i + j] = mixer._b[i][j]
     p[P_F_MIN], p[P_F_MAX], p[P_KP] = mixer.f_min_n, mixer.f_max_n, mixer.kp_n_s2_rad2
     p[P_W_MIN], p[P_W_MAX] = mixer.omega_min_rad_s, mixer.omega_max_rad_s
+    if not mixer.ideal:
+        p[P_L:P_L + 4] = mixer._l
+        p[P_H:P_H + 4] = mixer._h
     return p
 
 
@@ -445,16 +460,155 @@ def _tilt_from_accel(acc_n, acc_e, acc_d, yaw, g, max_tilt):
 
 # ----------------------------------------------------------------------------- mixer
 @njit(cache=True, fastmath=False)
-def _mix(P, t, tx, ty, tz):
-    """mixer.mix.Mixer.mix when F = A·u fits on every rotor (``_mix_unsaturated``).
+def _achieved(P, w1, w2, w3, w4):
+    """Mixer.speeds_to_forces + forces_to_control: B·(Kp·ω·|ω|) (thesis eq. 3-11)."""
+    kp = P[P_KP]
+    g1 = kp * w1 * abs(w1)
+    g2 = kp * w2 * abs(w2)
+    g3 = kp * w3 * abs(w3)
+    g4 = kp * w4 * abs(w4)
+    B = P_B
+    return (P[B + 0] * g1 + P[B + 1] * g2 + P[B + 2] * g3 + P[B + 3] * g4,
+            P[B + 4] * g1 + P[B + 5] * g2 + P[B + 6] * g3 + P[B + 7] * g4,
+            P[B + 8] * g1 + P[B + 9] * g2 + P[B + 10] * g3 + P[B + 11] * g4,
+            P[B + 12] * g1 + P[B + 13] * g2 + P[B + 14] * g3 + P[B + 15] * g4)
 
-    Returns (flag, ω1..ω4, achieved U1, τx, τy, τz); flag 1.0: not handled here
-    (saturated, non-finite, beyond 1e100 or ideal), the caller mixes in Python.
+
+@njit(cache=True, fastmath=False)
+def _c_interval(P, k, s, q, lows_c, lows_k, ups_c, ups_k):
+    """Mixer._c_interval: collective thrusts c (N) for which some yaw scale m in [0, 1]
+    is feasible, by Fourier-Motzkin elimination of m. Returns (c_min, c_max); empty if
+    c_min > c_max. lows_*/ups_*: scratch arrays of 5 (const, coef) bounds on m."""
+    n_low = 1
+    n_up = 1
+    lows_c[0] = 0.0                                     # m >= const + coef·c
+    lows_k[0] = 0.0
+    ups_c[0] = 1.0                                      # m <= const + coef·c
+    ups_k[0] = 0.0
+    c_min = -math.inf
+    c_max = math.inf
+    for i in range(4):
+        a_i = P[P_L + i] - k * s[i]
+        b_i = P[P_H + i] - k * s[i]
+        qi = q[i]
+        if qi > 0.0:
+            lows_c[n_low] = a_i / qi
+            lows_k[n_low] = -1.0 / qi
+            ups_c[n_up] = b_i / qi
+            ups_k[n_up] = -1.0 / qi
+            n_low += 1
+            n_up += 1
+        elif qi < 0.0:
+            lows_c[n_low] = b_i / qi
+            lows_k[n_low] = -1.0 / qi
+            ups_c[n_up] = a_i / qi
+            ups_k[n_up] = -1.0 / qi
+            n_low += 1
+            n_up += 1
+        else:
+            c_min = _py_max(c_min, a_i)
+            c_max = _py_min(c_max, b_i)
+    for a in range(n_low):
+        for b in range(n_up):
+            coef = lows_k[a] - ups_k[b]                  # coef·c <= rhs
+            rhs = ups_c[b] - lows_c[a]
+            if coef > 0.0:
+                c_max = _py_min(c_max, rhs / coef)
+            elif coef < 0.0:
+                c_min = _py_max(c_min, rhs / coef)
+            elif rhs < 0.0:
+                return math.inf, -math.inf
+    return c_min, c_max
+
+
+@njit(cache=True, fastmath=False)
+def _mix_saturated(P, t, tx, ty, tz):
+    """Mixer._mix_saturated (forced = NO_LIMITS): lexicographic desaturation, max
+    roll/pitch scale k, then collective c nearest the demand, then max yaw scale m.
+    Returns (ω1..ω4, limits_code)."""
+    lo = P[P_F_MIN]
+    hi = P[P_F_MAX]
+    A = P_A
+    s = np.empty(4)
+    q = np.empty(4)
+    for i in range(4):     # per-rotor parts divided by the rotor's thrust share c0_i = A[i][0]
+        s[i] = (P[A + 4 * i + 1] * tx + P[A + 4 * i + 2] * ty) / P[A + 4 * i]
+        q[i] = P[A + 4 * i + 3] * tz / P[A + 4 * i]
+    q_max = abs(q[0])
+    for i in range(1, 4):
+        q_max = _py_max(q_max, abs(q[i]))
+    if q_max <= 1e-12 * P[P_H]:
+        for i in range(4):
+            q[i] = 0.0     # negligible yaw (e.g. subnormal): realised by rounding
+    lows_c = np.empty(5)
+    lows_k = np.empty(5)
+    ups_c = np.empty(5)
+    ups_k = np.empty(5)
+    # 1. roll/pitch scale k: 1 if some (c, m) fits, else the largest k that fits with m = 0
+    k = 1.0
+    c_lo, c_hi = _c_interval(P, 1.0, s, q, lows_c, lows_k, ups_c, ups_k)
+    if c_lo > c_hi:
+        for i in range(4):
+            for j in range(4):
+                ds = s[j] - s[i]
+                if ds > 0.0:
+                    k = _py_min(k, (P[P_H + j] - P[P_L + i]) / ds)
+        k = _py_max(0.0, k * (1.0 - 1e-12))
+        c_lo, c_hi = _c_interval(P, k, s, q, lows_c, lows_k, ups_c, ups_k)
+        if not c_lo <= c_hi:
+            c_lo = P[P_L] - k * s[0]
+            c_hi = P[P_H] - k * s[0]
+            for i in range(1, 4):
+                c_lo = _py_max(c_lo, P[P_L + i] - k * s[i])
+                c_hi = _py_min(c_hi, P[P_H + i] - k * s[i])
+            if not c_lo <= c_hi:
+                c_lo = c_hi = 0.5 * (c_lo + c_hi)
+    # 2. collective: as demanded if some yaw scale allows it, else the nearest
+    c = _py_min(c_hi, _py_max(c_lo, t))
+    # 3. yaw scale m: the largest in [0, 1] with L_i <= c + k·s_i + m·q_i <= H_i
+    m = 1.0
+    m_low = 0.0
+    for i in range(4):
+        base = c + k * s[i]
+        qi = q[i]
+        if qi > 0.0:
+            m = _py_min(m, (P[P_H + i] - base) / qi)
+            m_low = _py_max(m_low, (P[P_L + i] - base) / qi)
+        elif qi < 0.0:
+            m = _py_min(m, (P[P_L + i] - base) / qi)
+            m_low = _py_max(m_low, (P[P_H + i] - base) / qi)
+    m = _py_min(1.0, _py_max(_py_max(m_low, m), 0.0))
+    # 4. final clip (round-off only) and speeds ω = sqrt(F/Kp)
+    kp = P[P_KP]
+    w_lo = P[P_W_MIN]
+    w_hi = P[P_W_MAX]
+    w = np.empty(4)
+    finite = True
+    for i in range(4):
+        fi = P[A + 4 * i] * (c + k * s[i] + m * q[i])
+        w[i] = _py_min(w_hi, _py_max(w_lo, math.sqrt(_py_min(hi, _py_max(lo, fi)) / kp)))
+        finite = finite and math.isfinite(w[i])
+    if not finite:         # belt and braces
+        return w_lo, w_lo, w_lo, w_lo, L_THRUST_HIGH | L_THRUST_LOW | L_ROLL_PITCH | L_YAW
+    if c == t and k == 1.0 and m == 1.0:
+        code = 0
+    else:
+        code = ((L_THRUST_HIGH if c < t else 0) | (L_THRUST_LOW if c > t else 0)
+                | (L_ROLL_PITCH if k < 1.0 else 0) | (L_YAW if m < 1.0 else 0))
+    return w[0], w[1], w[2], w[3], code
+
+
+@njit(cache=True, fastmath=False)
+def _mix(P, t, tx, ty, tz):
+    """mixer.mix.Mixer.mix for finite input up to 1e100 on a saturating actuator.
+
+    Returns (flag, ω1..ω4, achieved U1, τx, τy, τz, limits_code); flag 1.0: not
+    handled here (non-finite, beyond 1e100 or ideal): the caller mixes in Python.
     """
     if (not (math.isfinite(t) and math.isfinite(tx) and math.isfinite(ty)
              and math.isfinite(tz)) or P[P_IDEAL] != 0.0
             or abs(t) > _BIG or abs(tx) > _BIG or abs(ty) > _BIG or abs(tz) > _BIG):
-        return 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+        return 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0
     A = P_A
     f1 = P[A + 0] * t + P[A + 1] * tx + P[A + 2] * ty + P[A + 3] * tz     # F = A·u
     f2 = P[A + 4] * t + P[A + 5] * tx + P[A + 6] * ty + P[A + 7] * tz
@@ -462,27 +616,21 @@ def _mix(P, t, tx, ty, tz):
     f4 = P[A + 12] * t + P[A + 13] * tx + P[A + 14] * ty + P[A + 15] * tz
     lo = P[P_F_MIN]
     hi = P[P_F_MAX]
-    if not (lo <= f1 and f1 <= hi and lo <= f2 and f2 <= hi and lo <= f3 and f3 <= hi
+    if (lo <= f1 and f1 <= hi and lo <= f2 and f2 <= hi and lo <= f3 and f3 <= hi
             and lo <= f4 and f4 <= hi):
-        return 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
-    kp = P[P_KP]
-    w_lo = P[P_W_MIN]
-    w_hi = P[P_W_MAX]
-    w1 = _py_min(w_hi, _py_max(w_lo, math.sqrt(f1 / kp)))
-    w2 = _py_min(w_hi, _py_max(w_lo, math.sqrt(f2 / kp)))
-    w3 = _py_min(w_hi, _py_max(w_lo, math.sqrt(f3 / kp)))
-    w4 = _py_min(w_hi, _py_max(w_lo, math.sqrt(f4 / kp)))
-    # realised forces F_i = Kp·ω_i·|ω_i|, achieved output B·F (thesis eq. 3-11)
-    g1 = kp * w1 * abs(w1)
-    g2 = kp * w2 * abs(w2)
-    g3 = kp * w3 * abs(w3)
-    g4 = kp * w4 * abs(w4)
-    B = P_B
-    return (0.0, w1, w2, w3, w4,
-            P[B + 0] * g1 + P[B + 1] * g2 + P[B + 2] * g3 + P[B + 3] * g4,
-            P[B + 4] * g1 + P[B + 5] * g2 + P[B + 6] * g3 + P[B + 7] * g4,
-            P[B + 8] * g1 + P[B + 9] * g2 + P[B + 10] * g3 + P[B + 11] * g4,
-            P[B + 12] * g1 + P[B + 13] * g2 + P[B + 14] * g3 + P[B + 15] * g4)
+        # Mixer._mix_unsaturated: ω = sqrt(F/Kp), the clip is round-off only
+        kp = P[P_KP]
+        w_lo = P[P_W_MIN]
+        w_hi = P[P_W_MAX]
+        w1 = _py_min(w_hi, _py_max(w_lo, math.sqrt(f1 / kp)))
+        w2 = _py_min(w_hi, _py_max(w_lo, math.sqrt(f2 / kp)))
+        w3 = _py_min(w_hi, _py_max(w_lo, math.sqrt(f3 / kp)))
+        w4 = _py_min(w_hi, _py_max(w_lo, math.sqrt(f4 / kp)))
+        code = 0
+    else:
+        w1, w2, w3, w4, code = _mix_saturated(P, t, tx, ty, tz)
+    at, ax, ay, az = _achieved(P, w1, w2, w3, w4)
+    return 0.0, w1, w2, w3, w4, at, ax, ay, az, code
 
 
 @njit(cache=True, fastmath=False)
@@ -499,8 +647,8 @@ def _finish(S, P, pd, vd, roll, pitch, yaw, gp, gq, gr, lim, dt, has_thrust, thr
     S[S_RHO] = rho
     S[S_ETA] = eta
     S[S_MU] = mu
-    flag, w1, w2, w3, w4, at, ax, ay, az = _mix(P, thrust, tx, ty, tz)
-    return flag, w1, w2, w3, w4, at, ax, ay, az, thrust, tx, ty, tz
+    flag, w1, w2, w3, w4, at, ax, ay, az, code = _mix(P, thrust, tx, ty, tz)
+    return flag, w1, w2, w3, w4, at, ax, ay, az, thrust, tx, ty, tz, code
 
 
 # ----------------------------------------------------------------------------- entry points
@@ -525,7 +673,7 @@ def fly_position(S, P, pn, pe, pd, vn, ve, vd, roll, pitch, yaw, gp, gq, gr,
     (spn, spe, spd) m, velocity and acceleration feed-forward, has_yaw with syaw rad
     (a ``None`` field is has_* = False; its values are ignored). max_speed, descent:
     the gains' horizontal speed and descent limits (m/s, the FlyPosition overrides).
-    lim: limits_code of the previous tick's MixerLimits. Returns the 13-tuple of the
+    lim: limits_code of the previous tick's MixerLimits. Returns the 14-tuple of the
     module docstring.
     """
     dt = P[P_DT]
@@ -564,7 +712,7 @@ def fly_attitude(S, P, pn, pe, pd, vn, ve, vd, roll, pitch, yaw, gp, gq, gr,
 
     d_roll, d_pitch, d_yaw: the demanded angles, rad; has_alt/alt_m: the altitude
     to hold (up, m), or None; has_thrust/thrust_frac: the STABILIZE throttle (0.5 =
-    hover), or None. Returns the 13-tuple of the module docstring.
+    hover), or None. Returns the 14-tuple of the module docstring.
     """
     dt = P[P_DT]
     if has_alt:

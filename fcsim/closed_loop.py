@@ -11,7 +11,7 @@ time. Every tick:
 and the limits the mixer hit are fed back to the next controller tick.
 
 Backends: ``SimConfig.fc_backend`` selects the control laws of ``position_tick``
-("python", the reference, or "numba", ``fc.laws_jit``: laws and unsaturated mixer in
+("python", the reference, or "numba", ``fc.laws_jit``: laws and mixer in
 one compiled call, bit-identical; "auto": numba if importable) and
 ``SimConfig.plant_backend`` the plant's integrator (``sitl.Plant(backend=...)``).
 """
@@ -177,8 +177,9 @@ class JitPositionTick:
     """``position_tick`` on the compiled laws (``fc.laws_jit.fly_position``).
 
     A TickFn like the Python one (``tick(sample, limits) -> (u, target, estimates)``);
-    ``simulate`` calls ``mix_step`` instead, which also mixes (``Mixer.mix``'s
-    unsaturated path in the kernel, the Python mixer when it would saturate).
+    ``simulate`` calls ``mix_step`` instead, which also mixes (``Mixer.mix``
+    transcribed in the kernel; the Python mixer for non-finite input or an ideal
+    actuator).
     The memory of the laws is the float64 array ``state`` (layout ``fc.laws_jit.S_*``).
     """
 
@@ -223,10 +224,10 @@ class JitPositionTick:
         """Laws and mixer: (MotorCommand, U1, τx, τy, τz) of the laws' output."""
         r = self._laws(sample, limits)
         t = sample.time_s
-        if r[0]:   # would saturate (or ideal actuator): the Python mixer
+        if r[0]:   # non-finite, huge or ideal actuator: the Python mixer
             cmd = self.mixer.mix(ControlOutput(t, r[9], (r[10], r[11], r[12])))
         else:
-            cmd = MotorCommand(t, (r[1], r[2], r[3], r[4]), NO_LIMITS,
+            cmd = MotorCommand(t, (r[1], r[2], r[3], r[4]), self.jit.LIMITS_BY_CODE[r[13]],
                                ControlOutput(t, r[5], (r[6], r[7], r[8])))
         return cmd, r[9], r[10], r[11], r[12]
 

@@ -224,3 +224,47 @@ def test_python_backend_needs_no_numba():
             "FlightController(ParamStore(), THESIS_AIRFRAME)\n"
             "assert 'numba' not in sys.modules and 'fc.laws_jit' not in sys.modules\n")
     subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def _kernel_mix_command(jit, params, u):
+    """The kernel's mixer on a ControlOutput, as a MotorCommand (None: falls back)."""
+    tx, ty, tz = u.torque_b_nm
+    r = jit._mix(params, u.thrust_n, tx, ty, tz)
+    if r[0]:
+        return None
+    from vehicle.types import ControlOutput, MotorCommand
+    return MotorCommand(u.time_s, (r[1], r[2], r[3], r[4]), jit.LIMITS_BY_CODE[r[9]],
+                        ControlOutput(u.time_s, r[5], (r[6], r[7], r[8])))
+
+
+@needs_numba
+@pytest.mark.parametrize("frame", ["plus", "x"])
+@pytest.mark.parametrize("omega_min", [0.0, 60.0])
+def test_kernel_mixer_equals_python_mixer(frame, omega_min):
+    """Mixer.mix vs the kernel's transcription on random demands: inside the envelope,
+    thrust high and low, roll/pitch scaled, yaw scaled, negligible yaw, zero torques."""
+    from dataclasses import replace
+    from fc import laws_jit as jit
+    from mixer import Mixer
+    from vehicle.geometry import PLUS, X
+    from vehicle.types import ControlOutput
+    af = replace(THESIS_AIRFRAME, omega_min_rad_s=omega_min)
+    mixer = Mixer.from_airframe(af, PLUS if frame == "plus" else X)
+    params = jit.pack_params(controller_gains(ParamStore()), af, mixer, DT)
+    rng = random.Random(7)
+    w = af.weight_n
+    seen = set()
+    for k in range(20000):
+        scale = rng.choice((0.01, 0.1, 0.5, 2.0, 10.0))
+        u = ControlOutput(k * DT, rng.uniform(-0.5, 5.0) * w,
+                          (rng.gauss(0.0, scale), rng.gauss(0.0, scale),
+                           rng.choice((0.0, 1e-300, rng.gauss(0.0, 0.01 * scale)))))
+        if k % 97 == 0:
+            u = ControlOutput(u.time_s, u.thrust_n, (0.0, 0.0, 0.0))
+        ref = mixer.mix(u)
+        got = _kernel_mix_command(jit, params, u)
+        assert repr(got) == repr(ref), u
+        seen.add(ref.limits)
+    assert len(seen) >= 5          # every desaturation branch was exercised
+    for bad in (math.nan, math.inf, 2e100):   # not the kernel's case: Python falls back
+        assert _kernel_mix_command(jit, params, ControlOutput(0.0, bad, (0.0, 0.0, 0.0))) is None
