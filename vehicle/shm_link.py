@@ -199,8 +199,8 @@ class ShmChannel:
         self._tx_seq_i, self._tx_len_i, self._tx_data = tx_seq // q, tx_len // q, tx_data
         self._rx_seq_i, self._rx_len_i, self._rx_data = rx_seq // q, rx_len // q, rx_data
         self._my_wait_i, self._peer_wait_i = my_wait // q, peer_wait // q
-        self._tx_seq = self._q[self._tx_seq_i]
-        self._rx_last = self._q[self._rx_seq_i]
+        self._tx_seq = self._tx_seq0 = self._q[self._tx_seq_i]
+        self._rx_last = self._rx_last0 = self._q[self._rx_seq_i]
         self._sock = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
         self._sock.bind(_doorbell_name(path, role))
         self._sock.setblocking(False)
@@ -210,7 +210,7 @@ class ShmChannel:
         self._pidfd = -1
         if peer_pid is not None:
             self.watch_peer(peer_pid)
-        self.sent = self.received = self.spin_hits = self.blocked = 0
+        self.spin_hits = self.blocked = 0
         self.wakeups = self.doorbells = self.lost_wakeups = self.timeouts = self.skipped = 0
 
     # ------------------------------------------------------------ construction
@@ -268,6 +268,16 @@ class ShmChannel:
         return cls(path, fd, SERVER, False, spin_s, block_s, peer_pid, spin_yield)
 
     @property
+    def sent(self) -> int:
+        """Messages published by this end."""
+        return self._tx_seq - self._tx_seq0
+
+    @property
+    def received(self) -> int:
+        """Messages read (or dropped by ``discard``) by this end, counting any skipped."""
+        return self._rx_last - self._rx_last0
+
+    @property
     def creator_pid(self) -> int:
         return self._q[OFF_CREATOR_PID // 8]
 
@@ -296,7 +306,6 @@ class ShmChannel:
         q[self._tx_len_i] = n
         self._tx_seq = seq = self._tx_seq + 1
         q[self._tx_seq_i] = seq          # the publishing store: last
-        self.sent += 1
         if q[self._peer_wait_i] and ring:
             try:
                 self._sock.sendto(b"\x01", self._peer_name)
@@ -315,15 +324,11 @@ class ShmChannel:
             self.timeouts += 1
             return None
         seq = q[i]                       # counter first, then length and payload (TSO)
-        n = q[self._rx_len_i]
-        if n > CAPACITY:
-            n = CAPACITY
         off = self._rx_data
-        data = self._mm[off:off + n]
+        data = self._mm[off:off + min(q[self._rx_len_i], CAPACITY)]
         if seq != self._rx_last + 1:
             self.skipped += seq - self._rx_last - 1
         self._rx_last = seq
-        self.received += 1
         return data
 
     def discard(self) -> None:
