@@ -11,6 +11,14 @@ Each tick k (simulation time t = k·dt):
        boundary, so a flight depends only on simulation time), send telemetry that
        is due in simulation time, and forward status texts.
 
+Status snapshots (``FlightController.status``): a link that has
+``set_status_source`` (the MAVLink bridge) is handed ``current_status`` and gets
+``status=None`` in ``poll``/``send_telemetry``; it asks for this tick's snapshot
+only when it has a message to handle or telemetry due, so a tick where nothing
+is due builds none. Other links get a snapshot rebuilt every STATUS_EVERY ticks,
+as before. At ``--speedup 0`` the loop keeps no per-tick lateness (it is zero by
+definition), only the tick count and the period.
+
 Sleep-then-spin pacing: sleep until ~1 ms before the deadline, then spin.
 If the plant stops answering (``PlantLostError`` after the port's timeout), the
 loop reports the loss, fails safe (``Commander.plant_lost``) and keeps serving the
@@ -34,8 +42,12 @@ LATENESS_WINDOW = 100_000  # ticks kept for the median and p99
 
 
 class GroundLink(Protocol):
-    def poll(self, now_s: float, status: FlightStatus) -> int: ...
-    def send_telemetry(self, now_s: float, status: FlightStatus) -> None: ...
+    """What the loop serves each tick. Optional: ``set_status_source(fn)`` (then status is
+    None and the link calls fn() for the snapshot when it needs one),
+    ``send_mission_item_reached(seq)``, ``last_gcs_heartbeat_s`` (GCS failsafe)."""
+
+    def poll(self, now_s: float, status: FlightStatus | None) -> int: ...
+    def send_telemetry(self, now_s: float, status: FlightStatus | None) -> None: ...
     def send_statustext(self, st: StatusText) -> None: ...
 
 
@@ -52,6 +64,13 @@ class TimingMeter:
 
     def __post_init__(self) -> None:
         self._late: list[float] = []
+
+    def record_unpaced(self, start_s: float) -> None:
+        """A tick of an unpaced loop (speedup 0): no deadline, so no lateness is kept."""
+        if self._first_start is None:
+            self._first_start = start_s
+        self._last_start = start_s
+        self.ticks += 1
 
     def record(self, start_s: float, lateness_s: float) -> None:
         if self._first_start is None:
@@ -98,49 +117,85 @@ class FlightLoop:
         self._tick_count = 0
         self._status = None
         self._timing: LoopTiming | None = None
+        self._timing_tick = 0
+        self._fresh: FlightStatus | None = None
+        self._fresh_tick = -1
         self._gcs_wall: float | None = None
+        self._wired: list | None = None
+
+    def _wire(self) -> None:
+        """Sort the links once: which take the snapshot lazily, which hear GCS heartbeats,
+        which report reached mission items."""
+        wired = []
+        for link in self.links:
+            source = getattr(link, "set_status_source", None)
+            if source is not None:
+                source(self.current_status)
+            wired.append((link, source is not None))
+        self._wired = wired
+        self._eager = any(not lazy for _, lazy in wired)
+        self._hb_links = [link for link in self.links if hasattr(link, "last_gcs_heartbeat_s")]
+        self._reached = [fn for fn in (getattr(link, "send_mission_item_reached", None)
+                                       for link in self.links) if fn is not None]
+
+    def current_status(self) -> FlightStatus:
+        """This tick's snapshot, built at most once per tick; the loop-timing statistics
+        (a sort) in it are refreshed at most every TIMING_EVERY ticks."""
+        if self._fresh_tick != self._tick_count or self._fresh is None:
+            if self._timing is None or self._tick_count - self._timing_tick >= TIMING_EVERY:
+                self._timing = self.meter.snapshot(getattr(self.port, "retransmissions", 0))
+                self._timing_tick = self._tick_count
+            self._fresh = self.fc.status(self._timing, self.plant_ok)
+            self._fresh_tick = self._tick_count
+        return self._fresh
 
     def _emit(self) -> None:
-        for st in self.fc.commander.drain_events():
-            for link in self.links:
-                link.send_statustext(st)
-        for seq in self.fc.commander.drain_reached():
-            for link in self.links:
-                reached = getattr(link, "send_mission_item_reached", None)
-                if reached is not None:
+        c = self.fc.commander
+        if c.events:
+            for st in c.drain_events():
+                for link in self.links:
+                    link.send_statustext(st)
+        if c.reached:
+            for seq in c.drain_reached():
+                for reached in self._reached:
                     reached(seq)
 
     def _gcs_heartbeat_age(self) -> float | None:
         """Wall seconds since any link last heard a GCS heartbeat (None: never)."""
+        if not self._hb_links:
+            return None
         now = time.perf_counter()
-        for link in self.links:
-            seen = getattr(link, "last_gcs_heartbeat_s", None)
+        for link in self._hb_links:
+            seen = link.last_gcs_heartbeat_s
             if seen is not None and seen != self._gcs_seen.get(id(link)):
                 self._gcs_seen[id(link)] = seen
                 self._gcs_wall = now
         return None if self._gcs_wall is None else now - self._gcs_wall
 
     def _serve_links(self, now_s: float) -> None:
-        """Poll every link each tick; rebuild the status snapshot every STATUS_EVERY ticks.
+        """Poll every link each tick, forward the commander's texts, send due telemetry.
 
-        Telemetry is therefore sampled at most at rate/STATUS_EVERY (100 Hz at 500 Hz),
-        and the loop-timing statistics (a sort) at most once per TIMING_EVERY ticks.
+        Links without a status source get a snapshot rebuilt every STATUS_EVERY ticks
+        (telemetry sampled at most at rate/STATUS_EVERY, 100 Hz at 500 Hz); the others
+        build this tick's snapshot only when they need one (``current_status``).
         """
         self._tick_count += 1
-        if self._status is None or self._tick_count % STATUS_EVERY == 0 or not self.plant_ok:
-            if self._timing is None or self._tick_count % TIMING_EVERY == 0:
-                self._timing = self.meter.snapshot(getattr(self.port, "retransmissions", 0))
-            self._status = self.fc.status(self._timing, self.plant_ok)
-        status = self._status
-        for link in self.links:
-            link.poll(now_s, status)
+        status = None
+        if self._eager:
+            if self._status is None or self._tick_count % STATUS_EVERY == 0 or not self.plant_ok:
+                self._status = self.current_status()
+            status = self._status
+        wired = self._wired
+        for link, lazy in wired:
+            link.poll(now_s, None if lazy else status)
         self._emit()
-        for link in self.links:
-            link.send_telemetry(now_s, status)
+        for link, lazy in wired:
+            link.send_telemetry(now_s, None if lazy else status)
 
     def run(self, duration_s: float | None = None) -> LoopTiming:
         """Fly until duration_s of simulation time has passed or stop() is called."""
         dt = self.fc.dt_s
+        self._wire()
         frame, _state, sample = self.port.hello()
         sim_t = sample.time_s
         t_end = None if duration_s is None else sim_t + duration_s
@@ -161,7 +216,7 @@ class FlightLoop:
                 start = time.perf_counter()
                 self.meter.record(start, start - deadline)
             else:
-                self.meter.record(time.perf_counter(), 0.0)
+                self.meter.record_unpaced(time.perf_counter())
             if not self.plant_ok:  # keep serving the ground links on the wall clock
                 now = time.perf_counter()
                 virtual_t = lost_sim_t + (now - lost_since) * max(self.speedup, 1.0)

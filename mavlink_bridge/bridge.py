@@ -44,6 +44,7 @@ log = logging.getLogger(__name__)
 MAX_MESSAGES_PER_POLL = 20        # per link and poll, so a flood cannot stall the loop
 MAX_READS_PER_POLL = 20           # datagrams / stream reads per link and poll (garbage floods)
 POLL_WALL_BUDGET_S = 0.0005       # wall time per link and poll spent on input, about
+POLL_INTERVAL_S = 0.0005          # wall time between two looks at the sockets, at least
 MAX_PENDING = 4 * MAX_MESSAGES_PER_POLL   # decoded, not yet handled; more are dropped (counted)
 STREAM_READ_BYTES = 4096
 MAX_WARN_KEYS = 64
@@ -102,6 +103,13 @@ class MavlinkBridge:
     signing_key: 32-byte MAVLink 2 signing key (``signing.load_key_file``), or None: then
         outgoing frames are signed and incoming ones must be (see ``signing``).
     tlog: a ``tlog.TlogWriter`` receiving every frame received and sent, or None.
+    poll_interval_s: wall seconds between two reads of the sockets at least (POLL_INTERVAL_S);
+        ``poll`` calls in between only do the simulation-time work. 0: read at every call.
+
+    Status: ``poll`` and ``send_telemetry`` take the FlightStatus snapshot, or None when a
+    source was given with ``set_status_source``: the bridge then asks for a snapshot only
+    when it needs one (a message to handle, telemetry due), so the per-tick call with
+    nothing to do costs almost nothing (``fc.loop.FlightLoop`` works that way).
     """
 
     def __init__(self, endpoints: list[str], *, sysid: int = 1, compid: int = 1,
@@ -113,7 +121,8 @@ class MavlinkBridge:
                  warn_interval_s: float = 1.0, mission_timeout_s: float = 1.5,
                  mission_retries: int = 5,
                  mission_clock: Callable[[], float] = time.monotonic,
-                 signing_key: bytes | None = None, tlog=None) -> None:
+                 signing_key: bytes | None = None, tlog=None,
+                 poll_interval_s: float = POLL_INTERVAL_S) -> None:
         if not 1 <= sysid <= 255 or not 1 <= compid <= 255:
             raise ValueError("sysid and compid must be 1..255")
         self.sysid = sysid
@@ -137,6 +146,10 @@ class MavlinkBridge:
         self._warn_window: tuple[float, int] = (-math.inf, 0)
         self._log_last: dict[str, float] = {}
         self.tlog = tlog
+        self.poll_interval_s = float(poll_interval_s)
+        self._last_read_wall = -math.inf
+        self._status_source: Callable[[], FlightStatus] | None = None
+        self._recheck = True          # home / current mission item may have changed: look again
         self.verifier = sg.Verifier(signing_key) if signing_key is not None else None
         self.missions = MissionServer(self._mav, send=self._send, send_all=self._send_all,
                                       call=self._call, warn=self._warn, home_lla=self.home_lla,
@@ -177,15 +190,35 @@ class MavlinkBridge:
     def endpoints(self) -> list[str]:
         return [link.endpoint for link in self._links]
 
-    def poll(self, now_s: float, status: FlightStatus) -> int:
+    def set_status_source(self, source: Callable[[], FlightStatus] | None) -> None:
+        """Where ``poll``/``send_telemetry`` called with status None get the current snapshot."""
+        self._status_source = source
+
+    def _status(self, status: FlightStatus | None) -> FlightStatus:
+        if status is not None:
+            return status
+        if self._status_source is None:
+            raise ValueError("status is None and no status source is set")
+        return self._status_source()
+
+    def poll(self, now_s: float, status: FlightStatus | None = None) -> int:
         """Read what is pending on every endpoint (never blocks), answer it; returns messages handled.
 
         Per link and call at most MAX_MESSAGES_PER_POLL messages are handled, at most
         MAX_READS_PER_POLL reads made and about POLL_WALL_BUDGET_S of wall time spent;
         the rest waits in the socket (the OS drops what does not fit), so a flood
-        cannot stall the control loop.
+        cannot stall the control loop. The sockets are read (and the parameter burst,
+        the mission timeouts and the tlog flush served) at most every
+        ``poll_interval_s`` of wall time: at ``--speedup 0`` the loop ticks every few
+        tens of µs, and a look at an empty socket would cost more than the tick.
+        Messages that arrive are still handled within about that interval, and at the
+        tick boundary where they are handled, as before.
         """
         self._now_s = now_s
+        wall = time.perf_counter()
+        if wall - self._last_read_wall < self.poll_interval_s:
+            return 0
+        self._last_read_wall = wall
         handled = 0
         for link in self._links:
             try:
@@ -207,6 +240,8 @@ class MavlinkBridge:
         if self.tlog is not None:
             self.tlog.tick()
         self.stats["handled"] += handled
+        if handled:
+            self._recheck = True
         return handled
 
     def feed(self, data: bytes, now_s: float, status: FlightStatus, link: int = 0,
@@ -219,9 +254,11 @@ class MavlinkBridge:
         self._now_s = now_s
         lk = self._links[link]
         handled = 0
+        self._recheck = True
         try:
             self._ingest(lk, data, lk.datagram if datagram is None else datagram)
             while lk.pending:
+                status = self._status(status)
                 handled += self._dispatch(lk, lk.pending.popleft(), now_s, status)
         except Exception:
             self.stats["errors"] += 1
@@ -240,6 +277,8 @@ class MavlinkBridge:
                 if not self._read(link):
                     break
                 continue
+            if status is None:
+                status = self._status(status)     # the snapshot, only once there is a message
             handled += self._dispatch(link, link.pending.popleft(), now_s, status)
             if time.perf_counter() > deadline:
                 break
@@ -283,12 +322,25 @@ class MavlinkBridge:
                 continue
             link.pending.append(m)
 
-    def send_telemetry(self, now_s: float, status: FlightStatus) -> None:
-        """Send every stream that is due at simulation time now_s, and HOME_POSITION when home moved."""
+    def send_telemetry(self, now_s: float, status: FlightStatus | None = None) -> None:
+        """Send every stream that is due at simulation time now_s, and HOME_POSITION when home moved.
+
+        With status None (a status source set), a call with no stream due and nothing
+        handled or announced since the last look returns at once; changes of home and
+        of the current mission item are then noticed with the next due stream, the next
+        handled message or STATUSTEXT / MISSION_ITEM_REACHED (every change of either
+        comes with one of these), at the latest with the next 10 Hz stream.
+        """
         self._now_s = now_s
-        cache: dict[int, object] = {}
+        cache: dict[int, object] | None = None
         for link in self._links:
-            for msg_id in link.streams.due(now_s):
+            due = link.streams.due(now_s)
+            if not due:
+                continue
+            if cache is None:
+                cache = {}
+                status = self._status(status)
+            for msg_id in due:
                 if link.budget is not None and msg_id != ml.MAVLINK_MSG_ID_HEARTBEAT \
                         and not link.budget.allow():
                     self.stats["telemetry_throttled"] += 1
@@ -297,6 +349,11 @@ class MavlinkBridge:
                     cache[msg_id] = self._encode(msg_id, status)
                 if cache[msg_id] is not None:
                     self._send(link, cache[msg_id])
+        if status is None:
+            if not self._recheck:
+                return
+            status = self._status(status)
+        self._recheck = False
         home = tuple(status.home_ned_m)
         if home != self._last_home:
             self._last_home = home
@@ -310,10 +367,12 @@ class MavlinkBridge:
 
     def send_mission_item_reached(self, seq: int) -> None:
         """MISSION_ITEM_REACHED(seq) on every link; call once per reached item."""
+        self._recheck = True
         self._send_all(self._mav.mission_item_reached_encode(int(seq) & 0xFFFF))
 
     def send_statustext(self, st: StatusText) -> None:
         """Announce a text on every link (chunked with MAVLink 2 id/chunk_seq above 50 bytes)."""
+        self._recheck = True
         self._chunk_id = self._chunk_id % 65535 + 1
         for m in encode_statustext(self._mav, st.severity, st.text, self._chunk_id):
             self._send_all(m)

@@ -62,6 +62,9 @@ class StreamScheduler:
 
     interval None = disabled. A changed interval restarts that stream at the next
     ``due`` call. If time goes backwards (a reset), the schedule restarts.
+
+    ``due`` is called every control tick; between two due messages it only compares
+    the time with the earliest next due time (``next_due_s``).
     """
 
     def __init__(self, defaults_hz: dict[int, float] | None = None) -> None:
@@ -70,6 +73,11 @@ class StreamScheduler:
             m: self._hz_to_interval(hz) for m, hz in self._defaults.items()}
         self._next_s: dict[int, float | None] = {m: None for m in self._defaults}
         self._last_now_s: float | None = None
+        self._next_min_s = -math.inf      # earliest next due time (-inf: a stream restarts)
+
+    def next_due_s(self) -> float:
+        """Simulation time from which ``due`` returns something (-inf: at the next call)."""
+        return self._next_min_s
 
     @staticmethod
     def _hz_to_interval(hz: float) -> float | None:
@@ -97,6 +105,7 @@ class StreamScheduler:
             return False
         self._interval_s[msg_id] = iv
         self._next_s[msg_id] = None
+        self._next_min_s = -math.inf
         return True
 
     def set_rate_hz(self, msg_id: int, rate_hz: float) -> None:
@@ -104,6 +113,7 @@ class StreamScheduler:
         if self.available(msg_id):
             self._interval_s[msg_id] = self._hz_to_interval(rate_hz)
             self._next_s[msg_id] = None
+            self._next_min_s = -math.inf
 
     def interval_us(self, msg_id: int) -> int:
         """MESSAGE_INTERVAL semantics: -1 disabled, 0 not available, else the interval in µs."""
@@ -114,10 +124,15 @@ class StreamScheduler:
 
     def due(self, now_s: float) -> list[int]:
         """Message ids to send now; advances each stream by its interval (missed slots are dropped)."""
-        if self._last_now_s is not None and now_s < self._last_now_s:
-            self._next_s = {m: None for m in self._next_s}
+        last = self._last_now_s
         self._last_now_s = now_s
+        if last is not None and now_s < last:
+            self._next_s = {m: None for m in self._next_s}
+            self._next_min_s = -math.inf
+        elif now_s + 1e-9 < self._next_min_s:
+            return []                     # the per-tick case: nothing due yet
         out = []
+        next_min = math.inf
         for msg_id, iv in self._interval_s.items():
             if iv is None:
                 continue
@@ -130,4 +145,7 @@ class StreamScheduler:
                 if nxt <= now_s:          # fell behind by more than one interval
                     nxt = now_s + iv
             self._next_s[msg_id] = nxt
+            if nxt < next_min:
+                next_min = nxt
+        self._next_min_s = next_min
         return out

@@ -434,6 +434,33 @@ def test_scheduler_rates_and_interval():
     assert ml.MAVLINK_MSG_ID_ATTITUDE in s.due(0.0)             # time went backwards: restart
 
 
+class _ReferenceScheduler(StreamScheduler):
+    """The scheduler without its shortcut: every stream looked at on every call."""
+
+    def due(self, now_s):
+        self._next_min_s = -math.inf
+        return super().due(now_s)
+
+
+def test_scheduler_at_500_hz_sends_exactly_what_the_full_scan_sends():
+    fast, ref = StreamScheduler(), _ReferenceScheduler()
+    seen = []
+    for k in range(6000):                               # 12 s of 500 Hz ticks
+        t = k * 0.002 if k < 4000 else (k - 4000) * 0.002   # time goes back at 8 s
+        if k == 1234:
+            for s in (fast, ref):
+                s.set_interval_us(ml.MAVLINK_MSG_ID_ATTITUDE, 25_000)
+        if k == 2345:
+            for s in (fast, ref):
+                s.set_rate_hz(ml.MAVLINK_MSG_ID_RAW_IMU, 50.0)
+        due = fast.due(t)
+        assert due == ref.due(t), k
+        seen.append(bool(due))
+        if not due:
+            assert fast.next_due_s() > t
+    assert 0 < sum(seen) < len(seen) / 2                # most ticks have nothing due
+
+
 def test_stream_groups_cover_defaults():
     assert ml.MAVLINK_MSG_ID_ATTITUDE in STREAM_GROUPS[ml.MAV_DATA_STREAM_EXTRA1]
     assert ml.MAVLINK_MSG_ID_SYS_STATUS in STREAM_GROUPS[ml.MAV_DATA_STREAM_EXTENDED_STATUS]
