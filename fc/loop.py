@@ -15,8 +15,9 @@ Status snapshots (``FlightController.status``): a link that has
 ``set_status_source`` (the MAVLink bridge) is handed ``current_status`` and gets
 ``status=None`` in ``poll``/``send_telemetry``; it asks for this tick's snapshot
 only when it has a message to handle or telemetry due, so a tick where nothing
-is due builds none. Other links get a snapshot rebuilt every STATUS_EVERY ticks,
-as before. At ``--speedup 0`` the loop keeps no per-tick lateness (it is zero by
+is due builds none. A link whose ``uses_status`` is False gets None and no
+snapshot is built for it. Other links get a snapshot rebuilt every STATUS_EVERY
+ticks, as before. At ``--speedup 0`` the loop keeps no per-tick lateness (it is zero by
 definition), only the tick count and the period.
 
 Sleep-then-spin pacing: sleep until ~1 ms before the deadline, then spin.
@@ -43,8 +44,9 @@ LATENESS_WINDOW = 100_000  # ticks kept for the median and p99
 
 class GroundLink(Protocol):
     """What the loop serves each tick. Optional: ``set_status_source(fn)`` (then status is
-    None and the link calls fn() for the snapshot when it needs one),
-    ``send_mission_item_reached(seq)``, ``last_gcs_heartbeat_s`` (GCS failsafe)."""
+    None and the link calls fn() for the snapshot when it needs one), ``uses_status =
+    False`` (status is None: the link never reads it), ``send_mission_item_reached(seq)``,
+    ``last_gcs_heartbeat_s`` (GCS failsafe)."""
 
     def poll(self, now_s: float, status: FlightStatus | None) -> int: ...
     def send_telemetry(self, now_s: float, status: FlightStatus | None) -> None: ...
@@ -131,7 +133,7 @@ class FlightLoop:
             source = getattr(link, "set_status_source", None)
             if source is not None:
                 source(self.current_status)
-            wired.append((link, source is not None))
+            wired.append((link, source is not None or getattr(link, "uses_status", True) is False))
         self._wired = wired
         self._eager = any(not lazy for _, lazy in wired)
         self._hb_links = [link for link in self.links if hasattr(link, "last_gcs_heartbeat_s")]

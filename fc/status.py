@@ -4,6 +4,7 @@ Plain SI types; the bridge converts to MAVLink units (degE7, mm, cm/s, cdeg, PWM
 """
 from __future__ import annotations
 
+import dataclasses
 import enum
 from dataclasses import dataclass, field
 
@@ -94,3 +95,37 @@ class FlightStatus:
     failsafe: str = ""                 # active failsafes, e.g. "gcs,battery" ("" none)
     fence_enabled: bool = False
     mission_finished: bool = False     # the last mission item was completed
+
+
+def _fast_frozen_init(cls):
+    """Give a frozen, slotted dataclass an ``__init__`` that stores through the slot descriptors.
+
+    The generated frozen ``__init__`` calls ``object.__setattr__`` once per field (about
+    0.2 µs each); the slots' own ``__set__`` is about half that. Same signature, same
+    defaults and default factories; everything else (eq, hash, repr, frozen
+    ``__setattr__``, ``dataclasses.replace``) is the dataclass's.
+    """
+    fields = dataclasses.fields(cls)
+    ns: dict[str, object] = {"_MISSING": dataclasses.MISSING}
+    params, body = [], []
+    for f in fields:
+        ns["_set_" + f.name] = cls.__dict__[f.name].__set__
+        if f.default is not dataclasses.MISSING:
+            ns["_dflt_" + f.name] = f.default
+            params.append(f"{f.name}=_dflt_{f.name}")
+        elif f.default_factory is not dataclasses.MISSING:
+            ns["_fact_" + f.name] = f.default_factory
+            params.append(f"{f.name}=_MISSING")
+            body.append(f"    if {f.name} is _MISSING:\n        {f.name} = _fact_{f.name}()")
+        else:
+            params.append(f.name)
+        body.append(f"    _set_{f.name}(self, {f.name})")
+    exec(f"def __init__(self, {', '.join(params)}):\n" + "\n".join(body), ns)
+    init = ns["__init__"]
+    init.__qualname__ = f"{cls.__qualname__}.__init__"
+    init.__doc__ = cls.__init__.__doc__
+    cls.__init__ = init
+    return cls
+
+
+_fast_frozen_init(FlightStatus)     # built every few ticks by the flight loop
