@@ -160,6 +160,7 @@ class Commander:
         self._cfg_version = -1                # ParamStore.version self._cfg_cache was made at
         self._cfg_cache: _Cfg | None = None
         self._check_slots = [None, None, None]  # last sim-time slot of the GCS, battery, fence checks
+        self._checks_quiet = (math.inf, -math.inf)  # (from, until): sim times with no check due
         self._last_demand: FlyPosition | None = None
         self._fly = {mode: getattr(self, name) for mode, name in _FLY_METHOD.items()}
 
@@ -517,9 +518,15 @@ class Commander:
         they are evaluated in that order against the same state, then acted upon.
         """
         t = s.time_s
+        quiet_from, quiet_until = self._checks_quiet
+        if quiet_from <= t < quiet_until:
+            return                                  # the per-tick case: no slot starts
         slots = self._check_slots
         g_slot, b_slot, f_slot = (int(t * GCS_CHECK_HZ + 1e-9), int(t * BATT_CHECK_HZ + 1e-9),
                                   int(t * FENCE_CHECK_HZ + 1e-9))
+        # until 1 µs before the next slot boundary no slot can change (ticks are ms apart)
+        self._checks_quiet = (t, min((g_slot + 1) / GCS_CHECK_HZ, (b_slot + 1) / BATT_CHECK_HZ,
+                                     (f_slot + 1) / FENCE_CHECK_HZ) - 1e-6)
         if g_slot == slots[0] and b_slot == slots[1] and f_slot == slots[2]:
             return                                  # nothing due this tick
         fs = self.failsafe

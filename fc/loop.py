@@ -115,7 +115,6 @@ class FlightLoop:
         self.meter = TimingMeter(fc.dt_s / speedup if speedup > 0 else fc.dt_s)
         self.plant_ok = True
         self.stop_requested = False
-        self._gcs_seen: dict[int, float] = {}
         self._tick_count = 0
         self._status = None
         self._timing: LoopTiming | None = None
@@ -137,6 +136,7 @@ class FlightLoop:
         self._wired = wired
         self._eager = any(not lazy for _, lazy in wired)
         self._hb_links = [link for link in self.links if hasattr(link, "last_gcs_heartbeat_s")]
+        self._hb_seen = [None] * len(self._hb_links)   # the heartbeat time each link reported last
         self._reached = [fn for fn in (getattr(link, "send_mission_item_reached", None)
                                        for link in self.links) if fn is not None]
 
@@ -164,13 +164,15 @@ class FlightLoop:
 
     def _gcs_heartbeat_age(self) -> float | None:
         """Wall seconds since any link last heard a GCS heartbeat (None: never)."""
-        if not self._hb_links:
+        links = self._hb_links
+        if not links:
             return None
         now = time.perf_counter()
-        for link in self._hb_links:
+        seen_before = self._hb_seen
+        for i, link in enumerate(links):
             seen = link.last_gcs_heartbeat_s
-            if seen is not None and seen != self._gcs_seen.get(id(link)):
-                self._gcs_seen[id(link)] = seen
+            if seen is not None and seen != seen_before[i]:
+                seen_before[i] = seen
                 self._gcs_wall = now
         return None if self._gcs_wall is None else now - self._gcs_wall
 
