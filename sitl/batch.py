@@ -10,9 +10,16 @@ applied with masks. Only the floating-point ordering differs from ``Plant``
 
 Layout: the state is held component-major, ``(17, N)`` C-contiguous, so every
 component is a contiguous row for the elementwise kernels; ``state`` is its
-``(N, 17)`` transpose (a read-only view, float64). Every buffer the step needs
+``(N, 17)`` transpose (a read-only view, float64). The numba backend holds it
+vehicle-major instead (``(N, 17)`` C-contiguous, ``state`` then contiguous). Every buffer the step needs
 (k1..k4, the trial state, the derivative's temporaries) is allocated once, in
 ``__init__``; a step does no per-vehicle Python work.
+
+Backends: ``backend="numpy"`` (default, the reference) runs the elementwise kernels
+below; ``"numba"`` runs one compiled call per step (``sitl.batch_jit.batch_step``),
+a loop over the vehicles with the scalar plant's compiled sub-steps, which follows
+``sitl.Plant`` bit for bit and the numpy path to ~1e-12; ``"auto"`` takes numba
+if it imports. Only ``step`` differs; construction, ``reset`` and the views are shared.
 """
 from __future__ import annotations
 
@@ -28,6 +35,21 @@ from vehicle.types import VehicleState
 from sitl.models import rigid_body
 from sitl.models.rigid_body import STATE_SIZE
 
+BACKENDS = ("numpy", "numba", "auto")
+
+
+def _load_batch_jit(required: bool):
+    """sitl.batch_jit, or None if numba is missing and not required."""
+    try:
+        from sitl import batch_jit
+    except ImportError as exc:
+        if required:
+            raise ImportError("BatchPlant(backend='numba') needs numba: pip install numba "
+                              f"(or the 'fast' extra) [{exc}]") from exc
+        return None
+    return batch_jit
+
+
 class BatchPlant:
     """N independent rigid-body quadrotor plants stepped together (see module docstring).
 
@@ -35,10 +57,15 @@ class BatchPlant:
         stopped, on the ground (like ``Plant()``).
     airframe, geometry: shared by all vehicles (``vehicle``).
     substeps: RK4 sub-steps per ``step``; the ground contact is applied after each.
+    backend: ``"numpy"`` (reference), ``"numba"`` (ImportError without numba) or
+        ``"auto"`` (numba if importable); ``self.backend`` is the one in use.
     """
 
     def __init__(self, n: int, airframe: Airframe = THESIS_AIRFRAME,
-                 geometry: FrameGeometry = PLUS, substeps: int = 1) -> None:
+                 geometry: FrameGeometry = PLUS, substeps: int = 1,
+                 backend: str = "numpy") -> None:
+        if backend not in BACKENDS:
+            raise ValueError(f"unknown batch backend {backend!r}; known: {BACKENDS}")
         if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
             raise ValueError(f"n must be an integer >= 1, got {n!r}")
         if isinstance(substeps, bool) or not isinstance(substeps, int) or substeps < 1:
@@ -69,9 +96,18 @@ class BatchPlant:
         self._jd = np.array([(iy - iz) * ixi, (iz - ix) * iyi, (ix - iy) * izi])[:, None]
         self._kfaj = np.array([kax * ixi, kay * iyi, kaz * izi])[:, None]
 
+        jit = _load_batch_jit(required=backend == "numba") if backend != "numpy" else None
+        self.backend = "numba" if jit is not None else "numpy"
         f8 = np.float64
-        self._x = np.zeros((STATE_SIZE, n), f8)       # the state, component-major
-        self._cmd = np.zeros((4, n), f8)              # last command as applied
+        if jit is None:
+            self._x = np.zeros((STATE_SIZE, n), f8)   # the state, component-major
+            self._cmd = np.zeros((4, n), f8)          # last command as applied
+        else:  # the kernel works on rows: (N, 17) C-contiguous, seen here as (17, N)
+            self._x = np.zeros((n, STATE_SIZE), f8).T
+            self._cmd = np.zeros((n, 4), f8).T
+            self._jit_step = jit.batch_step
+            self._jit_params = jit.pack_params(self.params, ground=True)
+            self._jit_work = jit.new_work()
         self._t = np.zeros(n, f8)                     # per-vehicle clock, s
         self._on_ground = np.zeros(n, bool)
         self._any_on_ground = True
@@ -110,10 +146,11 @@ class BatchPlant:
     # ------------------------------------------------------------ construction
     @classmethod
     def from_states(cls, states: Sequence[VehicleState], airframe: Airframe = THESIS_AIRFRAME,
-                    geometry: FrameGeometry = PLUS, substeps: int = 1) -> "BatchPlant":
+                    geometry: FrameGeometry = PLUS, substeps: int = 1,
+                    backend: str = "numpy") -> "BatchPlant":
         """A batch starting from one ``VehicleState`` per vehicle (clocks from their time_s)."""
         states = list(states)
-        plant = cls(len(states), airframe, geometry, substeps)
+        plant = cls(len(states), airframe, geometry, substeps, backend)
         x = np.array([rigid_body.from_vehicle_state(s) for s in states], dtype=np.float64)
         plant.reset(x, time_s=[s.time_s for s in states])
         return plant
@@ -189,6 +226,12 @@ class BatchPlant:
         c = np.asarray(omega_cmd, dtype=np.float64)
         if c.shape != (self.n, 4):
             raise ValueError(f"omega_cmd must have shape ({self.n}, 4), got {c.shape}")
+        if self.backend == "numba":
+            if not c.flags.c_contiguous:
+                c = np.ascontiguousarray(c)
+            self._jit_step(self._x.T, self._cmd.T, c, self._on_ground, self._t, self._jit_work,
+                           self._jit_params, dt_s, self.substeps)
+            return self.state
         cmd, fin = self._cmd, self._fin
         ct = c.T
         np.maximum(ct, self._lo, out=cmd)       # NaN propagates, replaced below

@@ -10,8 +10,24 @@ contraction), so on the same machine it reproduces the Python path bit for bit
 Parameters travel as one float64 array built once by ``pack_params`` (layout: the
 ``P_*`` indices below; the rotor table is ``P_ROT + 4·i + (0: kx, 1: ky, 2: kz, 3: kh)``).
 
-Importing this module imports numba (``ImportError`` without it) and compiles the
-kernels, or loads them from numba's on-disk cache (``cache=True``).
+Entry points (the only functions called from Python):
+
+* ``plant_tick``: a whole ``Plant.step`` of the ``"numba"`` backend in place (command
+  sanitising, sub-steps, ground, the battery of ``sitl.battery``, and the observation:
+  the 35 values of a plant-link STATE datagram, written into the caller's buffer);
+* ``batch_step``: ``BatchPlant(backend="numba").step``, a loop over the vehicles;
+* ``plant_steps`` / ``rk4_steps``: the sub-step loop alone (the original kernel).
+
+The helpers of the sub-step loop (``_derivative``, ``_normalize``, ``_ground_contact``,
+``_substeps``, ``_sanitize``) are inlined into their callers (``inline="always"``): an
+array passed to a compiled function costs a reference-count round trip, which is a
+quarter of a vehicle-step in ``batch_step``. Inlining roughly doubles the cold compile
+time and does not change the cached load (``docs/plant.md``, "Fast paths").
+
+Importing this module imports numba (``ImportError`` without it); the kernels are
+compiled on first call, or loaded from numba's on-disk cache (``cache=True``). The
+cache is invalidated per source file and does not follow calls into other files,
+so every kernel and all its callees live in this file.
 """
 from __future__ import annotations
 
@@ -87,7 +103,7 @@ def pack_params(params: RigidBodyParams, ground: bool = True, ideal_actuator: bo
     return out
 
 
-@njit(cache=True, fastmath=False)
+@njit(cache=True, fastmath=False, inline="always")
 def _derivative(x, c, p, out):
     """rigid_body.state_derivative into ``out`` (same expressions, same order)."""
     kp_m = p[P_KP_M]
@@ -137,7 +153,7 @@ def _derivative(x, c, p, out):
     out[16] = dw4
 
 
-@njit(cache=True, fastmath=False)
+@njit(cache=True, fastmath=False, inline="always")
 def _normalize(x):
     """rigid_body.normalize_quaternion, in place."""
     qw, qx, qy, qz = x[6], x[7], x[8], x[9]
@@ -172,7 +188,7 @@ def _put_on_ground(x):
     x[12] = 0.0
 
 
-@njit(cache=True, fastmath=False)
+@njit(cache=True, fastmath=False, inline="always")
 def _ground_contact(x, p):
     """Plant._ground_contact, in place; returns the new on_ground flag."""
     if x[2] < 0.0:
@@ -188,16 +204,11 @@ def _ground_contact(x, p):
     return False
 
 
-@njit(cache=True, fastmath=False)
-def _advance(x, omega_cmd, dt, substeps, p, ground):
-    """Shared loop: returns (x_new, on_ground). on_ground is meaningful only with ground."""
+@njit(cache=True, fastmath=False, inline="always")
+def _substeps(xs, c, k1, k2, k3, k4, tmp, dt, substeps, p, ground):
+    """The sub-step loop in place on xs (float64[17]) with the scratch rows k1..k4, tmp;
+    returns on_ground after the last sub-step (meaningful only with ground)."""
     n = STATE_SIZE
-    xs = x.copy()
-    k1 = np.empty(n)
-    k2 = np.empty(n)
-    k3 = np.empty(n)
-    k4 = np.empty(n)
-    tmp = np.empty(n)
     h = dt / substeps
     h2 = 0.5 * h
     h6 = h / 6.0
@@ -206,22 +217,32 @@ def _advance(x, omega_cmd, dt, substeps, p, ground):
     for _ in range(substeps):
         if not lagged:  # no lag: the rotor speed is the command
             for j in range(4):
-                xs[13 + j] = omega_cmd[j]
-        _derivative(xs, omega_cmd, p, k1)
+                xs[13 + j] = c[j]
+        _derivative(xs, c, p, k1)
         for j in range(n):
             tmp[j] = xs[j] + h2 * k1[j]
-        _derivative(tmp, omega_cmd, p, k2)
+        _derivative(tmp, c, p, k2)
         for j in range(n):
             tmp[j] = xs[j] + h2 * k2[j]
-        _derivative(tmp, omega_cmd, p, k3)
+        _derivative(tmp, c, p, k3)
         for j in range(n):
             tmp[j] = xs[j] + h * k3[j]
-        _derivative(tmp, omega_cmd, p, k4)
+        _derivative(tmp, c, p, k4)
         for j in range(n):
             xs[j] = xs[j] + h6 * (k1[j] + 2.0 * (k2[j] + k3[j]) + k4[j])
         _normalize(xs)
         if ground:
             on_ground = _ground_contact(xs, p)
+    return on_ground
+
+
+@njit(cache=True, fastmath=False)
+def _advance(x, omega_cmd, dt, substeps, p, ground):
+    """Shared loop: returns (x_new, on_ground). on_ground is meaningful only with ground."""
+    n = STATE_SIZE
+    xs = x.copy()
+    on_ground = _substeps(xs, omega_cmd, np.empty(n), np.empty(n), np.empty(n), np.empty(n),
+                          np.empty(n), dt, substeps, p, ground)
     return xs, on_ground
 
 
@@ -253,7 +274,7 @@ def _atan2(y, x):
     return math.atan2(y, x)
 
 
-@njit(cache=True, fastmath=False)
+@njit(cache=True, fastmath=False, inline="always")
 def _sanitize(c, lo, hi, ideal):
     """Plant._sanitize of one command: non-finite -> lo; else min(max(c, lo), hi) unless ideal."""
     if not math.isfinite(c):
@@ -408,35 +429,36 @@ def plant_tick(w, obs, p, dt, c1, c2, c3, c4):
 def _advance_inplace(w, dt, substeps, p):
     """_advance on w's state with w's scratch rows (no allocation); sets w[W_GROUND]."""
     n = STATE_SIZE
-    xs = w[W_X:W_X + n]
-    c = w[W_CMD:W_CMD + 4]
     b = W_SCRATCH
-    k1 = w[b:b + n]
-    k2 = w[b + n:b + 2 * n]
-    k3 = w[b + 2 * n:b + 3 * n]
-    k4 = w[b + 3 * n:b + 4 * n]
-    tmp = w[b + 4 * n:b + 5 * n]
-    h = dt / substeps
-    h2 = 0.5 * h
-    h6 = h / 6.0
-    lagged = p[P_INV_TAU] != 0.0
-    ground = p[P_GROUND] != 0.0
-    for _ in range(substeps):
-        if not lagged:
-            for j in range(4):
-                xs[13 + j] = c[j]
-        _derivative(xs, c, p, k1)
-        for j in range(n):
-            tmp[j] = xs[j] + h2 * k1[j]
-        _derivative(tmp, c, p, k2)
-        for j in range(n):
-            tmp[j] = xs[j] + h2 * k2[j]
-        _derivative(tmp, c, p, k3)
-        for j in range(n):
-            tmp[j] = xs[j] + h * k3[j]
-        _derivative(tmp, c, p, k4)
-        for j in range(n):
-            xs[j] = xs[j] + h6 * (k1[j] + 2.0 * (k2[j] + k3[j]) + k4[j])
-        _normalize(xs)
-        if ground:
-            w[W_GROUND] = 1.0 if _ground_contact(xs, p) else 0.0
+    g = _substeps(w[W_X:W_X + n], w[W_CMD:W_CMD + 4], w[b:b + n], w[b + n:b + 2 * n],
+                  w[b + 2 * n:b + 3 * n], w[b + 3 * n:b + 4 * n], w[b + 4 * n:b + 5 * n],
+                  dt, substeps, p, p[P_GROUND] != 0.0)
+    if p[P_GROUND] != 0.0:
+        w[W_GROUND] = 1.0 if g else 0.0
+
+
+# ------------------------------------------------------------ BatchPlant.step, compiled
+BATCH_WORK_ROWS = 6  # batch_step's scratch: k1, k2, k3, k4, trial state, command (4 entries)
+
+
+@njit(cache=True, fastmath=False)
+def batch_step(x, cmd, omega, on_ground, t, work, p, dt, substeps):
+    """Step every vehicle in place by dt (s, >= 0) under its command; returns nothing.
+
+    x: float64 (N, 17), the states (vehicle-major, C-contiguous); cmd: float64 (N, 4),
+    receives the commands as applied; omega: float64 (N, 4), the raw commands, rad/s;
+    on_ground: bool (N,); t: float64 (N,), the clocks; work: ``new_work()``; p:
+    ``pack_params(...)`` (ground contact on); substeps: RK4 sub-steps per step.
+    dt == 0 only records the commands.
+    """
+    n = x.shape[0]
+    lo, hi = p[P_LO], p[P_HI]
+    k1, k2, k3, k4, tmp, c = work[0], work[1], work[2], work[3], work[4], work[5]
+    for i in range(n):
+        for j in range(4):
+            v = _sanitize(omega[i, j], lo, hi, False)
+            cmd[i, j] = v
+            c[j] = v
+        if dt > 0.0:
+            on_ground[i] = _substeps(x[i], c, k1, k2, k3, k4, tmp, dt, substeps, p, True)
+            t[i] = t[i] + dt
