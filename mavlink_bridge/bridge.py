@@ -214,6 +214,8 @@ class MavlinkBridge:
         Messages that arrive are still handled within about that interval, and at the
         tick boundary where they are handled, as before.
         """
+        if status is None and self._status_source is None:
+            raise ValueError("poll needs a status, or a status source (set_status_source)")
         self._now_s = now_s
         wall = time.perf_counter()
         if wall - self._last_read_wall < self.poll_interval_s:
@@ -331,6 +333,8 @@ class MavlinkBridge:
         handled message or STATUSTEXT / MISSION_ITEM_REACHED (every change of either
         comes with one of these), at the latest with the next 10 Hz stream.
         """
+        if status is None and self._status_source is None:
+            raise ValueError("send_telemetry needs a status, or a status source (set_status_source)")
         self._now_s = now_s
         cache: dict[int, object] | None = None
         for link in self._links:

@@ -111,3 +111,19 @@ def test_sockets_are_read_at_most_every_poll_interval():
     finally:
         b.close()
         client.close()
+
+
+def test_status_none_needs_a_source():
+    import pytest
+    b = MavlinkBridge([f"udpout:127.0.0.1:{free_udp_port()}"], params=ParamStore(),
+                      home_lla=HOME, handler=lambda c: ACCEPTED)
+    try:
+        with pytest.raises(ValueError):
+            b.poll(0.0, None)
+        with pytest.raises(ValueError):
+            b.send_telemetry(0.0, None)
+        b.set_status_source(lambda: fixed_status(0.0))
+        b.poll(0.0, None)
+        b.send_telemetry(0.0, None)
+    finally:
+        b.close()
