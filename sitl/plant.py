@@ -315,15 +315,7 @@ class Plant:
             if len(omega_cmd_rad_s) != 4:
                 raise ValueError(f"need 4 rotor speed commands, got {len(omega_cmd_rad_s)}")
             c1, c2, c3, c4 = omega_cmd_rad_s
-            status = self._tick(self._w, self._obs, self._jit_params, dt_s, float(c1),
-                                float(c2), float(c3), float(c4))
-            if dt_s != 0.0:
-                self._t = self._t + dt_s
-            self._on_ground = g = bool(status & 1)
-            self._wire[STATE_FLAGS_OFFSET] = 1 if g else 0
-            self._state = self._accel = self._values = self._reading = None
-            if status > 1:
-                self._raise_battery_error(status)
+            self.advance_values(float(c1), float(c2), float(c3), float(c4), dt_s)
             return
         cmd = self._sanitize(omega_cmd_rad_s)
         self._cmd = cmd
@@ -351,6 +343,23 @@ class Plant:
         self._t = t0 + dt_s
         if battery is not None:
             battery.step(*self._rotors(), dt_s)
+
+    def advance_values(self, w1: float, w2: float, w3: float, w4: float, dt_s: float) -> None:
+        """``advance((w1, w2, w3, w4), dt_s)`` for five Python floats (the lockstep server's
+        call: the values come from ``struct``), without the sequence and type handling."""
+        if self._jit is None:
+            self.advance((w1, w2, w3, w4), dt_s)
+            return
+        if not (dt_s >= 0.0 and dt_s - dt_s == 0.0):  # finite and >= 0
+            raise ValueError(f"dt_s must be finite and >= 0, got {dt_s}")
+        status = self._tick(self._w, self._obs, self._jit_params, dt_s, w1, w2, w3, w4)
+        if dt_s != 0.0:
+            self._t = self._t + dt_s
+        self._on_ground = g = status & 1 == 1
+        self._wire[STATE_FLAGS_OFFSET] = 1 if g else 0
+        self._state = self._accel = self._values = self._reading = None
+        if status > 1:
+            self._raise_battery_error(status)
 
     def _raise_battery_error(self, status: int) -> None:
         """The exception the Python battery update raises where the kernel flagged it."""

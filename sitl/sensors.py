@@ -35,10 +35,14 @@ NO_NOISE = SensorNoise()
 
 
 def _noisy(v: Vec3, std: float, rng: Any) -> Vec3:
+    """v plus one draw of N(0, std²) per component, drawn in component order."""
     if std == 0.0:
         return tuple(v)
     if hasattr(rng, "gauss"):  # random.Random
-        return tuple(a + rng.gauss(0.0, std) for a in v)
+        g = rng.gauss
+        if len(v) == 3:  # written out: the same draws in the same order, no generator
+            return (v[0] + g(0.0, std), v[1] + g(0.0, std), v[2] + g(0.0, std))
+        return tuple(a + g(0.0, std) for a in v)
     return tuple(a + float(rng.normal(0.0, std)) for a in v)  # numpy Generator
 
 

@@ -62,7 +62,6 @@ class LinkCounters:
 
 
 _unpack_servo = struct.Struct("<IHHQ5dI").unpack_from
-_isfinite = math.isfinite
 
 
 class Lockstep:
@@ -101,10 +100,21 @@ class Lockstep:
         if len(data) == SERVO_SIZE:  # the hot path: decode's checks, no ServoFrame
             magic, version, msg_type, frame, dt_s, w1, w2, w3, w4, _ = _unpack_servo(data)
             if magic == MAGIC and version == VERSION and msg_type == MSG_SERVO:
-                if not (_isfinite(dt_s) and _isfinite(w1) and _isfinite(w2) and _isfinite(w3)
-                        and _isfinite(w4)):
+                # all five finite <=> every x - x is +0.0 (inf - inf and NaN give NaN)
+                if (dt_s - dt_s) + (w1 - w1) + (w2 - w2) + (w3 - w3) + (w4 - w4) != 0.0:
                     self.counters.malformed += 1
                     return None, False
+                if frame == self.last_frame + 1 and 0.0 < dt_s <= MAX_DT_S:  # the next frame
+                    try:
+                        self.plant.advance_values(w1, w2, w3, w4, dt_s)
+                        reply = self._state_datagram(frame)
+                    except (ValueError, ArithmeticError, LinkError):
+                        self.counters.plant_errors += 1
+                        return None, False
+                    self.counters.stepped += 1
+                    self.last_frame = frame
+                    self.cached_state = reply
+                    return reply, False
                 return self._servo(frame, dt_s, (w1, w2, w3, w4)), False
         c = self.counters
         try:

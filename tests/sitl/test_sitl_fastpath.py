@@ -211,6 +211,33 @@ def test_lockstep_fast_path_keeps_the_link_rules(backend):
     assert type(decode(bytes(good))) is ServoFrame
 
 
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_lockstep_plant_error_on_the_fast_path(backend):
+    """A step the plant refuses (battery overflow) is dropped and counted; the frame
+    counter stays, so the FC's retransmission steps again (as before the fast path)."""
+    plant = Plant(backend=backend, ideal_actuator=True,
+                  initial=VehicleState(0.0, pos_ned_m=(0.0, 0.0, -50.0)))
+    ls = Lockstep(plant)
+    assert ls.handle(encode_servo(1, DT, (1e120,) * 4)) == (None, False)
+    assert ls.counters.plant_errors == 1 and ls.last_frame == 0 and ls.counters.stepped == 0
+    reply, _ = ls.handle(encode_servo(1, DT, (H,) * 4))
+    assert reply is not None and ls.last_frame == 1 and plant.time_s == 2 * DT
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_advance_values_is_advance(backend):
+    a, b = Plant(backend=backend), Plant(backend=backend)
+    for i in range(300):
+        w = [float(v) for v in manoeuvre(i)]
+        a.advance(w, DT)
+        b.advance_values(*w, DT)
+        assert a.state_datagram(i) == b.state_datagram(i)
+    for bad in (-DT, NAN, INF):
+        with pytest.raises(ValueError, match="dt_s"):
+            b.advance_values(H, H, H, H, bad)
+    assert a.state == b.state
+
+
 # --------------------------------------------------------------- in-process port
 @pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("noise", [SensorNoise(), NOISE], ids=["exact", "noisy"])
