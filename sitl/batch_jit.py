@@ -5,8 +5,7 @@ The loop over vehicles runs the scalar plant's compiled sub-step loop
 rotor copy, the ground contact after every sub-step) on each vehicle's row of the
 (N, 17) state (the numba backend keeps ``BatchPlant``'s state vehicle-major, so a
 vehicle's 17 values are contiguous), with the scalar plant's command handling
-(``_sanitize``). The helpers are inlined into the loop (``inline="always"``), so no
-array view crosses a call and no reference count is touched per vehicle. Each vehicle
+(``_sanitize``), both inlined into the loop (``inline="always"``). Each vehicle
 therefore follows ``sitl.Plant(backend="python")`` bit for bit (same expressions,
 ``fastmath=False``); the numpy path reorganises the arithmetic and agrees to ~1e-12.
 No allocation per step: the scratch rows are the ``work`` array built once.

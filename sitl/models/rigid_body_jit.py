@@ -18,11 +18,11 @@ Entry points (the only functions called from Python):
 * ``batch_step``: ``BatchPlant(backend="numba").step``, a loop over the vehicles;
 * ``plant_steps`` / ``rk4_steps``: the sub-step loop alone (the original kernel).
 
-The helpers of the sub-step loop (``_derivative``, ``_normalize``, ``_ground_contact``,
-``_substeps``, ``_sanitize``) are inlined into their callers (``inline="always"``): an
-array passed to a compiled function costs a reference-count round trip, which is a
-quarter of a vehicle-step in ``batch_step``. Inlining roughly doubles the cold compile
-time and does not change the cached load (``docs/plant.md``, "Fast paths").
+The sub-step loop ``_substeps`` and ``_sanitize`` are inlined into their callers
+(``inline="always"``): every array passed to a compiled function costs a reference-count
+round trip, about 10 % of a vehicle-step in ``batch_step``. Inlining ``_derivative``,
+``_normalize`` and ``_ground_contact`` as well would save another ~10 % but doubles
+the cold compile time (``docs/plant.md``, "Fast paths"); the cached load is the same.
 
 Importing this module imports numba (``ImportError`` without it); the kernels are
 compiled on first call, or loaded from numba's on-disk cache (``cache=True``). The
@@ -103,7 +103,7 @@ def pack_params(params: RigidBodyParams, ground: bool = True, ideal_actuator: bo
     return out
 
 
-@njit(cache=True, fastmath=False, inline="always")
+@njit(cache=True, fastmath=False)
 def _derivative(x, c, p, out):
     """rigid_body.state_derivative into ``out`` (same expressions, same order)."""
     kp_m = p[P_KP_M]
@@ -153,7 +153,7 @@ def _derivative(x, c, p, out):
     out[16] = dw4
 
 
-@njit(cache=True, fastmath=False, inline="always")
+@njit(cache=True, fastmath=False)
 def _normalize(x):
     """rigid_body.normalize_quaternion, in place."""
     qw, qx, qy, qz = x[6], x[7], x[8], x[9]
@@ -188,7 +188,7 @@ def _put_on_ground(x):
     x[12] = 0.0
 
 
-@njit(cache=True, fastmath=False, inline="always")
+@njit(cache=True, fastmath=False)
 def _ground_contact(x, p):
     """Plant._ground_contact, in place; returns the new on_ground flag."""
     if x[2] < 0.0:
