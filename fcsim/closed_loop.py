@@ -14,6 +14,8 @@ Backends: ``SimConfig.fc_backend`` selects the control laws of ``position_tick``
 ("python", the reference, or "numba", ``fc.laws_jit``: laws and mixer in
 one compiled call, bit-identical; "auto": numba if importable) and
 ``SimConfig.plant_backend`` the plant's integrator (``sitl.Plant(backend=...)``).
+With both numba, no sensor noise and a saturating actuator, the whole loop runs
+compiled (``fcsim.closed_loop_jit``); the log is the same bit for bit.
 """
 from __future__ import annotations
 
@@ -91,6 +93,15 @@ def simulate(cfg: SimConfig, tick: TickFn, duration_s: float,
     rng = random.Random(cfg.seed)
     n_ticks = int(round(duration_s * cfg.rate_hz))
     if isinstance(tick, JitPositionTick):
+        from fcsim import closed_loop_jit as fused
+        if fused.fused_possible(cfg, tick, plant):   # the whole loop compiled
+            log = fused.run(tick, plant, n_ticks, dt)
+            if log is not None:
+                return SimLog({name: log[:, i] for i, name in enumerate(LOG_FIELDS)})
+            # a tick needs the Python side: fly it again in Python (same ticks, same end)
+            plant = Plant(cfg.plant_model, cfg.airframe, cfg.geometry, cfg.uncertainty,
+                          cfg.full_terms, cfg.ideal_actuator, cfg.plant_substeps, initial,
+                          backend=cfg.plant_backend)
         rows = _run_jit(cfg, tick, plant, rng, n_ticks, dt)
     else:
         rows = _run(cfg, tick, plant, rng, n_ticks, dt)

@@ -268,3 +268,57 @@ def test_kernel_mixer_equals_python_mixer(frame, omega_min):
     assert len(seen) >= 5          # every desaturation branch was exercised
     for bad in (math.nan, math.inf, 2e100):   # not the kernel's case: Python falls back
         assert _kernel_mix_command(jit, params, ControlOutput(0.0, bad, (0.0, 0.0, 0.0))) is None
+
+
+def _plan(t):
+    if t < 2.0:
+        return PositionSetpoint((0.0, 0.0, -3.0), yaw_rad=3.0)
+    if t < 2.4:
+        return PositionSetpoint((math.nan, 0.0, -2.0))
+    if t < 4.0:
+        return PositionSetpoint(None, vel_ned_m_s=(1.0, -1.5, 0.5), yaw_rad=-3.0)
+    return PositionSetpoint((6.0, 3.0, -6.0), acc_ned_m_s2=(0.2, 0.0, 0.0))
+
+
+@needs_numba
+@pytest.mark.parametrize("start_in_air", [False, True])
+def test_fused_closed_loop_equals_python_loop(start_in_air):
+    """numba laws + numba plant + no noise: simulate runs one compiled loop
+    (fcsim.closed_loop_jit); its log equals the all-Python loop's bit for bit."""
+    from vehicle.types import VehicleState
+    from fcsim import closed_loop_jit
+    store = ParamStore()
+    store.set("ABS_C2", 150.0)                    # saturating climbs
+    gains = controller_gains(store)
+    initial = (VehicleState(0.25, (1.0, -1.0, -2.0), (0.5, 0.0, 0.0), (0.1, -0.1, 0.3))
+               if start_in_air else None)
+    logs = []
+    for fc_b, plant_b in (("python", "python"), ("numba", "numba")):
+        cfg = SimConfig(fc_backend=fc_b, plant_backend=plant_b)
+        tick = position_tick(cfg, gains, _plan)
+        if fc_b == "numba":
+            plant = Plant("rigid_body", backend="numba")
+            assert closed_loop_jit.fused_possible(cfg, tick, plant)
+        logs.append(simulate(cfg, tick, 6.0, initial))
+    assert logs[0]["sat"].sum() > 0
+    _same_logs(*logs)
+
+
+@needs_numba
+def test_fused_closed_loop_falls_back_to_python(monkeypatch):
+    """If the compiled loop stops early (a tick needs the Python mixer or plant), simulate
+    flies the same ticks again in Python: the same log."""
+    from fcsim import closed_loop_jit
+    cfg_py = SimConfig()
+    cfg = SimConfig(fc_backend="numba", plant_backend="numba")
+    gains = controller_gains(ParamStore())
+    ref = simulate(cfg_py, position_tick(cfg_py, gains, _plan), 3.0)
+    real = closed_loop_jit.run_position_loop
+    calls = []
+
+    def stops_early(*args):
+        calls.append(real(*args[:-4], args[-4][:700], *args[-3:]))
+        return calls[-1]
+    monkeypatch.setattr(closed_loop_jit, "run_position_loop", stops_early)
+    _same_logs(ref, simulate(cfg, position_tick(cfg, gains, _plan), 3.0))
+    assert calls == [700]
