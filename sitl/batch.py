@@ -140,6 +140,10 @@ class BatchPlant:
         self._views_x = self._core_views(self._x[3:13])
         self._views_y = self._core_views(self._y)
         self._views_k = [self._out_views(k) for k in self._k]
+        self._state_view = self._x.T                  # live, read-only (N, 17) views
+        self._state_view.flags.writeable = False
+        self._x_rows = self._x.T                       # the numba kernel's (N, 17), (N, 4)
+        self._cmd_rows = self._cmd.T
 
         self.reset(self._x.T)
 
@@ -180,9 +184,7 @@ class BatchPlant:
     @property
     def state(self) -> np.ndarray:
         """The states, (N, 17) float64, a read-only view (copy it to keep it)."""
-        v = self._x.T
-        v.flags.writeable = False
-        return v
+        return self._state_view
 
     @property
     def time_s(self) -> np.ndarray:
@@ -229,9 +231,9 @@ class BatchPlant:
         if self.backend == "numba":
             if not c.flags.c_contiguous:
                 c = np.ascontiguousarray(c)
-            self._jit_step(self._x.T, self._cmd.T, c, self._on_ground, self._t, self._jit_work,
-                           self._jit_params, dt_s, self.substeps)
-            return self.state
+            self._jit_step(self._x_rows, self._cmd_rows, c, self._on_ground, self._t,
+                           self._jit_work, self._jit_params, dt_s, self.substeps)
+            return self._state_view
         cmd, fin = self._cmd, self._fin
         ct = c.T
         np.maximum(ct, self._lo, out=cmd)       # NaN propagates, replaced below
