@@ -288,7 +288,7 @@ def decode(data: bytes) -> Frame:
         sample = _new_sample(t, v[21:24], v[24:27], v[27:30], v[30:33], v[33:36], rotor,
                              on_ground, bv if bv == bv else _nan, ba if ba == ba else _nan,
                              bm if bm == bm else _nan)
-        return StateFrame(frame, state, sample)
+        return _new_frame(frame, state, sample)
     if msg_type == MSG_SERVO:
         _check_size(n, SERVO_SIZE, "SERVO")
         _, _, _, _, dt_s, w1, w2, w3, w4, flags = _unpack_servo(data)
@@ -306,6 +306,18 @@ def decode(data: bytes) -> Frame:
 
 
 _new_state, _new_sample = new_vehicle_state, new_sensor_sample
+_sf = _slot_setters(StateFrame, ("frame", "state", "sample"))
+if _sf is None:
+    _new_frame = StateFrame
+else:
+    _f0, _f1, _f2 = _sf
+
+    def _new_frame(frame: int, state: VehicleState, sample: SensorSample) -> StateFrame:
+        o = _new(StateFrame)
+        _f0(o, frame)
+        _f1(o, state)
+        _f2(o, sample)
+        return o
 
 
 def _check_size(n: int, expected: int, name: str) -> None:

@@ -28,7 +28,7 @@ from sitl.sensors import NO_NOISE, add_noise, observation
 from sitl.server import Lockstep
 from vehicle.airframe import THESIS_AIRFRAME as A
 from vehicle.geometry import X
-from vehicle.plant_link import (ServoFrame, decode, encode_servo, encode_state,
+from vehicle.plant_link import (ServoFrame, StateFrame, decode, encode_servo, encode_state,
                                 encode_state_values, new_sensor_sample, new_vehicle_state,
                                 sample_from_values, state_from_values, state_values)
 from vehicle.types import SensorSample, VehicleState
@@ -280,6 +280,8 @@ def test_fast_constructors_and_values_round_trip():
     assert back == SensorSample(*(getattr(no_bat, f) for f in no_bat.__slots__[:8]))
     got = decode(encode_state(9, st, sm))
     assert got.state == st and got.sample == sm
+    assert type(got) is StateFrame and got == StateFrame(9, st, sm)
+    assert hash(got.state) == hash(st)
 
 
 def test_add_noise_draws_as_sense_for_both_generators():
