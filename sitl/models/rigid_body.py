@@ -34,6 +34,7 @@ from typing import Sequence
 from vehicle.airframe import THESIS_AIRFRAME, Airframe
 from vehicle.frames import euler_to_quat, quat_to_euler
 from vehicle.geometry import PLUS, FrameGeometry
+from vehicle.plant_link import new_vehicle_state
 from vehicle.types import VehicleState
 
 from sitl.models.rotors import rotor_coefficients
@@ -136,15 +137,9 @@ def vertical_thrust_n(x: Sequence[float], params: RigidBodyParams) -> float:
 
 def to_vehicle_state(x: Sequence[float], t: float, on_ground: bool = False) -> VehicleState:
     """Rigid-body state -> VehicleState at time t (s)."""
-    return VehicleState(
-        time_s=float(t),
-        pos_ned_m=(x[0], x[1], x[2]),
-        vel_ned_m_s=(x[3], x[4], x[5]),
-        euler_rad=quat_to_euler(x[6], x[7], x[8], x[9]),
-        rates_b_rad_s=(x[10], x[11], x[12]),
-        rotor_omega_rad_s=(x[13], x[14], x[15], x[16]),
-        on_ground=bool(on_ground),
-    )
+    return new_vehicle_state(float(t), (x[0], x[1], x[2]), (x[3], x[4], x[5]),
+                             quat_to_euler(x[6], x[7], x[8], x[9]), (x[10], x[11], x[12]),
+                             (x[13], x[14], x[15], x[16]), bool(on_ground))
 
 
 def from_vehicle_state(state: VehicleState) -> list[float]:
