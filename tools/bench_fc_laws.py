@@ -13,15 +13,14 @@
    each backend combination.
 4. numba: import + first call, with numba's cache warm and cold (subprocesses).
 
-Timings are medians of a few repetitions in one process (the machine is shared:
-compare the ratios).
+Timings are the best of a few repetitions in one process, after a warm-up (numba's
+cache loads at the first call); the machine is shared: compare the ratios.
 """
 from __future__ import annotations
 
 import argparse
 import os
 import random
-import statistics
 import subprocess
 import sys
 import tempfile
@@ -105,7 +104,7 @@ def best_of(fn, reps: int = 5) -> float:
         t0 = time.perf_counter()
         fn()
         times.append(time.perf_counter() - t0)
-    return statistics.median(times)
+    return min(times)
 
 
 def import_cost(cold: bool) -> float:
@@ -195,7 +194,8 @@ def main() -> None:
     print(f"FlightController.tick (commander included), {len(samples)} ticks: "
           f"python {w_py:.1f} µs/tick, numba {w_jit:.1f} µs/tick")
     for fcb, plb in (("python", "python"), ("numba", "python"), ("numba", "numba")):
-        us, north = closed_loop(fcb, plb, args.sim_s)
+        closed_loop(fcb, plb, 0.2)                  # warm-up: kernels loaded from the cache
+        us, north = min(closed_loop(fcb, plb, args.sim_s) for _ in range(2))
         print(f"closed loop row 1a (simulate + position_tick, {args.sim_s:g} s): fc {fcb}, "
               f"plant {plb}: {us:.1f} µs/tick = {2000.0 / us:.0f}x real time (ends N {north:.2f})")
     print(f"import + FlightController + first ticks: python {python_import_cost():.2f} s; "
