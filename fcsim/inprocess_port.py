@@ -27,9 +27,17 @@ class InProcessPlantPort:
         self.rng = random.Random(seed)
         self.frame = 0
         self.retransmissions = 0
-        self._noisy = noise != NO_NOISE
         self._pair: tuple[VehicleState, SensorSample] | None = None
         self._pair_of: tuple | None = None  # the observation self._pair was built from
+
+    @property
+    def noise(self) -> SensorNoise:
+        return self._noise
+
+    @noise.setter
+    def noise(self, value: SensorNoise) -> None:
+        self._noise = value
+        self._noisy = value != NO_NOISE
 
     def _sample(self) -> tuple[VehicleState, SensorSample]:
         p = self.plant

@@ -72,8 +72,8 @@ class Lockstep:
     (frame 0) holds the initial state.
 
     Hot path: a well-formed SERVO is unpacked here (the checks of
-    ``vehicle.plant_link.decode``, without building a ServoFrame), the plant steps with
-    ``Plant.advance`` and the reply is ``Plant.state_datagram`` (noise-free: with numba
+    ``vehicle.plant_link.decode``, without building a ServoFrame), the next frame steps
+    the plant with ``Plant.advance_values`` and the reply is ``Plant.state_datagram`` (noise-free: with numba
     the kernel wrote it in place) or, with noise, the plant's observation plus noise
     drawn as ``sense`` draws it. The bytes are those of ``encode_state(frame, state,
     sense(...))`` either way.
@@ -85,14 +85,13 @@ class Lockstep:
         self.rng = rng
         self.counters = LinkCounters()
         self.last_frame = 0
-        self._noisy = noise != NO_NOISE
         self.cached_state = self._state_datagram(0)
 
     def _state_datagram(self, frame: int) -> bytes:
-        p = self.plant
-        if not self._noisy:
+        p, noise = self.plant, self.noise
+        if noise is NO_NOISE or noise == NO_NOISE:
             return p.state_datagram(frame)
-        return encode_state_values(frame, add_noise(p.observation(), self.noise, self.rng),
+        return encode_state_values(frame, add_noise(p.observation(), noise, self.rng),
                                    p.on_ground)
 
     def handle(self, data: bytes) -> tuple[bytes | None, bool]:
