@@ -5,21 +5,21 @@ A transcription into one compiled call per tick of the pure-Python pipeline
     fc.controller.position_control_step          (FlyPosition)
       fc.position.horizontal_accel, tilt_from_accel
       fc.controller.shape_references             (4 × fc.command_filter.command_filter_step)
-      fc.controller.backstepping_step            (fc.altitude.altitude_law, 3 × fc.attitude.angle_law,
-                                                  fc.estimates.project)
+      fc.controller.backstepping_step            (fc.altitude.altitude_law,
+                                                  3 × fc.attitude.angle_law, fc.estimates.project)
     fc.flight_controller.FlightController._fly_attitude   (FlyAttitude: STABILIZE thrust
                                                   override, alt_m None)
-    mixer.mix.Mixer.mix, its unsaturated fast path (``_mix_unsaturated``)
+    mixer.mix.Mixer.mix                          (``_mix_unsaturated`` and ``_mix_saturated``)
 
 Every expression keeps the Python code's operand order and the kernels are compiled
 with ``fastmath=False`` (no reassociation, no FMA contraction), so on one machine
 the result is the Python path's bit for bit (``tests/fc/test_fc_laws_jit.py`` and the
-goldens of ``tests/fc/test_fc_tick_golden.py`` check it). Three Python built-ins are
+goldens of ``tests/fc/test_fc_tick_golden.py`` check it). Python built-ins are
 re-implemented with CPython's own semantics rather than numba's: ``max``/``min``
-of two floats (``_py_max``/``_py_min``: first argument kept on ties and NaN), and
+of two floats (``_py_max``/``_py_min``: first argument kept on ties and NaN),
 ``math.hypot``, which in CPython is not libm's ``hypot`` but its own nearly
-correctly rounded ``vector_norm`` (``_py_hypot``, CPython 3.11's algorithm). The Python path
-stays the reference.
+correctly rounded ``vector_norm`` (``_py_hypot``, CPython 3.11's algorithm), and
+``math.fmod`` (``_wrap_pi``). The Python path stays the reference.
 
 The mixer is transcribed with its desaturation (``Mixer._mix_saturated``, the
 lexicographic roll/pitch > thrust > yaw priority; docs/mixer.md). Only the rare
@@ -45,8 +45,8 @@ Returned tuple of both entry points (14 numbers): ``(flag, ω1..ω4, U1a, τxa, 
 B·F, the limits hit as a ``limits_code``), 1.0 = the caller must mix
 ``(U1, τx, τy, τz)`` (the laws' output, N and N·m) in Python.
 
-Importing this module imports numba (``ImportError`` without it) and compiles the
-kernels, or loads them from numba's on-disk cache (``cache=True``).
+Importing this module imports numba (``ImportError`` without it); the first call of
+each entry point compiles it, or loads it from numba's on-disk cache (``cache=True``).
 """
 from __future__ import annotations
 
@@ -95,7 +95,8 @@ _BIG = 1e100          # mixer.mix._BIG: beyond it the Python mixer pre-scales: f
 
 def limits_code(limits) -> int:
     """MixerLimits -> the kernels' bit mask."""
-    return ((L_THRUST_HIGH if limits.thrust_high else 0) | (L_THRUST_LOW if limits.thrust_low else 0)
+    return ((L_THRUST_HIGH if limits.thrust_high else 0)
+            | (L_THRUST_LOW if limits.thrust_low else 0)
             | (L_ROLL_PITCH if limits.roll_pitch else 0) | (L_YAW if limits.yaw else 0))
 
 
