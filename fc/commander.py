@@ -27,7 +27,7 @@ from fc.commands import (ACCEPTED, Arm, AttitudeTarget, ChangeSpeed, ClearMissio
 from fc.failsafe import FailsafeState, check_battery, check_fence, check_gcs, fence_ok_to_arm
 from fc.mission_items import Mission
 from fc.params import ParamStore
-from fc.status import LandedState, Severity, StatusText
+from fc.status import LandedState, Severity, StatusText, fast_frozen_init
 from vehicle.frames import wrap_pi
 from vehicle.types import PositionSetpoint, SensorSample, Vec3, ZERO3
 
@@ -82,6 +82,8 @@ class FlyAttitude:
 
 
 Demand = MotorsOff | MotorsIdle | FlyPosition | FlyAttitude
+fast_frozen_init(FlyPosition)   # one or two per tick
+fast_frozen_init(FlyAttitude)
 _MOTORS_OFF, _MOTORS_IDLE = MotorsOff(), MotorsIdle()   # fieldless: one instance each
 
 _FLY_METHOD = {mode: "_fly_" + mode.name for mode in FlightMode}  # the per-tick mode handler
@@ -119,6 +121,17 @@ class _Cfg:
 
 def _rejected(result: Result, reason: str) -> CommandResult:
     return CommandResult(result, reason)
+
+
+_Descend = None   # fc.mission.Descend, bound at first use (fc.mission imports this module)
+
+
+def _descend_class():
+    global _Descend
+    if _Descend is None:
+        from fc.mission import Descend
+        _Descend = Descend
+    return _Descend
 
 
 class Commander:
@@ -684,7 +697,6 @@ class Commander:
         return d
 
     def _fly_AUTO(self, s: SensorSample) -> Demand:
-        from fc.mission import Descend
         ex = self._executor
         if ex is None:
             self._enter(FlightMode.LOITER)
@@ -692,13 +704,14 @@ class Commander:
         step = ex.step(s, self.home_ned_m, self.speed_m_s,
                        self.landed == LandedState.ON_GROUND)
         self.speed_m_s = step.speed_m_s
-        self.reached.extend(step.reached)
+        if step.reached:
+            self.reached.extend(step.reached)
         for text in step.texts:
             self.say(text)
         if step.yaw_rad is not None:
             self._target_yaw = step.yaw_rad
         d = step.demand
-        if isinstance(d, Descend):
+        if d is not None and type(d) is not FlyPosition and isinstance(d, _descend_class()):
             self._auto_descending = True
             if self.landed == LandedState.IN_AIR:
                 self.landed = LandedState.LANDING

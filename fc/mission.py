@@ -84,11 +84,22 @@ from typing import TYPE_CHECKING
 from fc.command_filter import sqrt_controller
 from fc.mission_items import Mission, MissionCmd, MissionItem
 from fc.params import ParamStore
+from fc.status import fast_frozen_init
 from vehicle.frames import wrap_pi
 from vehicle.types import PositionSetpoint, SensorSample, Vec3, ZERO3
 
 if TYPE_CHECKING:
     from fc.commander import FlyPosition
+
+_FlyPosition = None   # fc.commander.FlyPosition, bound at first use (fc.commander imports us)
+
+
+def _fly_position_class():
+    global _FlyPosition
+    if _FlyPosition is None:
+        from fc.commander import FlyPosition
+        _FlyPosition = FlyPosition
+    return _FlyPosition
 
 DEFAULT_WP_RADIUS_M = 2.0
 TAKEOFF_DONE_M = 0.1
@@ -129,6 +140,10 @@ class MissionStep:
     reached: tuple[int, ...] = ()
     texts: tuple[str, ...] = ()
     yaw_rad: float | None = None
+
+
+fast_frozen_init(Descend)       # one of these per tick in AUTO
+fast_frozen_init(MissionStep)
 
 
 @dataclass(slots=True)
@@ -207,6 +222,19 @@ class MissionExecutor:
         self._slew: _YawSlew | None = None
         self._now = 0.0
         self._texts: list[str] = []
+        self._track_version = -1          # ParamStore.version the values below were read at
+        self._track_params = (0.0, 0.0, 0.0, 0.0)
+
+    def _track_cfg(self) -> tuple[float, float, float, float]:
+        """(WPNAV_ACCEL/2, PSC_POSXY_P, WPNAV_SPEED_UP, WPNAV_SPEED_DN) in m/s², 1/s, m/s, m/s,
+        computed as ``track`` computed them per call, re-read only when the store changed."""
+        version = self.params.version
+        if version != self._track_version:
+            g = self.params.get
+            self._track_params = (0.5 * g("WPNAV_ACCEL") / 100.0, g("PSC_POSXY_P"),
+                                  g("WPNAV_SPEED_UP") / 100.0, g("WPNAV_SPEED_DN") / 100.0)
+            self._track_version = version
+        return self._track_params
 
     # ------------------------------------------------------------------ control
     def start(self, seq: int = 1) -> None:
@@ -256,7 +284,8 @@ class MissionExecutor:
     def step(self, sample: SensorSample, home_ned_m: Vec3, speed_m_s: float,
              landed_on_ground: bool) -> MissionStep:
         self._now = sample.time_s
-        self._texts = []
+        if self._texts:
+            self._texts = []
         reached: list[int] = []
         if self._yaw is None:
             self._yaw = wrap_pi(sample.euler_rad[2]) if math.isfinite(sample.euler_rad[2]) else 0.0
@@ -457,10 +486,12 @@ class MissionExecutor:
         cmd, pos, ph = nav.item.command, s.pos_ned_m, nav.phase
         if ph == "skip":
             return True
-        speed_xy = math.hypot(s.vel_ned_m_s[0], s.vel_ned_m_s[1])
         if cmd in _WP_LIKE:
-            if ph == "fly" and _norm(_sub(pos, nav.target)) <= nav.radius_m and (
-                    nav.fast or self._carrot_at_end(nav, pos, speed)):
+            t = nav.target
+            if ph == "fly" and math.sqrt((pos[0] - t[0]) * (pos[0] - t[0])
+                                         + (pos[1] - t[1]) * (pos[1] - t[1])
+                                         + (pos[2] - t[2]) * (pos[2] - t[2])) <= nav.radius_m \
+                    and (nav.fast or self._carrot_at_end(nav, pos, speed)):
                 if nav.hold_s <= 0.0:
                     return True
                 nav.phase, nav.t0 = "hold", self._now
@@ -468,6 +499,7 @@ class MissionExecutor:
             return nav.phase == "hold" and self._now - nav.t0 >= nav.hold_s
         if cmd == MissionCmd.NAV_TAKEOFF:
             return ph == "done" or abs(pos[2] - nav.target[2]) < TAKEOFF_DONE_M
+        speed_xy = math.hypot(s.vel_ned_m_s[0], s.vel_ned_m_s[1])
         if cmd == MissionCmd.NAV_LAND:
             if ph == "approach" and _dist_xy(pos, nav.target) <= LAND_REACHED_M and \
                     speed_xy <= LAND_REACHED_SPEED_M_S:
@@ -521,8 +553,7 @@ class MissionExecutor:
         return math.sqrt(accel * radius_m) / math.tan(0.5 * theta)
 
     def _fly(self, pos: Vec3, vel: Vec3, speed: float, descent: float | None = None):
-        from fc.commander import FlyPosition  # local: the commander will import this module
-        return FlyPosition(PositionSetpoint(pos, vel, yaw_rad=self._yaw), speed, descent)
+        return _fly_position_class()(PositionSetpoint(pos, vel, yaw_rad=self._yaw), speed, descent)
 
     def _demand(self, nav: _Nav, s: SensorSample, speed: float):
         ph = nav.phase
@@ -543,31 +574,36 @@ class MissionExecutor:
         A stopping leg slows to zero at the target (sqrt profile with half of
         WPNAV_ACCEL); a fast leg slows only to corner_speed_m_s.
         """
-        d = _sub(target, origin)
-        length = _norm(d)
-        if not (length > 1e-6 and _finite(length, *pos)) or not speed > 0.0:
+        # written out for speed (a call per tick in AUTO); the same operations in the same
+        # order as the vector helpers, so the results are the same to the bit
+        o0, o1, o2 = origin
+        d0, d1, d2 = target[0] - o0, target[1] - o1, target[2] - o2
+        length = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+        isfinite = math.isfinite
+        if not (length > 1e-6 and isfinite(length) and isfinite(pos[0]) and isfinite(pos[1])
+                and isfinite(pos[2])) or not speed > 0.0:
             return target, ZERO3
-        u = (d[0] / length, d[1] / length, d[2] / length)
-        along = sum(u[i] * (pos[i] - origin[i]) for i in range(3))
+        u0, u1, u2 = d0 / length, d1 / length, d2 / length
+        along = 0.0 + u0 * (pos[0] - o0) + u1 * (pos[1] - o1) + u2 * (pos[2] - o2)  # = sum()
         s = min(max(along, 0.0), length)
         remaining = length - s
-        a = 0.5 * self.params.get("WPNAV_ACCEL") / 100.0
-        kp = self.params.get("PSC_POSXY_P")
-        uh = math.hypot(u[0], u[1])
+        a, kp, speed_up, speed_dn = self._track_cfg()
+        uh = math.hypot(u0, u1)
         v = speed / uh if uh > 1e-9 else math.inf
-        if u[2] < -1e-9:
-            v = min(v, self.params.get("WPNAV_SPEED_UP") / 100.0 / -u[2])
-        elif u[2] > 1e-9:
-            v = min(v, self.params.get("WPNAV_SPEED_DN") / 100.0 / u[2])
+        if u2 < -1e-9:
+            v = min(v, speed_up / -u2)
+        elif u2 > 1e-9:
+            v = min(v, speed_dn / u2)
         end_speed = corner_speed_m_s if fast else 0.0
         if end_speed < v:
             v = min(v, math.sqrt(end_speed * end_speed + 2.0 * a * remaining))
         look = min(remaining, v * LOOKAHEAD_S)
-        carrot = tuple(origin[i] + u[i] * (s + look) for i in range(3))
+        sl = s + look
+        carrot = (o0 + u0 * sl, o1 + u1 * sl, o2 + u2 * sl)
         ff_mag = min(max(v - sqrt_controller(look, kp, a), 0.0), v)
-        if along >= length or not math.isfinite(ff_mag):
+        if along >= length or not isfinite(ff_mag):
             ff_mag = 0.0  # past the end: only the position loop pulls back
-        return carrot, (u[0] * ff_mag, u[1] * ff_mag, u[2] * ff_mag)
+        return carrot, (u0 * ff_mag, u1 * ff_mag, u2 * ff_mag)
 
     # ------------------------------------------------------------------ DO / CONDITION
     def _update_do(self, s: SensorSample) -> None:

@@ -97,7 +97,7 @@ class FlightStatus:
     mission_finished: bool = False     # the last mission item was completed
 
 
-def _fast_frozen_init(cls):
+def fast_frozen_init(cls):
     """Give a frozen, slotted dataclass an ``__init__`` that stores through the slot descriptors.
 
     The generated frozen ``__init__`` calls ``object.__setattr__`` once per field (about
@@ -128,4 +128,4 @@ def _fast_frozen_init(cls):
     return cls
 
 
-_fast_frozen_init(FlightStatus)     # built every few ticks by the flight loop
+fast_frozen_init(FlightStatus)     # built every few ticks by the flight loop
