@@ -23,8 +23,11 @@ Importing this module imports numba (``ImportError`` without it).
 """
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 from numba import njit
+from numba.core.errors import NumbaError
 
 from fc import laws_jit as L
 from sitl.models.rigid_body_jit import plant_tick
@@ -117,9 +120,14 @@ def run(tick, plant, n_ticks: int, dt: float):
     sp_table = np.array(table, dtype=np.float64).reshape(-1, SP_SIZE)
     log = np.empty((n_ticks, N_LOG), dtype=np.float64)
     saved = tick.state.copy()
-    done = run_position_loop(plant._w, plant._obs, plant._jit_params, float(dt), tick.state,
-                             tick.params, tick._started, sp_table, index, tick.speed_m_s,
-                             tick.descent_m_s, log)
+    try:
+        done = run_position_loop(plant._w, plant._obs, plant._jit_params, float(dt),
+                                 tick.state, tick.params, tick._started, sp_table, index,
+                                 tick.speed_m_s, tick.descent_m_s, log)
+    except NumbaError as exc:   # the plant kernel's interface moved: the Python loop instead
+        warnings.warn(f"compiled closed loop unavailable, using the Python loop: {exc}",
+                      RuntimeWarning, stacklevel=3)
+        done = -1
     if done != n_ticks:
         tick.state[:] = saved
         return None

@@ -302,6 +302,15 @@ def test_fused_closed_loop_equals_python_loop(start_in_air):
         logs.append(simulate(cfg, tick, 6.0, initial))
     assert logs[0]["sat"].sum() > 0
     _same_logs(*logs)
+    # and the compiled loop itself (not a silent fallback) gives that log
+    cfg = SimConfig(fc_backend="numba", plant_backend="numba")
+    log = closed_loop_jit.run(position_tick(cfg, gains, _plan),
+                              Plant("rigid_body", initial=initial, backend="numba"), 3000,
+                              1.0 / cfg.rate_hz)
+    assert log is not None
+    from fcsim.closed_loop import LOG_FIELDS
+    for i, name in enumerate(LOG_FIELDS):
+        assert log[:, i].tobytes() == logs[0][name].tobytes(), name
 
 
 @needs_numba
