@@ -585,22 +585,37 @@ class MissionExecutor:
             return target, ZERO3
         u0, u1, u2 = d0 / length, d1 / length, d2 / length
         along = 0.0 + u0 * (pos[0] - o0) + u1 * (pos[1] - o1) + u2 * (pos[2] - o2)  # = sum()
-        s = min(max(along, 0.0), length)
+        # min(x, y) / max(x, y) as conditionals that pick the same argument (ties, NaN)
+        s = 0.0 if 0.0 > along else along                      # max(along, 0.0)
+        if length < s:                                          # min(., length)
+            s = length
         remaining = length - s
         a, kp, speed_up, speed_dn = self._track_cfg()
         uh = math.hypot(u0, u1)
         v = speed / uh if uh > 1e-9 else math.inf
         if u2 < -1e-9:
-            v = min(v, speed_up / -u2)
+            lim = speed_up / -u2
+            if lim < v:
+                v = lim
         elif u2 > 1e-9:
-            v = min(v, speed_dn / u2)
+            lim = speed_dn / u2
+            if lim < v:
+                v = lim
         end_speed = corner_speed_m_s if fast else 0.0
         if end_speed < v:
-            v = min(v, math.sqrt(end_speed * end_speed + 2.0 * a * remaining))
-        look = min(remaining, v * LOOKAHEAD_S)
+            lim = math.sqrt(end_speed * end_speed + 2.0 * a * remaining)
+            if lim < v:
+                v = lim
+        look = v * LOOKAHEAD_S
+        if not look < remaining:                                # min(remaining, look)
+            look = remaining
         sl = s + look
         carrot = (o0 + u0 * sl, o1 + u1 * sl, o2 + u2 * sl)
-        ff_mag = min(max(v - sqrt_controller(look, kp, a), 0.0), v)
+        ff_mag = v - sqrt_controller(look, kp, a)
+        if 0.0 > ff_mag:                                        # max(., 0.0)
+            ff_mag = 0.0
+        if v < ff_mag:                                          # min(., v)
+            ff_mag = v
         if along >= length or not isfinite(ff_mag):
             ff_mag = 0.0  # past the end: only the position loop pulls back
         return carrot, (u0 * ff_mag, u1 * ff_mag, u2 * ff_mag)
