@@ -225,8 +225,7 @@ class FlightController:
         t = sample.time_s
         if r[0]:  # non-finite, huge or ideal: not the kernel's case, the Python mixer
             return self.mixer.mix(ControlOutput(t, r[9], (r[10], r[11], r[12])))
-        return MotorCommand(t, (r[1], r[2], r[3], r[4]), jit.LIMITS_BY_CODE[r[13]],
-                            ControlOutput(t, r[5], (r[6], r[7], r[8])))
+        return jit.motor_command(r, t)
 
     def _fly_attitude(self, sample: SensorSample, d: FlyAttitude, limits) -> ControlOutput:
         gains = self._base_gains

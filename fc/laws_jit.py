@@ -51,6 +51,7 @@ each entry point compiles it, or loads it from numba's on-disk cache (``cache=Tr
 from __future__ import annotations
 
 import math
+from dataclasses import fields
 
 import numpy as np
 from numba import njit
@@ -59,7 +60,7 @@ from fc.altitude import MIN_TILT_COS
 from fc.params import ControllerGains
 from fc.position import HOLD_RADIUS_M, HOLD_SPEED_M_S
 from vehicle.airframe import Airframe
-from vehicle.types import NO_LIMITS, MixerLimits
+from vehicle.types import NO_LIMITS, ControlOutput, MixerLimits, MotorCommand
 
 # ----------------------------------------------------------------------------- layouts
 # state S
@@ -106,6 +107,43 @@ LIMITS_BY_CODE = tuple(
     MixerLimits(thrust_high=bool(code & L_THRUST_HIGH), thrust_low=bool(code & L_THRUST_LOW),
                 roll_pitch=bool(code & L_ROLL_PITCH), yaw=bool(code & L_YAW))
     for code in range(16))
+
+
+def _slot_setters(cls, names: tuple[str, ...]):
+    """The slot descriptors' setters of the frozen slotted dataclass ``cls``, or None if
+    its fields are no longer exactly ``names`` (as slots) or it has a __post_init__."""
+    if (tuple(f.name for f in fields(cls)) != names or getattr(cls, "__slots__", None) != names
+            or hasattr(cls, "__post_init__")):
+        return None
+    return [getattr(cls, n).__set__ for n in names]
+
+
+_mc = _slot_setters(MotorCommand, ("time_s", "omega_rad_s", "limits", "achieved"))
+_co = _slot_setters(ControlOutput, ("time_s", "thrust_n", "torque_b_nm"))
+if _mc is None or _co is None:
+    def motor_command(r, time_s: float) -> MotorCommand:
+        """The MotorCommand of a kernel result ``r`` mixed in the kernel (flag 0)."""
+        return MotorCommand(time_s, (r[1], r[2], r[3], r[4]), LIMITS_BY_CODE[r[13]],
+                            ControlOutput(time_s, r[5], (r[6], r[7], r[8])))
+else:
+    _new = object.__new__
+    _m0, _m1, _m2, _m3 = _mc
+    _c0, _c1, _c2 = _co
+
+    def motor_command(r, time_s: float) -> MotorCommand:
+        """The MotorCommand of a kernel result ``r`` mixed in the kernel (flag 0): the same
+        object as ``MotorCommand(t, ω, limits, ControlOutput(t, U1a, τa))``, its slots
+        filled directly (a frozen dataclass's __init__ costs about twice as much)."""
+        u = _new(ControlOutput)
+        _c0(u, time_s)
+        _c1(u, r[5])
+        _c2(u, (r[6], r[7], r[8]))
+        o = _new(MotorCommand)
+        _m0(o, time_s)
+        _m1(o, (r[1], r[2], r[3], r[4]))
+        _m2(o, LIMITS_BY_CODE[r[13]])
+        _m3(o, u)
+        return o
 
 
 def pack_params(gains: ControllerGains, model: Airframe, mixer, dt_s: float) -> np.ndarray:

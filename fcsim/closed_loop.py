@@ -238,8 +238,7 @@ class JitPositionTick:
         if r[0]:   # non-finite, huge or ideal actuator: the Python mixer
             cmd = self.mixer.mix(ControlOutput(t, r[9], (r[10], r[11], r[12])))
         else:
-            cmd = MotorCommand(t, (r[1], r[2], r[3], r[4]), self.jit.LIMITS_BY_CODE[r[13]],
-                               ControlOutput(t, r[5], (r[6], r[7], r[8])))
+            cmd = self.jit.motor_command(r, t)
         return cmd, r[9], r[10], r[11], r[12]
 
     def __call__(self, sample: SensorSample, limits: MixerLimits):
