@@ -14,7 +14,7 @@ import random
 
 from sitl import Plant, SensorNoise
 from sitl.sensors import NO_NOISE, add_noise
-from vehicle.plant_link import sample_from_values
+from vehicle.plant_link import exact_sample_from_values, sample_from_values
 from vehicle.types import SensorSample, Vec4, VehicleState
 
 
@@ -45,7 +45,8 @@ class InProcessPlantPort:
         if self._noisy:
             return p.state, sample_from_values(add_noise(v, self.noise, self.rng), p.on_ground)
         if v is not self._pair_of:
-            self._pair = (p.state, sample_from_values(v, p.on_ground))
+            st = p.state
+            self._pair = (st, exact_sample_from_values(v, st))
             self._pair_of = v
         return self._pair
 

@@ -140,6 +140,18 @@ def sample_from_values(v: tuple, on_ground: bool) -> SensorSample:
                              bm if bm == bm else _nan)
 
 
+def exact_sample_from_values(v: tuple, state: VehicleState) -> SensorSample:
+    """``sample_from_values(v, state.on_ground)`` for a noise-free observation ``v`` whose
+    true state is ``state`` (``state_from_values(v, ...)``): the sample's time, position,
+    velocity, Euler angles, gyro and rotor speeds then equal the state's, and the sample
+    shares the state's tuples instead of slicing its own."""
+    bv, ba, bm = v[32], v[33], v[34]
+    return new_sensor_sample(state.time_s, state.pos_ned_m, state.vel_ned_m_s, state.euler_rad,
+                             state.rates_b_rad_s, v[29:32], state.rotor_omega_rad_s,
+                             state.on_ground, bv if bv == bv else _nan,
+                             ba if ba == ba else _nan, bm if bm == bm else _nan)
+
+
 def state_values(state: VehicleState, sample: SensorSample) -> tuple:
     """The 35 STATE values of a (state, sample) pair, in wire order."""
     s, m = state, sample

@@ -29,8 +29,9 @@ from sitl.server import Lockstep
 from vehicle.airframe import THESIS_AIRFRAME as A
 from vehicle.geometry import X
 from vehicle.plant_link import (ServoFrame, StateFrame, decode, encode_servo, encode_state,
-                                encode_state_values, new_sensor_sample, new_vehicle_state,
-                                sample_from_values, state_from_values, state_values)
+                                encode_state_values, exact_sample_from_values,
+                                new_sensor_sample, new_vehicle_state, sample_from_values,
+                                state_from_values, state_values)
 from vehicle.types import SensorSample, VehicleState
 
 HAVE_NUMBA = importlib.util.find_spec("numba") is not None
@@ -274,6 +275,10 @@ def test_fast_constructors_and_values_round_trip():
     assert hash(new_vehicle_state(*(getattr(st, f) for f in st.__slots__))) == hash(st)
     v = state_values(st, sm)
     assert state_from_values(v, True) == st and sample_from_values(v, True) == sm
+    exact = SensorSample(st.time_s, st.pos_ned_m, st.vel_ned_m_s, st.euler_rad, st.rates_b_rad_s,
+                         sm.accel_b_m_s2, st.rotor_omega_rad_s, True, 12.1, 1.4, 35.0)
+    ve = state_values(st, exact)
+    assert exact_sample_from_values(ve, st) == exact == sample_from_values(ve, True)
     assert encode_state_values(9, v, True) == encode_state(9, st, sm)
     no_bat = replace(sm, battery_v=math.nan, battery_a=math.nan, battery_used_mah=math.nan)
     back = sample_from_values(state_values(st, no_bat), True)
