@@ -29,7 +29,8 @@ def choose_cpus(cpu_affinity: str | None, link: str) -> tuple[int | None, int | 
     """(fc-sim's CPU, the plant's CPU, the mode applied) for --cpu-affinity.
 
     Default: "split" for shm (both ends spin on their counter: one core each), "none"
-    for udp (measured: pinning UDP to one or two cores gains nothing). Pinning needs at
+    for udp (measured: "split" costs UDP a cross-CPU wake-up per datagram, "same" is no
+    consistent gain; docs/plant_link.md, "Measured cost"). Pinning needs at
     least 2 usable CPUs; with fewer it is "none" whatever was asked.
     """
     mode = cpu_affinity or ("split" if link == "shm" else "none")
@@ -81,6 +82,8 @@ def run_sitl(store: ParamStore, airframe: Airframe, plant: str, frame: str,
     fc = FlightController(store, airframe, frame_by_name(frame), rate_hz)
     proc = None
     link = plant_link or ("udp" if plant_addr is not None or not shm_supported() else "shm")
+    if link == "shm" and plant_addr is not None:
+        raise ValueError("a plant at an address is reached over UDP, not shm")
     fc_cpu, plant_cpu, affinity = choose_cpus(cpu_affinity, link)
     # a busy spin only when each end has a CPU of its own; else spin with sched_yield()
     spin_yield = affinity != "split"
