@@ -33,3 +33,14 @@ def test_plant_addr_excludes_shm():
                         "shm", "--plant-addr", "127.0.0.1:9810", "--duration", "1"],
                        capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and "--plant-addr attaches over UDP" in r.stderr
+
+
+def test_cpu_affinity_defaults_and_one_cpu(monkeypatch):
+    from fcsim import sitl_run
+    monkeypatch.setattr(sitl_run.os, "sched_getaffinity", lambda _pid: {2, 5})
+    assert sitl_run.choose_cpus(None, "shm") == (2, 5, "split")
+    assert sitl_run.choose_cpus(None, "udp") == (None, None, "none")
+    assert sitl_run.choose_cpus("same", "shm") == (2, 2, "same")
+    assert sitl_run.choose_cpus("split", "udp") == (2, 5, "split")
+    monkeypatch.setattr(sitl_run.os, "sched_getaffinity", lambda _pid: {3})
+    assert sitl_run.choose_cpus("split", "shm") == (None, None, "none")  # needs 2 CPUs
