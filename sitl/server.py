@@ -73,9 +73,9 @@ class Lockstep:
 
     Hot path: a well-formed SERVO is unpacked here (the checks of
     ``vehicle.plant_link.decode``, without building a ServoFrame), the next frame steps
-    the plant with ``Plant.advance_values`` and the reply is ``Plant.state_datagram`` (noise-free: with numba
-    the kernel wrote it in place) or, with noise, the plant's observation plus noise
-    drawn as ``sense`` draws it. The bytes are those of ``encode_state(frame, state,
+    the plant with ``Plant.advance_values`` and the reply is ``Plant.state_datagram``
+    (noise-free: with numba the kernel wrote it in place) or, with noise, the plant's
+    observation plus noise drawn as ``sense`` draws it. The bytes are those of ``encode_state(frame, state,
     sense(...))`` either way.
     """
 

@@ -153,8 +153,8 @@ def test_thesis_model_observation_matches_sense():
 
 def test_battery_step_is_update_bit_for_bit():
     rng = random.Random(5)
-    a = Battery(BatteryParams(cells=4, capacity_mah=20.0, r_cell_ohm=0.02, initial_soc=0.3), A.kd_nm_s2_rad2)
-    b = Battery(BatteryParams(cells=4, capacity_mah=20.0, r_cell_ohm=0.02, initial_soc=0.3), A.kd_nm_s2_rad2)
+    params = BatteryParams(cells=4, capacity_mah=20.0, r_cell_ohm=0.02, initial_soc=0.3)
+    a, b = Battery(params, A.kd_nm_s2_rad2), Battery(params, A.kd_nm_s2_rad2)
     for _ in range(3000):
         w = [rng.uniform(-450.0, 450.0) for _ in range(4)]
         # the reference arithmetic, as Battery.update did it before Battery.step existed
