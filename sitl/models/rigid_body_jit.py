@@ -18,6 +18,11 @@ Entry points (the only functions called from Python):
 * ``batch_step``: ``BatchPlant(backend="numba").step``, a loop over the vehicles;
 * ``plant_steps`` / ``rk4_steps``: the sub-step loop alone (the original kernel).
 
+``fcsim.closed_loop_jit`` calls ``plant_tick`` from its own compiled loop on a numba
+``Plant``'s ``_w``, ``_obs`` and ``_jit_params``: a change of ``plant_tick``'s signature
+or of the W_*/O_*/P_* layouts must be made there too, and since numba's cache does not
+follow that call into this file, its cached loop must then be recompiled (touch the file).
+
 The sub-step loop ``_substeps`` and ``_sanitize`` are inlined into their callers
 (``inline="always"``): every array passed to a compiled function costs a reference-count
 round trip, about 10 % of a vehicle-step in ``batch_step``. Inlining ``_derivative``,
