@@ -331,3 +331,22 @@ def test_fused_closed_loop_falls_back_to_python(monkeypatch):
     monkeypatch.setattr(closed_loop_jit, "run_position_loop", stops_early)
     _same_logs(ref, simulate(cfg, position_tick(cfg, gains, _plan), 3.0))
     assert calls == [700]
+
+
+@needs_numba
+@pytest.mark.parametrize("variant", ["substeps", "x_frame", "controller_model", "250hz"])
+def test_fused_closed_loop_configurations(variant):
+    """The compiled loop with RK4 sub-steps, the 'x' frame, a controller model unlike the
+    plant, another rate, and acceleration-limited references: the Python loop's log."""
+    from dataclasses import replace
+    from vehicle.geometry import X
+    kw = {"substeps": {"plant_substeps": 3}, "x_frame": {"geometry": X},
+          "controller_model": {"controller_model": replace(THESIS_AIRFRAME, mass_kg=0.52,
+                                                           ix_kg_m2=4e-3)},
+          "250hz": {"rate_hz": 250.0}}[variant]
+    gains = with_feasible_accel_limits(controller_gains(ParamStore()), THESIS_AIRFRAME)
+    logs = []
+    for b in ("python", "numba"):
+        cfg = SimConfig(fc_backend=b, plant_backend=b, **kw)
+        logs.append(simulate(cfg, position_tick(cfg, gains, _plan), 4.0))
+    _same_logs(*logs)
