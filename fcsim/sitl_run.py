@@ -25,15 +25,18 @@ def _param_set(fc: FlightController, param_storage, name: str, value: float) -> 
         param_storage.record(name, value)
 
 
-def choose_cpus(cpu_affinity: str | None, link: str) -> tuple[int | None, int | None, str]:
+def choose_cpus(cpu_affinity: str | None, link: str, speedup: float = 0.0
+                ) -> tuple[int | None, int | None, str]:
     """(fc-sim's CPU, the plant's CPU, the mode applied) for --cpu-affinity.
 
-    Default: "split" for shm (both ends spin on their counter: one core each), "none"
-    for udp (measured: "split" costs UDP a cross-CPU wake-up per datagram, "same" is no
-    consistent gain; docs/plant_link.md, "Measured cost"). Pinning needs at
+    Default: "split" for shm at speedup 0 (both ends busy-spin on their counter: one
+    core each), else "none": paced runs gain nothing from pinning and, on a loaded
+    machine, a pinned process cannot move off a busy CPU (its deadlines suffer); udp
+    measured no gain either ("split" costs it a cross-CPU wake-up per datagram, "same"
+    is no consistent gain; docs/plant_link.md, "Measured cost"). Pinning needs at
     least 2 usable CPUs; with fewer it is "none" whatever was asked.
     """
-    mode = cpu_affinity or ("split" if link == "shm" else "none")
+    mode = cpu_affinity or ("split" if link == "shm" and speedup == 0 else "none")
     try:
         usable = sorted(os.sched_getaffinity(0))
     except (AttributeError, OSError):
@@ -73,8 +76,8 @@ def run_sitl(store: ParamStore, airframe: Airframe, plant: str, frame: str,
     """Run fc-sim's main job; returns the process exit code.
 
     plant_link: "shm", "udp" or None (shm when fc-sim starts the plant and the machine
-    supports it, else udp). cpu_affinity: "split", "same", "none" or None (split for shm,
-    none for udp); see ``choose_cpus``.
+    supports it, else udp). cpu_affinity: "split", "same", "none" or None (split for shm
+    at speedup 0, else none); see ``choose_cpus``.
 
     ``param_storage`` (fcsim.param_storage.ParamStorage or None): each accepted PARAM_SET
     is saved to it synchronously (atomic file replace), after fc.params_changed().
@@ -84,7 +87,7 @@ def run_sitl(store: ParamStore, airframe: Airframe, plant: str, frame: str,
     link = plant_link or ("udp" if plant_addr is not None or not shm_supported() else "shm")
     if link == "shm" and plant_addr is not None:
         raise ValueError("a plant at an address is reached over UDP, not shm")
-    fc_cpu, plant_cpu, affinity = choose_cpus(cpu_affinity, link)
+    fc_cpu, plant_cpu, affinity = choose_cpus(cpu_affinity, link, speedup)
     # a busy spin only when each end has a CPU of its own; else spin with sched_yield()
     spin_yield = affinity != "split"
     if fc_cpu is not None:

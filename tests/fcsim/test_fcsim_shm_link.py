@@ -39,6 +39,8 @@ def test_cpu_affinity_defaults_and_one_cpu(monkeypatch):
     from fcsim import sitl_run
     monkeypatch.setattr(sitl_run.os, "sched_getaffinity", lambda _pid: {2, 5})
     assert sitl_run.choose_cpus(None, "shm") == (2, 5, "split")
+    assert sitl_run.choose_cpus(None, "shm", 1.0) == (None, None, "none")  # paced: unpinned
+    assert sitl_run.choose_cpus("split", "shm", 1.0) == (2, 5, "split")
     assert sitl_run.choose_cpus(None, "udp") == (None, None, "none")
     assert sitl_run.choose_cpus("same", "shm") == (2, 2, "same")
     assert sitl_run.choose_cpus("split", "udp") == (2, 5, "split")
