@@ -19,10 +19,16 @@ control output for the Python mixer, or a battery error the Python plant raises)
 the loop stops and returns the tick index; ``simulate`` then reruns the flight
 with the Python loop, which reproduces the same ticks and the exception.
 
+numba's on-disk cache watches only this file; the loop also compiles in
+``fc/laws_jit.py`` and ``sitl/models/rigid_body_jit.py``, so their SHA-256 is kept
+beside the cache and a change of either drops the cached loop (``_guard_cache``).
+
 Importing this module imports numba (``ImportError`` without it).
 """
 from __future__ import annotations
 
+import hashlib
+import os
 import warnings
 
 import numpy as np
@@ -30,6 +36,7 @@ from numba import njit
 from numba.core.errors import NumbaError
 
 from fc import laws_jit as L
+from sitl.models import rigid_body_jit
 from sitl.models.rigid_body_jit import plant_tick
 
 # setpoint table row: has_pos, pos (3), vel (3), acc (3), has_yaw, yaw
@@ -90,6 +97,41 @@ def run_position_loop(w, obs, plant_params, dt, S, P, started, sp_table, sp_inde
         if status > 1:
             return -1 - k            # the Python plant raises in this step
     return n
+
+
+def _dependency_stamp() -> str:
+    """SHA-256 of the sources this loop compiles in from other files (numba's cache only
+    watches this file: a change there must not leave a stale cached loop)."""
+    h = hashlib.sha256()
+    for mod in (L, rigid_body_jit):
+        with open(mod.__file__, "rb") as f:
+            h.update(f.read())
+    return h.hexdigest()
+
+
+def _guard_cache(dispatcher):
+    """Drop ``dispatcher``'s cached machine code if fc/laws_jit.py or the plant kernel
+    changed since it was cached (a stamp file beside numba's cache); if numba's cache
+    object is not what this expects, compile without the cache instead."""
+    try:
+        stamp_file = os.path.join(dispatcher._cache._cache_path,
+                                  "closed_loop_jit.run_position_loop.deps")
+        stamp = _dependency_stamp()
+        try:
+            with open(stamp_file, encoding="ascii") as f:
+                fresh = f.read() == stamp
+        except OSError:
+            fresh = False
+        if not fresh:
+            dispatcher._cache.flush()
+            with open(stamp_file, "w", encoding="ascii") as f:
+                f.write(stamp)
+        return dispatcher
+    except (AttributeError, OSError):
+        return njit(cache=False, fastmath=False)(dispatcher.py_func)
+
+
+run_position_loop = _guard_cache(run_position_loop)
 
 
 def fused_possible(cfg, tick, plant) -> bool:

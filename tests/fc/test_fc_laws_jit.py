@@ -350,3 +350,31 @@ def test_fused_closed_loop_configurations(variant):
         cfg = SimConfig(fc_backend=b, plant_backend=b, **kw)
         logs.append(simulate(cfg, position_tick(cfg, gains, _plan), 4.0))
     _same_logs(*logs)
+
+
+@needs_numba
+def test_compiled_loop_cache_follows_its_dependencies():
+    """numba's cache watches only fcsim/closed_loop_jit.py: a changed fc/laws_jit.py or
+    plant kernel (a different stamp) must drop the cached loop."""
+    import os
+    from fcsim import closed_loop_jit as F
+    d = F.run_position_loop
+    if not hasattr(d, "_cache") or not hasattr(d._cache, "_cache_path"):
+        pytest.skip("numba cache object not as expected: the loop compiles uncached")
+    stamp_file = os.path.join(d._cache._cache_path, "closed_loop_jit.run_position_loop.deps")
+    with open(stamp_file, encoding="ascii") as f:
+        assert f.read() == F._dependency_stamp()
+    flushed = []
+    real_flush = d._cache.flush
+    d._cache.flush = lambda: flushed.append(True) or real_flush()
+    try:
+        with open(stamp_file, "w", encoding="ascii") as f:
+            f.write("an older kernel")
+        F._guard_cache(d)
+        assert flushed == [True]
+        F._guard_cache(d)                  # up to date now: kept
+        assert flushed == [True]
+    finally:
+        del d._cache.flush
+    with open(stamp_file, encoding="ascii") as f:
+        assert f.read() == F._dependency_stamp()
