@@ -34,7 +34,6 @@ unlinks in ``close`` (the survivor cleans up); and ``create`` first removes ever
 """
 from __future__ import annotations
 
-import errno
 import mmap
 import os
 import platform
@@ -91,7 +90,8 @@ class PeerGone(ConnectionError):
 
 
 def check_supported(directory: str = SHM_DIR) -> None:
-    """Raise ShmUnsupported unless the store-order assumption (x86-64 TSO) and ``directory`` hold."""
+    """Raise ShmUnsupported unless the store order it relies on (x86-64 TSO) and
+    ``directory`` are there."""
     machine = platform.machine()
     if machine not in SUPPORTED_MACHINES:
         raise ShmUnsupported(f"the shared-memory plant link relies on x86-64 store ordering; "
@@ -496,7 +496,7 @@ if __name__ == "__main__":
     if len(sys.argv) == 4 and sys.argv[1] not in ("-h", "--help"):
         _echo_server(sys.argv[1], float(sys.argv[2]), sys.argv[3] == "1")
     else:
-        print(f"usage: python -m vehicle.shm_link CHANNEL_PATH SPIN_S YIELD(0|1)  (echo server for "
-              f"pingpong_us); or python -c 'from vehicle.shm_link import pingpong_us; "
-              f"print(pingpong_us())'", file=sys.stderr)
+        print("usage: python -m vehicle.shm_link CHANNEL_PATH SPIN_S YIELD(0|1)  (echo server "
+              "for pingpong_us); or python -c 'from vehicle.shm_link import pingpong_us; "
+              "print(pingpong_us())'", file=sys.stderr)
         sys.exit(2)

@@ -7,7 +7,8 @@ import pytest
 from test_fcsim_sitl_determinism import _fly  # the same scenario and fc-sim invocation
 from vehicle.shm_link import shm_supported
 
-pytestmark = pytest.mark.skipif(not shm_supported(), reason="shm plant link needs x86-64 and /dev/shm")
+pytestmark = pytest.mark.skipif(not shm_supported(),
+                                reason="shm plant link needs x86-64 and /dev/shm")
 
 
 def test_shm_and_udp_links_give_byte_identical_logs(tmp_path):

@@ -19,7 +19,8 @@ pytestmark = pytest.mark.skipif(not shm_supported(), reason="shm link needs x86-
 PEER = r"""
 import sys, time
 from vehicle.shm_link import ShmChannel
-path, spin_s, ring, delay_s, mute = sys.argv[1], float(sys.argv[2]), sys.argv[3] == "1", float(sys.argv[4]), sys.argv[5] == "1"
+path, spin_s, delay_s = sys.argv[1], float(sys.argv[2]), float(sys.argv[4])
+ring, mute = sys.argv[3] == "1", sys.argv[5] == "1"
 ch = ShmChannel.attach(path, spin_s=spin_s, spin_yield=sys.argv[6] == "1")
 print("attached", flush=True)
 while True:
