@@ -86,7 +86,11 @@ P_MASS, P_G, P_IX, P_IY, P_IZ, P_WEIGHT, P_DT = 37, 38, 39, 40, 41, 42, 43
 P_IDEAL, P_A, P_B = 44, 45, 61
 P_F_MIN, P_F_MAX, P_KP, P_W_MIN, P_W_MAX = 77, 78, 79, 80, 81
 P_L, P_H = 82, 86        # per rotor: F_min / c0_i and F_max / c0_i (Mixer._l, Mixer._h)
-N_PARAMS = 90
+# module constants of the Python laws, carried here so that numba's cache (which watches
+# only this file) cannot keep an old value: fc.altitude.MIN_TILT_COS,
+# fc.position.HOLD_RADIUS_M, HOLD_SPEED_M_S
+P_MIN_TILT_COS, P_HOLD_R, P_HOLD_V = 90, 91, 92
+N_PARAMS = 93
 
 # limits bit mask (vehicle.types.MixerLimits)
 L_THRUST_HIGH, L_THRUST_LOW, L_ROLL_PITCH, L_YAW = 1, 2, 4, 8
@@ -180,6 +184,7 @@ def pack_params(gains: ControllerGains, model: Airframe, mixer, dt_s: float) -> 
             p[P_B + 4 * i + j] = mixer._b[i][j]
     p[P_F_MIN], p[P_F_MAX], p[P_KP] = mixer.f_min_n, mixer.f_max_n, mixer.kp_n_s2_rad2
     p[P_W_MIN], p[P_W_MAX] = mixer.omega_min_rad_s, mixer.omega_max_rad_s
+    p[P_MIN_TILT_COS], p[P_HOLD_R], p[P_HOLD_V] = MIN_TILT_COS, HOLD_RADIUS_M, HOLD_SPEED_M_S
     if not mixer.ideal:
         p[P_L:P_L + 4] = mixer._l
         p[P_H:P_H + 4] = mixer._h
@@ -388,8 +393,8 @@ def _altitude_law(h, v, roll, pitch, ref_value, ref_rate, ref_accel, eps1, eps2,
     accel = (-z1 - c2 * z2 - (c1 + eps1) * (v + eps2 * h)
              - h * deps1 + c1 * ref_rate + ref_accel)     # (4-10) corrected
     tilt_cos = math.cos(roll) * math.cos(pitch)
-    if tilt_cos < MIN_TILT_COS:
-        tilt_cos = MIN_TILT_COS
+    if tilt_cos < P[P_MIN_TILT_COS]:
+        tilt_cos = P[P_MIN_TILT_COS]
     thrust = P[P_MASS] * (accel + P[P_G]) / tilt_cos
     if adapting:
         eps1 = _project(eps1, deps1, dt, P[P_EPS_MAX])
@@ -462,7 +467,7 @@ def _horizontal_accel(S, P, pn, pe, vn, ve, has_pos, spn, spe, svn, sve, san, sa
     else:
         vcn = svn
         vce = sve
-    holding = (not has_pos) or (dist < HOLD_RADIUS_M and _py_hypot(vn, ve) < HOLD_SPEED_M_S)
+    holding = (not has_pos) or (dist < P[P_HOLD_R] and _py_hypot(vn, ve) < P[P_HOLD_V])
     vcn, vce, _ = _clamp_norm(vcn, vce, max_speed)
     en = vcn - vn
     ee = vce - ve
