@@ -55,7 +55,14 @@ class GroundLink(Protocol):
 
 @dataclass
 class TimingMeter:
-    """Lateness of tick starts against their deadlines (wall clock, s)."""
+    """Lateness of tick starts against their deadlines (wall clock, s).
+
+    ``snapshot`` sorts: instead of sorting the whole window (up to LATENESS_WINDOW
+    values, about 10 ms, a stall of several real-time ticks), it keeps a sorted copy
+    and merges in the values recorded since the last snapshot (Timsort merges the two
+    runs in linear time); the copy is rebuilt when the window drops its older half.
+    The statistics are those of ``sorted(self._late)``.
+    """
 
     period_s: float
     ticks: int = 0
@@ -66,6 +73,8 @@ class TimingMeter:
 
     def __post_init__(self) -> None:
         self._late: list[float] = []
+        self._sorted: list[float] = []    # sorted(self._late[:self._n_sorted])
+        self._n_sorted = 0
 
     def record_unpaced(self, start_s: float) -> None:
         """A tick of an unpaced loop (speedup 0): no deadline, so no lateness is kept."""
@@ -86,10 +95,17 @@ class TimingMeter:
         late = self._late
         if len(late) >= LATENESS_WINDOW:
             del late[: LATENESS_WINDOW // 2]
+            self._sorted, self._n_sorted = [], 0   # rebuilt at the next snapshot
         late.append(lateness_s)
 
     def snapshot(self, retransmits: int = 0) -> LoopTiming:
-        late = sorted(self._late)
+        new = self._late[self._n_sorted:]
+        if new:
+            new.sort()
+            self._sorted += new
+            self._sorted.sort()                    # two sorted runs: a linear merge
+            self._n_sorted = len(self._late)
+        late = self._sorted
         n = len(late)
         mean = ((self._last_start - self._first_start) / (self.ticks - 1)
                 if self.ticks > 1 and self._first_start is not None else 0.0)

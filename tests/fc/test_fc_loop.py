@@ -70,3 +70,22 @@ def test_lazy_link_gets_this_tick_s_snapshot_on_demand_only():
     assert len(calls) == len(lazy.pulled) == 10
     for t, st in lazy.pulled:
         assert abs(st.time_s - t) < 1e-9            # the snapshot of the tick that asked
+
+
+def test_timing_snapshot_is_that_of_the_whole_window_sorted(monkeypatch):
+    import random
+
+    import fc.loop as loop_mod
+    from fc.loop import TimingMeter
+    monkeypatch.setattr(loop_mod, "LATENESS_WINDOW", 1000)
+    rng = random.Random(5)
+    m = TimingMeter(0.002)
+    for k in range(3700):                     # the window drops its older half three times
+        m.record(k * 0.002, rng.expovariate(1e4) if k % 7 else rng.uniform(0.0, 0.004))
+        if k % 97 == 0 or k in (999, 1000, 1001, 2499, 2500, 3699):
+            snap = m.snapshot()
+            late = sorted(m._late)
+            n = len(late)
+            assert (snap.lateness_median_s, snap.lateness_p99_s) == \
+                (late[n // 2], late[min(n - 1, int(0.99 * n))]), k
+    assert len(m._late) <= 1000 and m.ticks == 3700
