@@ -102,8 +102,8 @@ def _parse_addr(text: str) -> tuple[str, int]:
 @click.option("--cpu-affinity", "cpu_affinity", type=click.Choice(["split", "same", "none"]),
               default=None,
               help="Pin fc-sim and its plant: split = one CPU each, same = both on one CPU, "
-                   "none = leave it to the scheduler [default: split for shm at --speedup 0, "
-                   "else none; needs 2 usable CPUs, else none].")
+                   "none = leave it to the scheduler [default: split for shm at --speedup 0 "
+                   "when 2 CPUs are idle at start, else none; pinning needs 2 usable CPUs].")
 @click.option("--scenario", "scenario_file", type=click.Path(exists=True, dir_okay=False),
               default=None, help="JSON commands applied at simulation times (see fcsim/scenario.py).")
 @click.option("--in-process", "in_process", is_flag=True,

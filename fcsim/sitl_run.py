@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import os
 import signal
+import time
 
 import click
 
@@ -25,22 +26,57 @@ def _param_set(fc: FlightController, param_storage, name: str, value: float) -> 
         param_storage.record(name, value)
 
 
+IDLE_SAMPLE_S = 0.05  # how long choose_cpus watches the CPUs before it pins anything
+
+
+def idle_cpus(cpus: list[int], window_s: float = IDLE_SAMPLE_S) -> float:
+    """How many of ``cpus`` were idle over the next window_s, summed (0..len(cpus)), from
+    /proc/stat; len(cpus) if it cannot be read (then nothing is known to be busy)."""
+    def sample() -> dict[int, tuple[int, int]]:
+        out = {}
+        with open("/proc/stat") as fh:
+            for line in fh:
+                name, *fields = line.split()
+                if name.startswith("cpu") and name[3:].isdigit() and int(name[3:]) in cpus:
+                    v = [int(x) for x in fields[:8]]
+                    out[int(name[3:])] = (v[3] + v[4], sum(v))  # idle + iowait, all
+        return out
+    try:
+        a = sample()
+        time.sleep(window_s)
+        b = sample()
+    except (OSError, ValueError, IndexError):
+        return float(len(cpus))
+    idle = 0.0
+    for cpu in cpus:
+        if cpu in a and cpu in b and b[cpu][1] > a[cpu][1]:
+            idle += (b[cpu][0] - a[cpu][0]) / (b[cpu][1] - a[cpu][1])
+        else:
+            idle += 1.0
+    return idle
+
+
 def choose_cpus(cpu_affinity: str | None, link: str, speedup: float = 0.0
                 ) -> tuple[int | None, int | None, str]:
     """(fc-sim's CPU, the plant's CPU, the mode applied) for --cpu-affinity.
 
-    Default: "split" for shm at speedup 0 (both ends busy-spin on their counter: one
-    core each), else "none": paced runs gain nothing from pinning and, on a loaded
-    machine, a pinned process cannot move off a busy CPU (its deadlines suffer); udp
-    measured no gain either ("split" costs it a cross-CPU wake-up per datagram, "same"
-    is no consistent gain; docs/plant_link.md, "Measured cost"). Pinning needs at
-    least 2 usable CPUs; with fewer it is "none" whatever was asked.
+    Default: "split" for shm at speedup 0 when the machine has two CPUs to spare (the
+    usable CPUs were together at least 1.5 CPUs idle over IDLE_SAMPLE_S just now, from
+    /proc/stat: both ends busy-spin on their counter, one core each), else "none". A pinned process cannot move off a CPU another job keeps
+    busy: measured, split then halves the lockstep rate, and paced runs gain nothing
+    from pinning but lateness. udp measured no gain from pinning ("split" costs it a
+    cross-CPU wake-up per datagram, "same" is no consistent gain; docs/plant_link.md,
+    "Measured cost"). Pinning needs at least 2 usable CPUs; with fewer it is "none"
+    whatever was asked.
     """
-    mode = cpu_affinity or ("split" if link == "shm" and speedup == 0 else "none")
     try:
         usable = sorted(os.sched_getaffinity(0))
     except (AttributeError, OSError):
         usable = []
+    mode = cpu_affinity
+    if mode is None:
+        mode = ("split" if link == "shm" and speedup == 0 and len(usable) >= 2
+                and idle_cpus(usable) >= 1.5 else "none")
     if mode == "none" or len(usable) < 2:
         return None, None, "none"
     if mode == "same":
@@ -77,7 +113,7 @@ def run_sitl(store: ParamStore, airframe: Airframe, plant: str, frame: str,
 
     plant_link: "shm", "udp" or None (shm when fc-sim starts the plant and the machine
     supports it, else udp). cpu_affinity: "split", "same", "none" or None (split for shm
-    at speedup 0, else none); see ``choose_cpus``.
+    at speedup 0 when two CPUs are idle, else none); see ``choose_cpus``.
 
     ``param_storage`` (fcsim.param_storage.ParamStorage or None): each accepted PARAM_SET
     is saved to it synchronously (atomic file replace), after fc.params_changed().
