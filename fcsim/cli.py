@@ -64,9 +64,13 @@ def _parse_addr(text: str) -> tuple[str, int]:
               show_default=True, help="Plant model.")
 @click.option("--frame", type=click.Choice(sorted(FRAMES)), default="plus", show_default=True,
               help="Rotor layout.")
+@click.option("--backend", "backend", type=click.Choice(["auto", "python", "numba"]),
+              default="auto", show_default=True,
+              help="Control laws and plant integrator: numba = compiled kernels, bit-identical "
+                   "to the pure-Python reference; auto = numba if it is installed, else python.")
 @click.option("--plant-backend", "plant_backend", type=click.Choice(["python", "numba", "auto"]),
-              default="python", show_default=True,
-              help="Rigid-body integrator of the plant process (numba: compiled, needs the 'fast' extra).")
+              default=None,
+              help="The plant process's rigid-body integrator alone [default: --backend].")
 @click.option("--params", "parm_file", type=click.Path(exists=True, dir_okay=False), default=None,
               help="ArduPilot .parm file loaded at start.")
 @click.option("--param", "params", multiple=True, metavar="NAME=VALUE",
@@ -111,7 +115,7 @@ def _parse_addr(text: str) -> tuple[str, int]:
 def main(rate_hz, speedup, plant, frame, parm_file, params, airframe_file, home_text, gcs, sysid,
          duration_s, log_dir, plant_addr, scenario_file, in_process, param_store=None,
          no_param_store=False, signing_key_file=None, tlog_path=None,
-         plant_backend="python", plant_link=None, cpu_affinity=None) -> None:
+         plant_backend=None, plant_link=None, cpu_affinity=None, backend="auto") -> None:
     """Fly the thesis's adaptive backstepping controller, reachable over MAVLink like an ArduCopter."""
     store = ParamStore()
     storage = None
@@ -141,8 +145,15 @@ def main(rate_hz, speedup, plant, frame, parm_file, params, airframe_file, home_
     except (OSError, ValueError) as exc:
         raise click.BadParameter(str(exc), param_hint="--airframe") from None
     home = _parse_home(home_text)
+    from fc.backend import resolve_backend
+    try:
+        fc_backend = resolve_backend(backend)
+        plant_backend = resolve_backend(plant_backend or backend)
+    except ImportError as exc:
+        raise click.BadParameter(str(exc), param_hint="--backend") from None
     if in_process:
-        _in_process_demo(store, airframe, plant, frame, rate_hz, duration_s or 20.0)
+        _in_process_demo(store, airframe, plant, frame, rate_hz, duration_s or 20.0,
+                         fc_backend, plant_backend)
         return
     addr = _parse_addr(plant_addr) if plant_addr else None
     if addr is not None and plant_link == "shm":
@@ -179,14 +190,16 @@ def main(rate_hz, speedup, plant, frame, parm_file, params, airframe_file, home_
                       endpoints, duration_s, log_dir, addr, scenario,
                       param_storage=storage, signing_key=signing_key, tlog_path=tlog_path,
                       plant_backend=plant_backend, plant_link=plant_link,
-                      cpu_affinity=cpu_affinity))
+                      cpu_affinity=cpu_affinity, fc_backend=fc_backend))
 
 
 def _in_process_demo(store: ParamStore, airframe, plant: str, frame: str, rate_hz: float,
-                     duration_s: float) -> None:
+                     duration_s: float, fc_backend: str = "python",
+                     plant_backend: str = "python") -> None:
     gains = controller_gains(store)
     cfg = SimConfig(plant_model=plant, rate_hz=rate_hz, airframe=airframe,
-                    geometry=frame_by_name(frame))
+                    geometry=frame_by_name(frame), fc_backend=fc_backend,
+                    plant_backend=plant_backend if plant == "rigid_body" else "python")
     legs = takeoff_step_hover(2.0)
     if plant == "thesis":
         click.echo("note: the thesis plant has no ground; the flight starts at 0 m in the air")

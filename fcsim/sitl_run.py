@@ -108,7 +108,8 @@ def run_sitl(store: ParamStore, airframe: Airframe, plant: str, frame: str,
              log_dir: str | None, plant_addr: tuple[str, int] | None, scenario,
              param_storage=None, signing_key: bytes | None = None,
              tlog_path: str | None = None, plant_backend: str = "python",
-             plant_link: str | None = None, cpu_affinity: str | None = None) -> int:
+             plant_link: str | None = None, cpu_affinity: str | None = None,
+             fc_backend: str = "python") -> int:
     """Run fc-sim's main job; returns the process exit code.
 
     plant_link: "shm", "udp" or None (shm when fc-sim starts the plant and the machine
@@ -118,7 +119,12 @@ def run_sitl(store: ParamStore, airframe: Airframe, plant: str, frame: str,
     ``param_storage`` (fcsim.param_storage.ParamStorage or None): each accepted PARAM_SET
     is saved to it synchronously (atomic file replace), after fc.params_changed().
     """
-    fc = FlightController(store, airframe, frame_by_name(frame), rate_hz)
+    t_load = time.perf_counter()
+    fc = FlightController(store, airframe, frame_by_name(frame), rate_hz, backend=fc_backend)
+    t_load = time.perf_counter() - t_load
+    if t_load > 3.0:  # a first compile of the numba kernels (cached from now on)
+        click.echo(f"fc-sim: compiled the control-law kernels in {t_load:.0f} s (first run "
+                   "after an install; numba caches them for the next runs)", err=True)
     proc = None
     link = plant_link or ("udp" if plant_addr is not None or not shm_supported() else "shm")
     if link == "shm" and plant_addr is not None:
@@ -175,7 +181,8 @@ def run_sitl(store: ParamStore, airframe: Airframe, plant: str, frame: str,
               + ("" if plant_cpu is None else f", plant on CPU {plant_cpu}"))
     click.echo(f"fc-sim: {plant} plant {where}"
                f"{f' (pid {proc.pid})' if proc else ''}, {rate_hz:g} Hz, speedup "
-               f"{speedup:g}, MAVLink on {gcs_where}{pinned}", err=True)
+               f"{speedup:g}, MAVLink on {gcs_where}{pinned}; backends: laws {fc.backend}, "
+               f"plant {plant_backend if plant == 'rigid_body' else 'python'}", err=True)
     code = 0
     try:
         timing = loop.run(duration_s)

@@ -41,3 +41,21 @@ def test_same_flight_to_the_last_bit_at_two_speedups(tmp_path):
     n, e, d = (float(x) for x in last[1:4])
     assert n > 0.5 and d < -1.5  # it took off and moved towards (2, 1, -2)
     assert "missed deadlines" in err_slow
+
+
+def test_same_flight_to_the_last_bit_on_both_backends(tmp_path):
+    """--backend numba (compiled laws and plant) flies the pure-Python reference's flight."""
+    pytest.importorskip("numba")
+    ref, err_ref = _fly(tmp_path, "python", 0, 3.0, ("--backend", "python"))
+    fast, err_fast = _fly(tmp_path, "numba", 0, 3.0, ("--backend", "numba"))
+    assert "backends: laws python, plant python" in err_ref
+    assert "backends: laws numba, plant numba" in err_fast
+    assert ref.count("\n") == 1501
+    assert fast == ref
+
+
+def test_unknown_backend_is_a_usage_error():
+    proc = subprocess.run([sys.executable, "-m", "fcsim.cli", "--backend", "fortran",
+                           "--duration", "1"], capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2
+    assert "--backend" in proc.stderr and "fortran" in proc.stderr
