@@ -27,7 +27,8 @@ from fc.status import FlightStatus, LoopTiming, SystemStatus
 from mixer import Mixer
 from vehicle.airframe import Airframe
 from vehicle.geometry import PLUS, FrameGeometry
-from vehicle.types import ControlOutput, MotorCommand, NO_LIMITS, SensorSample, ZERO3
+from vehicle.types import (ControlOutput, MotorCommand, NO_LIMITS, PositionSetpoint, SensorSample,
+                           ZERO3)
 
 
 # where the numba backend's memory of the laws is (FlightController._mem_src)
@@ -79,12 +80,27 @@ class FlightController:
             self._mem_src = _MEM_NONE
             self._mem_cache: FlightMemory | None = None
             self._idle_sample: SensorSample | None = None
+            self._warm_up()
         self.last_cmd = MotorCommand(0.0, (0.0, 0.0, 0.0, 0.0), NO_LIMITS,
                                      ControlOutput(0.0, 0.0, ZERO3))
         self.last_sample: SensorSample | None = None
         self.last_demand: Demand = MotorsOff()
         self._idle_version = -1       # ParamStore.version the cached idle speed was made at
         self._idle_w = 0.0
+
+    def _warm_up(self) -> None:
+        """Load the compiled kernels now, not at the first flying tick.
+
+        numba loads a cached kernel at its first call (0.5-1 s; a first compile after
+        install takes ~10 s): without this, a script's take-off would carry that pause.
+        Flies both kernels once on a scratch copy of the memory and puts it back.
+        """
+        saved = self._state.copy(), self._mem_src, self._mem_cache
+        s = SensorSample(0.0, (0.0, 0.0, -1.0), ZERO3, ZERO3, ZERO3)
+        self._fly_jit(s, FlyPosition(PositionSetpoint((0.0, 0.0, -1.0)), 5.0), NO_LIMITS)
+        self._fly_jit(s, FlyAttitude(0.0, 0.0, 0.0, None, 0.5), NO_LIMITS)
+        self._state[:] = saved[0]
+        self._mem_src, self._mem_cache = saved[1], saved[2]
 
     def params_changed(self) -> None:
         """Rebuild the gains after a parameter set (takes effect at the next tick)."""
