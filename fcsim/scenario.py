@@ -71,6 +71,8 @@ def load_scenario(path: str | Path) -> list[TimedCommand]:
 class ScenarioLink:
     """A GroundLink that plays TimedCommands into the commander and records the results."""
 
+    uses_status = False   # poll() ignores the snapshot: the loop builds none for this link
+
     def __init__(self, commands: list[TimedCommand], handler: Callable[[Command], CommandResult]):
         self.pending = list(commands)
         self.handler = handler
