@@ -7,3 +7,13 @@ import os
 import tempfile
 
 os.environ["XDG_STATE_HOME"] = tempfile.mkdtemp(prefix="fcsim-test-state-")
+
+
+def pytest_sessionstart(session):
+    """Compile (first run after an install, ~20 s) or load the numba kernels once, up front.
+
+    Every fc-sim and plant process the tests start then loads them from numba's
+    on-disk cache instead of compiling them while a test waits for a heartbeat.
+    """
+    from fcsim.kernels import warm_up
+    warm_up()
