@@ -47,7 +47,11 @@ def lyapunov_residual(h, v, phi, theta, ref, e1_old, e2_old, e1_new, e2_new, u1,
     # scale of the cancelling terms, plus the rounding bound of (new - old)/dt
     scale = (sum(abs(t) for t in terms) + abs(expected)
              + abs(z2) * (abs(c1 + e1_old) * abs(h_dot) + abs(c1 * hr_d) + abs(hr_dd)
-                          + abs(v_dot) + G))
+                          + abs(v_dot) + G)
+             # absorption in the differences z1_dot = h_dot - hr_d and z2 = v - v1 - hr_d:
+             # their absolute rounding (~ulp of the operands) times what multiplies them
+             + abs(z1) * (abs(v) + abs(eps_true * h) + abs(hr_d))
+             + (abs(v) + abs(v1) + abs(hr_d)) * (abs(z2_dot) + c2 * abs(z2) + abs(z1_dot)))
     drate = 4 * EPS_MACH * (max(abs(e1_old), abs(e1_new)) + max(abs(e2_old), abs(e2_new))) / dt
     tol = 1e-9 * scale + 4 * drate * (lam * (abs(eps_true) + abs(e1_old) + abs(e2_old))
                                       + abs(z2 * h)) + 1e-300
