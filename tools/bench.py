@@ -3,25 +3,29 @@
 
     python tools/bench.py [--quick] [--out docs/benchmarks.md]
 
-Measures (every network socket on 127.0.0.1):
+Measures (every network socket on 127.0.0.1; "fast" = the numba backend when numba is
+installed, as fc-sim's ``--backend auto`` picks it):
 
+0. the numba kernels' start-up: cached load, and a cold compile into an empty cache;
 1. the in-process closed loop at 500 Hz, a take-off / step / hover scenario of 60 s
-   of simulated time: ``fcsim.closed_loop.simulate`` + ``position_tick`` (laws only),
-   and ``fc.loop.FlightLoop`` (commander, laws, mixer) against an
-   ``InProcessPlantPort`` at speedup 0: real-time factor = sim s / wall s;
+   of simulated time: ``fcsim.closed_loop.simulate`` + ``position_tick`` (laws only;
+   compiled it runs as one kernel), and ``fc.loop.FlightLoop`` (commander, laws, mixer)
+   against an ``InProcessPlantPort`` at speedup 0, each fast and pure Python:
+   real-time factor = sim s / wall s;
 2. the same scenario through the two-process lockstep (``fc-sim --speedup 0
-   --scenario FILE``, no MAVLink endpoint), beside the raw UDP ping-pong ceiling of
-   this machine (an echo server process, blocking send/recv, 60 B and 300 B, not
-   pinned, both on one core, on two cores), as a ratio;
+   --scenario FILE``, no MAVLink endpoint): fc-sim's defaults, shm pinned and not,
+   UDP fast and pure Python; beside the raw IPC ceilings of this machine (UDP echo
+   server process, blocking send/recv, 60 B and 300 B, not pinned, one core, two cores;
+   the shared-memory channel's echo, pinned and not), as a ratio;
 3. real time (speedup 1): lateness median, p99, max, deadlines > 1 ms late, and the
-   drift of simulation time against the wall clock (the fc-sim wiring -- FlightLoop,
-   UdpPlantPort, a ``sitl.server`` child -- run in this process to read every tick's
-   lateness);
+   drift of simulation time against the wall clock (fc-sim's wiring -- FlightLoop,
+   ShmPlantPort, a ``sitl-plant --shm`` child -- run in this process to read every
+   tick's lateness);
 4. the wall time of a complete scripted flight with pymavlink against ``fc-sim
    --speedup 0 --gcs udpout:...``, from the script's first connection to disarm;
-5. ``sitl.batch.BatchPlant`` at N = 1, 100, 1000: microseconds per vehicle-step;
+5. ``sitl.batch.BatchPlant`` at N = 1, 100, 1000, numba and numpy: µs per vehicle-step;
 6. peak RSS (VmHWM) of the FC and plant processes of item 2 (and of item 4);
-7. RotorPy: only if it is already installed (the tool installs nothing).
+7. RotorPy, if installed (``pip install -e '.[rotorpy]'``), against the laws-only loop.
 
 and profiles (cProfile) one in-process run and the FC tick of the two-process path.
 ``--quick`` shortens every run (for the smoke test); its figures are not the ones
@@ -62,7 +66,6 @@ sys.path.insert(0, str(ROOT / "tools"))
 from fc.flight_controller import FlightController  # noqa: E402
 from fc.loop import FlightLoop  # noqa: E402
 from fc.params import ParamStore, controller_gains  # noqa: E402
-from fc.plant_port import UdpPlantPort  # noqa: E402
 from fcsim.closed_loop import SimConfig, position_tick, simulate  # noqa: E402
 from fcsim.inprocess_port import InProcessPlantPort  # noqa: E402
 from fcsim.scenario import ScenarioLink, load_scenario  # noqa: E402
@@ -78,6 +81,7 @@ RATE_HZ = 500.0
 DT = 1.0 / RATE_HZ
 HOME = (-35.363261, 149.165230, 584.0)   # fc-sim's default home
 LOOPBACK = "127.0.0.1"
+FAST = "numba" if importlib.util.find_spec("numba") is not None else "python"
 
 # The scenario of items 1-3: take off to 5 m, step 5 m north, turn, hover.
 SCENARIO = [
@@ -95,11 +99,12 @@ LEGS = (  # the same flight for the laws-only loop (no commander: setpoints at t
 
 # Row keys, in table order (the smoke test checks that every one is in the markdown).
 ROWS = (
-    "1a", "1b",
-    "2a", "2b", "2c", "2d", "2e", "2f", "2g", "2h", "2i", "2j", "2k",
+    "0a", "0b",
+    "1a", "1b", "1c", "1d",
+    "2a", "2b", "2c", "2l", "2m", "2d", "2e", "2f", "2g", "2h", "2i", "2j", "2n", "2o", "2k",
     "3a", "3b", "3c", "3d", "3e",
     "4",
-    "5a", "5b", "5c",
+    "5a", "5b", "5c", "5d", "5e", "5f",
     "6a", "6b", "6c", "6d",
     "7",
 )
@@ -206,8 +211,7 @@ def children_of(pid: int) -> list[int]:
 class FcSimRun:
     """fc-sim as a child process: stderr collected by a thread, VmHWM of it and its plant polled."""
 
-    def __init__(self, args: list[str], pin: tuple[int, int] | None = None) -> None:
-        self.pin = pin
+    def __init__(self, args: list[str]) -> None:
         self.argv = [sys.executable, "-m", "fcsim.cli", "--no-param-store", *args]
         self.lines: list[str] = []
         self.banner = threading.Event()
@@ -216,8 +220,6 @@ class FcSimRun:
         self.t_start = time.perf_counter()
         self.proc = subprocess.Popen(self.argv, cwd=ROOT, stdout=subprocess.DEVNULL,
                                      stderr=subprocess.PIPE, text=True)
-        if pin is not None:  # before fc-sim forks its plant (which inherits the affinity)
-            os.sched_setaffinity(self.proc.pid, {pin[0]})
         self._reader = threading.Thread(target=self._read, daemon=True)
         self._reader.start()
         self._poller = threading.Thread(target=self._poll, daemon=True)
@@ -230,11 +232,6 @@ class FcSimRun:
                 m = re.search(r"\(pid (\d+)\)", line)
                 if m:
                     self.plant_pid = int(m.group(1))
-                    if self.pin is not None:
-                        try:
-                            os.sched_setaffinity(self.plant_pid, {self.pin[1]})
-                        except OSError:
-                            pass
                 self.banner.set()
         self.banner.set()
 
@@ -281,35 +278,77 @@ class FcSimRun:
 
 
 # --------------------------------------------------------------------------- 1
-def bench_in_process(b: Bench, sim_s: float) -> None:
+def bench_kernels(b: Bench) -> None:
+    """numba start-up: cached load (this process) and a cold compile (fresh cache, a child)."""
+    from fcsim.kernels import warm_up
+    t0 = time.perf_counter()
+    parts = warm_up()
+    total = time.perf_counter() - t0
+    b.row("0a", "numba kernels: cached load (import numba + load every kernel)",
+          f"{total:.2f} s (" + "; ".join(f"{k} {v:.2f} s" for k, v in parts.items()) + ")",
+          how="`fcsim.kernels.warm_up()` in the bench process, numba's on-disk cache warm; "
+              "fc-sim pays the laws' share at start, its plant the plant's")
+    if b.quick:
+        b.row("0b", "numba kernels: cold compile (first run after an install)",
+              "skipped (--quick)", status="skipped")
+        return
+    with tempfile.TemporaryDirectory(prefix="fc-bench-numba-") as cache:
+        env = dict(os.environ, NUMBA_CACHE_DIR=cache)
+        t0 = time.perf_counter()
+        subprocess.run([sys.executable, "-m", "fcsim.kernels"], cwd=ROOT, env=env, check=True,
+                       capture_output=True, text=True)
+        cold = time.perf_counter() - t0
+    b.row("0b", "numba kernels: cold compile (first run after an install)",
+          f"{cold:.1f} s, once; cached afterwards (row 0a)",
+          how="`NUMBA_CACHE_DIR=<empty dir> python -m fcsim.kernels` (includes interpreter "
+              "start-up)")
+
+
+def _laws_only(sim_s: float, backend: str) -> tuple[float, tuple]:
     gains = controller_gains(ParamStore())
-    cfg = SimConfig(rate_hz=RATE_HZ)
+    cfg = SimConfig(rate_hz=RATE_HZ, fc_backend=backend, plant_backend=backend)
     t0 = time.perf_counter()
     log = simulate(cfg, position_tick(cfg, gains, lambda t: setpoint_at(LEGS, t)), sim_s)
     wall = time.perf_counter() - t0
-    rtf = sim_s / wall
-    end = (log["n"][-1], log["e"][-1], -log["d"][-1])
-    b.row("1a", "in-process closed loop, laws only (`simulate` + `position_tick`), 500 Hz",
-          f"{rtf:.1f}x real time ({sim_s:g} s sim in {wall:.2f} s wall, "
-          f"{wall / (sim_s * RATE_HZ) * 1e6:.0f} µs/tick; ends at N {end[0]:.2f} E {end[1]:.2f} "
-          f"alt {end[2]:.2f} m)", "≥ 300x", met(rtf >= 300),
-          f"`simulate(SimConfig(rate_hz=500), position_tick(...), {sim_s:g})`, in the bench process")
+    return wall, (log["n"][-1], log["e"][-1], -log["d"][-1])
 
-    fc = FlightController(ParamStore(), THESIS_AIRFRAME, PLUS, RATE_HZ)
-    port = InProcessPlantPort(Plant("rigid_body"))
+
+def _full_fc(b: Bench, sim_s: float, backend: str) -> tuple[float, FlightController]:
+    fc = FlightController(ParamStore(), THESIS_AIRFRAME, PLUS, RATE_HZ, backend=backend)
+    port = InProcessPlantPort(Plant("rigid_body", backend=backend))
     scen = ScenarioLink(load_scenario(write_scenario(b)), fc.commander.handle)
     loop = FlightLoop(fc, port, [scen], speedup=0)
     t0 = time.perf_counter()
     loop.run(sim_s)
-    wall = time.perf_counter() - t0
-    rtf = sim_s / wall
-    s = fc.last_sample
-    b.row("1b", "in-process full FC (`FlightLoop` + `InProcessPlantPort`, speedup 0, scenario)",
-          f"{rtf:.1f}x real time ({wall / (sim_s * RATE_HZ) * 1e6:.0f} µs/tick; ends at "
-          f"N {s.pos_ned_m[0]:.2f} E {s.pos_ned_m[1]:.2f} alt {-s.pos_ned_m[2]:.2f} m, "
-          f"mode {fc.commander.mode.name})", "≥ 300x", met(rtf >= 300),
-          "`FlightLoop(fc, InProcessPlantPort(Plant()), [ScenarioLink], speedup=0).run"
-          f"({sim_s:g})`, in the bench process")
+    return time.perf_counter() - t0, fc
+
+
+def bench_in_process(b: Bench, sim_s: float) -> None:
+    ticks = sim_s * RATE_HZ
+    for key, backend in (("1a", FAST), ("1c", "python")):
+        wall, end = _laws_only(sim_s, backend)
+        rtf = sim_s / wall
+        what = ("in-process closed loop, laws only (`simulate` + `position_tick`), 500 Hz, "
+                + ("compiled (numba laws and plant: the whole loop in one kernel)"
+                   if backend == "numba" else "pure-Python reference"))
+        b.row(key, what,
+              f"{rtf:.1f}x real time ({sim_s:g} s sim in {wall:.2f} s wall, "
+              f"{wall / ticks * 1e6:.1f} µs/tick; ends at N {end[0]:.2f} E {end[1]:.2f} "
+              f"alt {end[2]:.2f} m)", "≥ 300x", met(rtf >= 300),
+              f"`simulate(SimConfig(rate_hz=500, fc_backend='{backend}', plant_backend="
+              f"'{backend}'), position_tick(...), {sim_s:g})`, in the bench process")
+    for key, backend in (("1b", FAST), ("1d", "python")):
+        wall, fc = _full_fc(b, sim_s, backend)
+        rtf = sim_s / wall
+        s = fc.last_sample
+        b.row(key, f"in-process full FC (`FlightLoop` + `InProcessPlantPort`, speedup 0, "
+              f"scenario), backend {backend}",
+              f"{rtf:.1f}x real time ({wall / ticks * 1e6:.1f} µs/tick; ends at "
+              f"N {s.pos_ned_m[0]:.2f} E {s.pos_ned_m[1]:.2f} alt {-s.pos_ned_m[2]:.2f} m, "
+              f"mode {fc.commander.mode.name})", "≥ 300x", met(rtf >= 300),
+              f"`FlightLoop(FlightController(backend='{backend}'), InProcessPlantPort(Plant("
+              f"backend='{backend}')), [ScenarioLink], speedup=0).run({sim_s:g})`, in the "
+              "bench process")
 
 
 # --------------------------------------------------------------------------- 2
@@ -364,13 +403,12 @@ def ping_pong(n: int, size: int, reply: int, pin: tuple[int, int] | None) -> flo
             srv.wait()
 
 
-def lockstep_run(b: Bench, key: str, what: str, sim_s: float, pin) -> tuple[float | None, dict]:
+def lockstep_run(b: Bench, key: str, what: str, sim_s: float, extra: list[str]
+                 ) -> tuple[float | None, dict]:
     scen = write_scenario(b)
-    args = ["--speedup", "0", "--duration", f"{sim_s:g}", "--scenario", str(scen)]
-    run = FcSimRun(args, pin)
+    args = ["--speedup", "0", "--duration", f"{sim_s:g}", "--scenario", str(scen), *extra]
+    run = FcSimRun(args)
     how = f"`{fmt_cmd(run.argv).replace(str(scen), 'takeoff_step_hover.json')}`"
-    if pin is not None:
-        how += f", `sched_setaffinity`: fc-sim CPU {pin[0]}, its plant CPU {pin[1]}"
     rc = run.wait(max(120.0, sim_s * 5))
     wall = time.perf_counter() - run.t_start
     m = run.exit_line()
@@ -380,31 +418,42 @@ def lockstep_run(b: Bench, key: str, what: str, sim_s: float, pin) -> tuple[floa
         return None, run.hwm
     ticks, simt, period_us = int(m.group(1)), float(m.group(2)), float(m.group(3))
     rtf = DT * 1e6 / period_us
+    banner = next((ln for ln in run.lines if ln.startswith("fc-sim:") and "plant" in ln), "")
+    chosen = re.search(r"(over shm|at 127)", banner)
+    pinned = re.search(r"fc-sim on CPU \d+(, plant on CPU \d+)?", banner)
     b.row(key, what,
-          f"{rtf:.1f}x real time (tick period mean {period_us:.0f} µs over {ticks} ticks; "
-          f"{simt / wall:.1f}x counting process start-up, {wall:.2f} s wall)",
+          f"{rtf:.1f}x real time (tick period mean {period_us:.1f} µs over {ticks} ticks; "
+          f"{simt / wall:.1f}x counting process start-up, {wall:.2f} s wall; link "
+          f"{'shm' if chosen and chosen.group(1) == 'over shm' else 'udp'}, "
+          f"{pinned.group(0) if pinned else 'not pinned'})",
           "≥ 100x", met(rtf >= 100), how + " (RTF = 2 ms / the exit line's period mean)")
     return rtf, dict(run.hwm)
 
 
 def bench_lockstep(b: Bench, sim_s: float, n_rtt: int) -> None:
     cpus = sorted(os.sched_getaffinity(0))
-    lock_rtf, hwm = lockstep_run(b, "2a", "two-process lockstep (`fc-sim --speedup 0`, scenario, "
-                                 "no MAVLink endpoint), not pinned", sim_s, None)
+    lock_rtf, hwm = lockstep_run(b, "2a", "two-process lockstep, fc-sim's defaults (`--backend "
+                                 "auto`: numba; shm link; CPU pinning chosen at start)", sim_s, [])
     how = "`/proc/PID/status` polled every 50 ms while row 2a runs"
     b.row("6a", "peak RSS (VmHWM), FC process of row 2a",
-          f"{hwm['fc'] / 1024:.1f} MiB" if "fc" in hwm else "not read", how=how)
+          f"{hwm['fc'] / 1024:.1f} MiB" if "fc" in hwm else "not read",
+          how=how + " (numba and LLVM account for most of it: the pure-Python FC is ~34 MiB)")
     b.row("6b", "peak RSS (VmHWM), plant process of row 2a",
           f"{hwm['plant'] / 1024:.1f} MiB" if "plant" in hwm else "not read",
           how=how + " (plant PID from fc-sim's banner or `/proc/PID/task/*/children`)")
-    lock_one, _ = lockstep_run(b, "2b", "two-process lockstep, both processes on one core",
-                               sim_s, (cpus[0], cpus[0]))
     if len(cpus) >= 2:
-        lockstep_run(b, "2c", "two-process lockstep, FC and plant on two cores", sim_s,
-                     (cpus[0], cpus[1]))
+        lockstep_run(b, "2b", "two-process lockstep, numba, shm, one CPU each", sim_s,
+                     ["--backend", "numba", "--plant-link", "shm", "--cpu-affinity", "split"])
     else:
-        b.row("2c", "two-process lockstep, FC and plant on two cores", "skipped: one usable core",
+        b.row("2b", "two-process lockstep, numba, shm, one CPU each", "skipped: one usable core",
               status="skipped")
+    lockstep_run(b, "2c", "two-process lockstep, numba, shm, not pinned", sim_s,
+                 ["--backend", "numba", "--plant-link", "shm", "--cpu-affinity", "none"])
+    lockstep_run(b, "2l", "two-process lockstep, numba, UDP, not pinned", sim_s,
+                 ["--backend", "numba", "--plant-link", "udp", "--cpu-affinity", "none"])
+    lockstep_run(b, "2m", "two-process lockstep, pure Python, UDP, not pinned (the previous "
+                 "release's configuration)", sim_s,
+                 ["--backend", "python", "--plant-link", "udp", "--cpu-affinity", "none"])
 
     configs = [("2d", "60 B echo, not pinned", 60, 0, None),
                ("2e", "300 B echo, not pinned", 300, 0, None),
@@ -429,22 +478,39 @@ def bench_lockstep(b: Bench, sim_s: float, n_rtt: int) -> None:
         b.row(key, f"UDP ping-pong ceiling, {what}",
               f"{rtt:.1f} µs per round trip → ceiling {ceiling:.0f}x real time at 500 Hz "
               "(1 / (500 · RTT))", how=f"{n_rtt} blocking round trips, {pin_how}{pinned}")
-    if lock_rtf is not None and "2f" in ceil:
-        extra = (f"; one core: 2b / 2g = {lock_one / ceil['2g']:.2f}"
-                 if lock_one is not None and "2g" in ceil else "")
-        b.row("2k", "lockstep RTF / UDP ceiling",
-              f"2a / 2f = {lock_rtf / ceil['2f']:.2f}{extra} (the rest of each tick is FC and "
-              "plant compute)", how="ratio of the figures above")
+    from vehicle.shm_link import pingpong_us
+    shm_configs = [("2o", "not pinned, spin with sched_yield (fc-sim's mode when not pinned)",
+                    None, True)]
+    if len(cpus) >= 2:
+        shm_configs.insert(0, ("2n", "one CPU each, busy spin (fc-sim's `--cpu-affinity split`)",
+                               (cpus[0], cpus[1]), False))
     else:
-        b.row("2k", "lockstep RTF / UDP ceiling", "not computed", status="error")
+        b.row("2n", "shm ping-pong ceiling, one CPU each", "skipped: one usable core",
+              status="skipped")
+    for key, what, pin, spin_yield in shm_configs:
+        rtt = pingpong_us(n_rtt, 60, 300, pin, spin_yield=spin_yield)
+        ceiling = 1e6 / (RATE_HZ * rtt)
+        ceil[key] = ceiling
+        b.row(key, f"shared-memory ping-pong ceiling, 60 B out / 300 B back, {what}",
+              f"{rtt:.1f} µs per round trip → ceiling {ceiling:.0f}x real time at 500 Hz",
+              how=f"`vehicle.shm_link.pingpong_us({n_rtt}, 60, 300, cpus={pin}, "
+                  f"spin_yield={spin_yield})`: an echo child on the fc-sim channel")
+    best = max((v for k, v in ceil.items() if k in ("2n", "2o")), default=None)
+    if lock_rtf is not None and best is not None:
+        b.row("2k", "lockstep RTF / IPC ceiling",
+              f"2a / best shm ceiling = {lock_rtf / best:.2f}; 2a / UDP 2f = "
+              f"{lock_rtf / ceil['2f']:.2f} (the rest of each tick is FC and plant compute "
+              "and the Python around them: see the profiles)", how="ratio of the figures above")
+    else:
+        b.row("2k", "lockstep RTF / IPC ceiling", "not computed", status="error")
 
 
 # --------------------------------------------------------------------------- 3
 def bench_real_time(b: Bench, sim_s: float) -> None:
-    proc, addr = plant_process.start("--model", "rigid_body", "--frame", "plus",
-                                     "--idle-timeout", "3")
-    port = UdpPlantPort(addr)
-    fc = FlightController(ParamStore(), THESIS_AIRFRAME, PLUS, RATE_HZ)
+    from fcsim.sitl_run import _start_shm_plant
+    port, proc = _start_shm_plant(["--model", "rigid_body", "--frame", "plus", "--idle-timeout",
+                                   "3", "--backend", FAST], True, None)
+    fc = FlightController(ParamStore(), THESIS_AIRFRAME, PLUS, RATE_HZ, backend=FAST)
     scen = ScenarioLink(load_scenario(write_scenario(b)), fc.commander.handle)
     marks: list[tuple[float, float]] = []     # (wall perf_counter, sim time) of every tick
 
@@ -469,9 +535,9 @@ def bench_real_time(b: Bench, sim_s: float) -> None:
     drift_us = -(float(np.median(offset[-k:])) - float(np.median(offset[:k]))) * 1e6
     span = float(m[-1, 1] - m[0, 1])
     raw_us = ((m[-1, 1] - m[0, 1]) - (m[-1, 0] - m[0, 0])) * 1e6
-    how = (f"`FlightLoop(speedup=1).run({sim_s:g})` + `UdpPlantPort` against a `python -m "
-           "sitl.server` child (fc-sim's wiring, without the MAVLink bridge) in the bench "
-           "process; `loop.meter._late`")
+    how = (f"`FlightLoop(speedup=1).run({sim_s:g})`, `FlightController(backend='{FAST}')` + "
+           "`ShmPlantPort` against a `sitl-plant --shm` child, not pinned (fc-sim's wiring at "
+           "--speedup 1, without the MAVLink bridge) in the bench process; `loop.meter._late`")
     b.row("3a", "real time: lateness median", f"{med:.1f} µs ({n} ticks)", "≤ 5 µs",
           met(med <= 5.0), how)
     b.row("3b", "real time: lateness p99", f"{p99:.1f} µs", how=how)
@@ -637,12 +703,14 @@ def bench_scripted_flight(b: Bench) -> None:
 # --------------------------------------------------------------------------- 5
 def bench_batch(b: Bench, seconds: float) -> None:
     hover = THESIS_AIRFRAME.hover_omega_rad_s
-    for key, n in (("5a", 1), ("5b", 100), ("5c", 1000)):
-        plant = BatchPlant(n)
+    rows = [("5a", 1, FAST), ("5b", 100, FAST), ("5c", 1000, FAST),
+            ("5d", 1, "numpy"), ("5e", 100, "numpy"), ("5f", 1000, "numpy")]
+    for key, n, backend in rows:
+        plant = BatchPlant(n, backend=backend if backend != "python" else "numpy")
         cmd = np.full((n, 4), hover * 1.01)
-        for _ in range(20):
+        for _ in range(20):   # warm-up (the kernel's cache load is row 0a)
             plant.step(cmd, DT)
-        steps, t0 = 0, time.perf_counter()
+        steps, t0, c0 = 0, time.perf_counter(), time.process_time()
         while True:
             for _ in range(50):
                 plant.step(cmd, DT)
@@ -650,20 +718,26 @@ def bench_batch(b: Bench, seconds: float) -> None:
             wall = time.perf_counter() - t0
             if wall >= seconds:
                 break
+        cpu = time.process_time() - c0
         per_vs = wall / (steps * n) * 1e6
-        target = "≤ 0.5 µs" if n == 1000 else "—"
-        b.row(key, f"batch plant (`BatchPlant`), N = {n}",
-              f"{per_vs:.3f} µs per vehicle-step ({wall / steps * 1e6:.1f} µs per step of all N)",
-              target, met(per_vs <= 0.5) if n == 1000 else "—",
-              f"`BatchPlant({n}).step(omega, 0.002)` × {steps}, RK4, 1 sub-step")
-    p = Plant("rigid_body")
-    w = (hover * 1.01,) * 4
-    n_steps = 2000 if b.quick else 10000
-    t0 = time.perf_counter()
-    for _ in range(n_steps):
+        judged = key == "5c"
+        b.row(key, f"batch plant (`BatchPlant`), N = {n}, backend {plant.backend}",
+              f"{per_vs:.3f} µs per vehicle-step wall ({wall / steps * 1e6:.1f} µs per step of "
+              f"all N; CPU time {cpu / (steps * n) * 1e6:.3f} µs)",
+              "≤ 0.5 µs" if judged else "—", met(per_vs <= 0.5) if judged else "—",
+              f"`BatchPlant({n}, backend='{plant.backend}').step(omega, 0.002)` × {steps}, "
+              "RK4, 1 sub-step")
+    for backend in ("python", FAST):
+        p = Plant("rigid_body", backend=backend)
+        w = (hover * 1.01,) * 4
+        n_steps = 2000 if b.quick else 10000
         p.step(w, DT)
-    b.notes.append(f"For comparison, the scalar `sitl.Plant('rigid_body').step` costs "
-                   f"{(time.perf_counter() - t0) / n_steps * 1e6:.1f} µs per step.")
+        t0 = time.perf_counter()
+        for _ in range(n_steps):
+            p.step(w, DT)
+        b.notes.append(f"For comparison, the scalar `sitl.Plant('rigid_body', backend="
+                       f"'{backend}').step` costs "
+                       f"{(time.perf_counter() - t0) / n_steps * 1e6:.1f} µs per step.")
 
 
 # --------------------------------------------------------------------------- 7
@@ -672,8 +746,8 @@ ROTORPY_WHAT = ("RotorPy on a comparable hover-and-step scenario (reference: 1.2
 
 
 def fast_sim_kwargs() -> dict:
-    """SimConfig fields selecting the fastest available backends (none yet)."""
-    return {}
+    """SimConfig fields selecting the fastest available backends."""
+    return {"fc_backend": FAST, "plant_backend": FAST}
 
 
 def rotorpy_rtf(sim_s: float) -> tuple[float, tuple[float, float, float]]:
@@ -746,18 +820,22 @@ def top_functions(prof: cProfile.Profile, ticks: int, n: int = 14) -> tuple[floa
 
 def bench_profiles(b: Bench, sim_s: float) -> None:
     ticks = int(round(sim_s * RATE_HZ))
-    gains = controller_gains(ParamStore())
-    cfg = SimConfig(rate_hz=RATE_HZ)
+    fc = FlightController(ParamStore(), THESIS_AIRFRAME, PLUS, RATE_HZ, backend=FAST)
+    port = InProcessPlantPort(Plant("rigid_body", backend=FAST))
+    scen = ScenarioLink(load_scenario(write_scenario(b)), fc.commander.handle)
+    loop = FlightLoop(fc, port, [scen], speedup=0)
     prof = cProfile.Profile()
-    prof.runcall(simulate, cfg, position_tick(cfg, gains, lambda t: setpoint_at(LEGS, t)), sim_s)
+    prof.runcall(loop.run, sim_s)
     total, rows = top_functions(prof, ticks)
-    b.profiles.append((f"In-process closed loop (`simulate` + `position_tick`), {ticks} ticks "
-                       f"({sim_s:g} s sim), {total:.0f} µs per tick under cProfile", "", rows))
+    b.profiles.append((f"In-process full FC, backend {FAST} (row 1b), {ticks} ticks "
+                       f"({sim_s:g} s sim), {total:.0f} µs per tick under cProfile",
+                       "The compiled kernels show as single calls (`fly_position`, "
+                       "`plant_tick`); everything else is the Python around them.", rows))
 
-    proc, addr = plant_process.start("--model", "rigid_body", "--frame", "plus",
-                                     "--idle-timeout", "3")
-    port = UdpPlantPort(addr)
-    fc = FlightController(ParamStore(), THESIS_AIRFRAME, PLUS, RATE_HZ)
+    from fcsim.sitl_run import _start_shm_plant
+    port, proc = _start_shm_plant(["--model", "rigid_body", "--frame", "plus", "--idle-timeout",
+                                   "3", "--backend", FAST], True, None)
+    fc = FlightController(ParamStore(), THESIS_AIRFRAME, PLUS, RATE_HZ, backend=FAST)
     scen = ScenarioLink(load_scenario(write_scenario(b)), fc.commander.handle)
     loop = FlightLoop(fc, port, [scen], speedup=0)
     prof = cProfile.Profile()
@@ -768,13 +846,12 @@ def bench_profiles(b: Bench, sim_s: float) -> None:
         port.close()
         plant_process.stop(proc)
     total, rows = top_functions(prof, ticks)
-    b.profiles.append((f"FC tick of the two-process path (`FlightLoop` + `UdpPlantPort` against "
-                       f"a `sitl.server` child, speedup 0, scenario), {ticks} ticks, {total:.0f} "
-                       "µs per tick under cProfile (FC process only)",
-                       "The FC waits for the plant inside `socket.send` and `socket.recv`: "
-                       "`send` wakes the plant and, when the scheduler runs it at once on the "
-                       "same core, returns only after the plant has stepped and replied; "
-                       "`recv` covers the rest (two loopback hops, wake-ups, the plant's step).", rows))
+    b.profiles.append((f"FC process of the two-process path (`FlightLoop` + `ShmPlantPort` "
+                       f"against a `sitl-plant --shm` child, backend {FAST}, speedup 0, "
+                       f"scenario), {ticks} ticks, {total:.0f} µs per tick under cProfile",
+                       "The FC waits for the plant's reply in the shm channel's `_wait` "
+                       "(spinning, with sched_yield since nothing is pinned here): that covers "
+                       "the plant's step and the two hand-overs.", rows))
 
 
 # --------------------------------------------------------------------------- markdown
@@ -795,7 +872,9 @@ def markdown(b: Bench, mach: dict[str, str], command: str, wall_s: float) -> str
           "the rigid-body plant, the '+' frame, default parameters.", "",
           "The scenario of rows 1-3: GUIDED at 0.5 s, arm at 1 s, take off to 5 m at 1.5 s, "
           "go to (5, 0, -5) NED at 8 s, yaw to 0.5 rad at 16 s, hover to the end "
-          "(row 1a flies the same setpoints through the position loop without the commander).",
+          "(rows 1a and 1c fly the same setpoints through the position loop without the "
+          "commander). \"numba\" rows run the compiled kernels, bit-identical to the "
+          "pure-Python reference (tests/fc/test_fc_tick_golden.py runs both).",
           "", "| # | measurement | result | target | met? | how |", "|---|---|---|---|---|---|"]
     for key in ROWS:
         r = b.rows.get(key) or Row(key, "(not run)", "not measured", status="error")
@@ -835,6 +914,7 @@ def main(argv: list[str] | None = None) -> int:
     print("machine: " + "; ".join(f"{k} {v}" for k, v in mach.items()), flush=True)
     b.load("start")
     sections = [
+        ("0 numba kernels", lambda: bench_kernels(b)),
         ("1 in-process", lambda: bench_in_process(b, 5.0 if q else 60.0)),
         ("2 two-process lockstep + UDP ceiling + RSS",
          lambda: bench_lockstep(b, 5.0 if q else 60.0, 2000 if q else 20000)),
