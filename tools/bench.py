@@ -107,6 +107,7 @@ ROWS = (
     "5a", "5b", "5c", "5d", "5e", "5f",
     "6a", "6b", "6c", "6d",
     "7",
+    "8",
 )
 
 EXIT_RE = re.compile(r"fc-sim: (\d+) ticks, sim time ([\d.]+) s; period mean ([\d.]+) us")
@@ -740,6 +741,69 @@ def bench_batch(b: Bench, seconds: float) -> None:
                        f"{(time.perf_counter() - t0) / n_steps * 1e6:.1f} µs per step.")
 
 
+# --------------------------------------------------------------------------- 8
+def _per_call_us(fn, n: int) -> float:
+    """Best of 3 runs of n calls, µs per call (unprofiled)."""
+    best = math.inf
+    for _ in range(3):
+        t0 = time.perf_counter()
+        for _ in range(n):
+            fn()
+        best = min(best, time.perf_counter() - t0)
+    return best / n * 1e6
+
+
+def bench_components(b: Bench) -> None:
+    """The two-process tick's parts, unprofiled, against the 20 µs budget of 100x."""
+    from sitl.server import Lockstep
+    from vehicle.plant_link import decode, encode_servo
+    n = 2000 if b.quick else 20000
+    fc = FlightController(ParamStore(), THESIS_AIRFRAME, PLUS, RATE_HZ, backend=FAST)
+    port = InProcessPlantPort(Plant("rigid_body", backend=FAST))
+    scen = ScenarioLink(load_scenario(write_scenario(b)), fc.commander.handle)
+    FlightLoop(fc, port, [scen], speedup=0).run(12.0)      # flying, hovering at 5 m
+    sample = fc.last_sample
+    omega = fc.last_cmd.omega_rad_s
+    weight = THESIS_AIRFRAME.weight_n
+    thrust = fc.last_cmd.achieved.thrust_n
+    tick = _per_call_us(lambda: fc.tick(sample), n)
+    commander = _per_call_us(lambda: fc.commander.step(sample, thrust, weight), n)
+    plant = Plant("rigid_body", backend=FAST)
+    lock = Lockstep(plant)
+    frame = [lock.last_frame]
+
+    def handle():
+        frame[0] += 1
+        lock.handle(encode_servo(frame[0], DT, omega))
+    servo = _per_call_us(lambda: encode_servo(7, DT, omega), n)
+    plant_us = _per_call_us(handle, n) - servo      # handle() encodes its SERVO first
+    datagram = plant.state_datagram(frame[0])
+    dec = _per_call_us(lambda: decode(datagram), n)
+    parts = [("FlightController.tick (commander, laws kernel, MotorCommand)", tick),
+             ("(of which Commander.step", commander),
+             ("plant side: Lockstep.handle (SERVO decode, plant_tick, STATE in place)",
+              plant_us),
+             ("FC side: encode_servo + decode(STATE) into VehicleState + SensorSample",
+              servo + dec)]
+    rtt = b.rows.get("2n") or b.rows.get("2o")
+    m = re.match(r"([\d.]+) µs", rtt.result) if rtt else None
+    link = float(m.group(1)) if m else None
+    total = tick + plant_us + servo + dec + (link or 0.0)
+    period = re.search(r"tick period mean ([\d.]+) µs", b.rows["2a"].result) \
+        if "2a" in b.rows else None
+    rest = (float(period.group(1)) - total) if period else None
+    text = "; ".join(f"{k} {v:.1f} µs" for k, v in parts).replace("µs; (of", "µs (of", 1)
+    text = text.replace(f"Commander.step {commander:.1f} µs;", f"Commander.step {commander:.1f} µs);")
+    text += (f"; shm round trip (row {rtt.key}) {link:.1f} µs" if link is not None else "")
+    text += f" → {total:.1f} µs of the 20 µs budget"
+    if rest is not None:
+        text += (f"; row 2a's {float(period.group(1)):.1f} µs tick leaves {rest:.1f} µs for the "
+                 "loop itself (pacing bookkeeping, plant-link framing, ground links)")
+    b.row("8", f"two-process tick, part by part (unprofiled, backend {FAST}, hovering)", text,
+          "≤ 20 µs in all (100x)", met(total <= 20.0),
+          f"best of 3 × {n} calls of each part in the bench process, after 12 s of the scenario")
+
+
 # --------------------------------------------------------------------------- 7
 ROTORPY_WHAT = ("RotorPy on a comparable hover-and-step scenario (reference: 1.2-1.8x at 500 Hz), "
                 "against this emulator's laws-only loop on the same scenario")
@@ -880,6 +944,12 @@ def markdown(b: Bench, mach: dict[str, str], command: str, wall_s: float) -> str
         r = b.rows.get(key) or Row(key, "(not run)", "not measured", status="error")
         cells = [r.key, r.what, r.result, r.target, r.status, r.how or "—"]
         L.append("| " + " | ".join(c.replace("|", "\\|") for c in cells) + " |")
+    judged = [b.rows[k] for k in ROWS if k in b.rows and b.rows[k].status in ("met", "missed")]
+    L += ["", "Targets in this run: met "
+          + (", ".join(r.key for r in judged if r.status == "met") or "none")
+          + "; missed " + (", ".join(r.key for r in judged if r.status == "missed") or "none")
+          + ". Rows 1c, 1d and 2m are the pure-Python reference, shown for the ratio; row 8 "
+            "adds up the two-process tick's parts."]
     if b.notes or b.errors:
         L += ["", "Notes:", ""]
         L += [f"- {n}" for n in b.notes]
@@ -922,6 +992,7 @@ def main(argv: list[str] | None = None) -> int:
         ("4 scripted flight", lambda: bench_scripted_flight(b)),
         ("5 batch plant", lambda: bench_batch(b, 0.2 if q else 1.0)),
         ("7 RotorPy", lambda: bench_rotorpy(b, 1.0 if q else 5.0)),
+        ("8 tick parts", lambda: bench_components(b)),
         ("profiles", lambda: bench_profiles(b, 2.0 if q else 10.0)),
     ]
     for name, fn in sections:

@@ -22,7 +22,7 @@ def _rows():
 def test_quick_run_writes_every_row(tmp_path):
     out = tmp_path / "bench.md"
     r = subprocess.run([sys.executable, str(BENCH), "--quick", "--out", str(out)], cwd=ROOT,
-                       capture_output=True, text=True, timeout=120)
+                       capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
     md = out.read_text()
     for heading in ("## Machine", "## Results", "## Where the time goes per tick",
@@ -38,9 +38,14 @@ def test_quick_run_writes_every_row(tmp_path):
         assert line is not None, f"row {key} missing"
         assert "not measured" not in line and "| error |" not in line, line
     # every targeted row states met or missed
-    for key in ("1a", "1b", "2a", "3a", "3d", "3e", "4", "5c"):
+    for key in ("1a", "1b", "2a", "3a", "3d", "3e", "4", "5c", "8"):
         line = next(ln for ln in table if ln.startswith(f"| {key} |"))
         assert "| met |" in line or "| missed |" in line, line
-    assert "| skipped |" in next(ln for ln in table if ln.startswith("| 7 |"))
+    rotorpy = next(ln for ln in table if ln.startswith("| 7 |"))
+    if importlib.util.find_spec("rotorpy") is None:   # the optional 'rotorpy' extra
+        assert "| skipped |" in rotorpy
+    else:
+        assert "| measured |" in rotorpy and "RotorPy " in rotorpy and "ratio " in rotorpy
+    assert "Targets in this run: met " in md
     assert md.count("### ") >= 2          # the two profiles
     assert "--quick" in md
