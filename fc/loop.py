@@ -5,7 +5,9 @@ Each tick k (simulation time t = k·dt):
     1. wait for the absolute deadline t0 + k·dt/speedup (speedup > 0); no drift:
        a late tick does not move later deadlines, and its lateness is counted;
     2. lockstep exchange with the plant: send the rotor commands of tick k-1,
-       receive the state after the plant advanced exactly dt;
+       receive the state after the plant advanced exactly dt (at speedup 0 over a
+       port with the split exchange, the send happens at the end of step 3 of tick
+       k-1: see below);
     3. FlightController.tick(sample) -> rotor commands for tick k;
     4. ground links: poll their input (commands are applied at this tick
        boundary, so a flight depends only on simulation time), send telemetry that
@@ -19,6 +21,17 @@ is due builds none. A link whose ``uses_status`` is False gets None and no
 snapshot is built for it. Other links get a snapshot rebuilt every STATUS_EVERY
 ticks, as before. At ``--speedup 0`` the loop keeps no per-tick lateness (it is zero by
 definition), only the tick count and the period.
+
+Split exchange (speedup 0, a port with ``send_servo``/``receive_state``, e.g.
+``ShmPlantPort``): step 2 is cut in two. Right after step 3 of tick k the loop sends
+the SERVO of tick k+1 (the commands just computed), serves the ground links of tick k
+(step 4) while the plant steps, and waits for the STATE at step 2 of tick k+1. The FC
+sees the same events in the same order (commands from the links of tick k are
+applied by the tick of k+1, as before), so the flight is bit-identical; only the
+plant works while the links are served. No SERVO is sent after the last tick (the
+duration is reached); if stop() comes while the links are served, the reply to the
+SERVO already sent is collected and dropped (the plant is one frame ahead of the FC
+then). The true VehicleState is decoded only if there is an ``on_tick`` consumer.
 
 Sleep-then-spin pacing: sleep until ~1 ms before the deadline, then spin.
 If the plant stops answering (``PlantLostError`` after the port's timeout), the
@@ -216,50 +229,79 @@ class FlightLoop:
         """Fly until duration_s of simulation time has passed or stop() is called."""
         dt = self.fc.dt_s
         self._wire()
-        frame, _state, sample = self.port.hello()
+        port = self.port
+        frame, _state, sample = port.hello()
         sim_t = sample.time_s
         t_end = None if duration_s is None else sim_t + duration_s
-        cmd = self.fc.tick(sample)
-        wall_dt = dt / self.speedup if self.speedup > 0 else 0.0
-        t0 = time.perf_counter()
+        t_stop = math.inf if t_end is None else t_end - 0.5 * dt
+        fc = self.fc
+        commander = fc.commander
+        cmd = fc.tick(sample)
+        paced = self.speedup > 0
+        wall_dt = dt / self.speedup if paced else 0.0
+        # split exchange (speedup 0): the SERVO of tick k+1 goes out before the links of
+        # tick k are served, the STATE is awaited at the start of tick k+1
+        split = (not paced and callable(getattr(port, "send_servo", None))
+                 and callable(getattr(port, "receive_state", None)))
+        on_tick = self.on_tick
+        want_state = on_tick is not None
+        pending = False
+        clock = time.perf_counter
+        meter = self.meter
+        t0 = clock()
         k = 0
         lost_since = lost_sim_t = 0.0
-        while not self.stop_requested and (t_end is None or sim_t < t_end - 0.5 * dt):
-            k += 1
-            if self.speedup > 0:
-                deadline = t0 + k * wall_dt
-                now = time.perf_counter()
-                if deadline - now > SPIN_MARGIN_S:
-                    time.sleep(deadline - now - SPIN_MARGIN_S)
-                while time.perf_counter() < deadline:
+        try:
+            while not self.stop_requested and sim_t < t_stop:
+                k += 1
+                if paced:
+                    deadline = t0 + k * wall_dt
+                    now = clock()
+                    if deadline - now > SPIN_MARGIN_S:
+                        time.sleep(deadline - now - SPIN_MARGIN_S)
+                    while clock() < deadline:
+                        pass
+                    start = clock()
+                    meter.record(start, start - deadline)
+                else:
+                    meter.record_unpaced(clock())
+                if not self.plant_ok:  # keep serving the ground links on the wall clock
+                    now = clock()
+                    virtual_t = lost_sim_t + (now - lost_since) * max(self.speedup, 1.0)
+                    self._serve_links(virtual_t)
+                    sim_t = virtual_t
+                    time.sleep(0.005)
+                    continue
+                try:
+                    if pending:
+                        pending = False
+                        state, sample = port.receive_state(want_state)
+                    else:
+                        frame += 1
+                        state, sample = port.exchange(frame, dt, cmd.omega_rad_s)
+                except PlantLostError:
+                    self.plant_ok = False
+                    lost_since, lost_sim_t = clock(), sim_t
+                    commander.plant_lost()
+                    self._emit()
+                    continue
+                sim_t = sample.time_s
+                commander.gcs_age_s = self._gcs_heartbeat_age() if self._hb_links else None
+                cmd = fc.tick(sample)
+                if on_tick is not None:
+                    on_tick(sim_t, state, cmd)
+                if split and not self.stop_requested and sim_t < t_stop:
+                    frame += 1
+                    port.send_servo(frame, dt, cmd.omega_rad_s)
+                    pending = True
+                self._serve_links(sim_t)
+        finally:
+            if pending:  # stopped during the links of a tick whose successor was sent
+                try:
+                    port.receive_state(False)
+                except (PlantLostError, ValueError):
                     pass
-                start = time.perf_counter()
-                self.meter.record(start, start - deadline)
-            else:
-                self.meter.record_unpaced(time.perf_counter())
-            if not self.plant_ok:  # keep serving the ground links on the wall clock
-                now = time.perf_counter()
-                virtual_t = lost_sim_t + (now - lost_since) * max(self.speedup, 1.0)
-                self._serve_links(virtual_t)
-                sim_t = virtual_t
-                time.sleep(0.005)
-                continue
-            frame += 1
-            try:
-                state, sample = self.port.exchange(frame, dt, cmd.omega_rad_s)
-            except PlantLostError:
-                self.plant_ok = False
-                lost_since, lost_sim_t = time.perf_counter(), sim_t
-                self.fc.commander.plant_lost()
-                self._emit()
-                continue
-            sim_t = sample.time_s
-            self.fc.commander.gcs_age_s = self._gcs_heartbeat_age()
-            cmd = self.fc.tick(sample)
-            if self.on_tick is not None:
-                self.on_tick(sim_t, state, cmd)
-            self._serve_links(sim_t)
-        return self.meter.snapshot(getattr(self.port, "retransmissions", 0))
+        return meter.snapshot(getattr(port, "retransmissions", 0))
 
     def stop(self) -> None:
         self.stop_requested = True

@@ -4,6 +4,14 @@
 it over loopback UDP against ``sitl-plant`` (spec: ``docs/plant_link.md``, codec:
 ``vehicle.plant_link``). An in-process port can implement the same four methods.
 
+Split exchange (optional, not part of ``PlantPort``): a port may also have
+``send_servo(frame, dt_s, omega) -> None`` and ``receive_state(want_state=True) ->
+(state | None, sample)``, ``exchange`` in two halves: send_servo raises nothing,
+receive_state raises what exchange would (PlantLostError, LinkError) and returns
+state None when want_state is False. ``FlightLoop`` uses them at speedup 0 to serve
+the ground links while the plant steps (``ShmPlantPort`` has them; ``UdpPlantPort``
+does not: its resend timer needs the wait).
+
 The wall-clock timeouts here are I/O timeouts only; control time is the dt_s the
 FC sends, which the plant integrates exactly.
 """

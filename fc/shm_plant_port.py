@@ -8,14 +8,19 @@ Same ``PlantPort`` protocol and the same lost-plant rule as ``UdpPlantPort``
 transport"). Shared memory loses nothing, so nothing is ever retransmitted
 (``retransmissions`` stays 0; the plant drops only malformed or refused requests, and
 an unanswered request ends in PlantLostError as over UDP).
+
+Besides ``exchange`` the port has the optional split form of it that ``FlightLoop``
+uses at speedup 0 (``fc/plant_port.py``, "Split exchange"): ``send_servo`` publishes
+the SERVO and returns at once, ``receive_state`` waits for its STATE, so the FC can
+do other work while the plant steps.
 """
 from __future__ import annotations
 
 import time
 
 from fc.plant_port import PlantLostError
-from vehicle.plant_link import (LinkError, StateFrame, decode, encode_bye, encode_hello,
-                                encode_servo)
+from vehicle.plant_link import (LinkError, StateFrame, decode, decode_state_reply, encode_bye,
+                                encode_hello, encode_servo)
 from vehicle.shm_link import PeerGone, ShmChannel
 from vehicle.types import SensorSample, Vec4, VehicleState
 
@@ -43,6 +48,8 @@ class ShmPlantPort:
         self.retransmissions = 0
         self.ignored = 0
         self._lost: str | None = None
+        self._pending: int | None = None          # frame of the SERVO sent by send_servo
+        self._pending_error: LinkError | None = None
         if plant_pid is not None:
             try:
                 channel.watch_peer(plant_pid)
@@ -65,6 +72,72 @@ class ShmPlantPort:
         reply = self._request(encode_servo(frame, dt_s, omega), frame, f"SERVO {frame}")
         self.exchanges += 1
         return reply.state, reply.sample
+
+    def send_servo(self, frame: int, dt_s: float, omega: Vec4) -> None:
+        """First half of ``exchange``: publish SERVO ``frame`` and return without waiting.
+
+        Raises nothing: an error (LinkError for non-finite values, PlantLostError for a
+        plant already lost) is raised by the ``receive_state`` that follows, so the
+        caller sees it where ``exchange`` would have raised it.
+        """
+        self._pending = frame
+        self._pending_error = None
+        if self._lost is not None:
+            return
+        try:
+            data = encode_servo(frame, dt_s, omega)
+        except LinkError as exc:
+            self._pending_error = exc
+            return
+        self.channel.send(data)
+
+    def receive_state(self, want_state: bool = True
+                      ) -> tuple[VehicleState | None, SensorSample]:
+        """Second half of ``exchange``: wait for the STATE answering the last
+        ``send_servo`` and return (state, sample) as ``exchange`` does; state is None if
+        ``want_state`` is False (the true state is then not decoded).
+
+        The wait for the answer (``lost_after_s``) starts here, not at send_servo.
+        Raises what ``exchange`` raises (PlantLostError, LinkError), and RuntimeError
+        without a pending send_servo.
+        """
+        frame = self._pending
+        if frame is None:
+            raise RuntimeError("receive_state without a pending send_servo")
+        self._pending = None
+        err = self._pending_error
+        if err is not None:
+            self._pending_error = None
+            raise err
+        what = f"SERVO {frame}"
+        if self._lost is not None:
+            raise PlantLostError(f"no answer to {what}: {self._lost}")
+        ch = self.channel
+        remaining = self.lost_after_s
+        give_up = time.monotonic() + remaining
+        while True:
+            try:
+                data = ch.recv(remaining) if remaining > 0 else None
+            except PeerGone:
+                self._lost = f"plant process {self.plant_pid} exited"
+                raise PlantLostError(f"no answer to {what}: {self._lost}") from None
+            if data is None:
+                raise PlantLostError(f"no answer to {what} from the plant over {ch.path} "
+                                     f"within {self.lost_after_s:g} s")
+            try:
+                reply = decode_state_reply(data, want_state)
+            except LinkError:
+                reply = None
+            if reply is not None and reply[0] == frame:
+                self.exchanges += 1
+                return reply[1], reply[2]
+            self.ignored += 1
+            remaining = give_up - time.monotonic()  # keep waiting for the awaited answer
+
+    @property
+    def pending(self) -> bool:
+        """True between a send_servo and its receive_state."""
+        return self._pending is not None
 
     def bye(self) -> None:
         """Send BYE (unacknowledged; a plant that misses it stops on its idle timeout)."""

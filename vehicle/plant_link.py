@@ -318,6 +318,32 @@ def decode(data: bytes) -> Frame:
 
 
 _new_state, _new_sample = new_vehicle_state, new_sensor_sample
+
+
+def decode_state_reply(data: bytes, want_state: bool = True
+                       ) -> tuple[int, VehicleState | None, SensorSample] | None:
+    """``(frame, state, sample)`` of a STATE datagram, as ``decode`` would give them
+    (``StateFrame``'s fields, the same values), without building the ``StateFrame`` and,
+    if ``want_state`` is False, without the true ``VehicleState`` (None in its place).
+    None for any other well-formed datagram; LinkError (a ValueError) as ``decode``."""
+    if len(data) == STATE_SIZE:
+        magic, version, msg_type, frame = _unpack_header(data)
+        if magic == MAGIC and version == VERSION and msg_type == MSG_STATE:
+            v = _unpack_state(data)
+            on_ground = bool(v[39] & STATE_FLAG_ON_GROUND)
+            t = v[4]
+            rotor = v[17:21]
+            state = (_new_state(t, v[5:8], v[8:11], v[11:14], v[14:17], rotor, on_ground)
+                     if want_state else None)
+            bv, ba, bm = v[36], v[37], v[38]
+            return frame, state, _new_sample(
+                t, v[21:24], v[24:27], v[27:30], v[30:33], v[33:36], rotor, on_ground,
+                bv if bv == bv else _nan, ba if ba == ba else _nan, bm if bm == bm else _nan)
+    msg = decode(data)   # LinkError, or a frame that is not STATE (or a STATE decode accepts)
+    if type(msg) is StateFrame:
+        return msg.frame, msg.state if want_state else None, msg.sample
+    return None
+
 _sf = _slot_setters(StateFrame, ("frame", "state", "sample"))
 if _sf is None:
     _new_frame = StateFrame

@@ -123,3 +123,103 @@ def test_bad_shm_options(tmp_path):
     finally:
         ch.close()
     assert not os.path.exists(ch.path)
+
+
+def test_split_exchange_is_exchange_in_two_halves():
+    """send_servo + receive_state: the same (state, sample) as exchange, bit for bit; with
+    want_state=False the same sample and no state."""
+    ref = Plant()
+    with running_shm() as (proc, channel):
+        port = ShmPlantPort(channel, proc.pid)
+        port.hello()
+        for i in range(1, 301):
+            cmd = command(i)
+            assert not port.pending
+            port.send_servo(i, DT, cmd)
+            assert port.pending
+            want = ref.step(cmd, DT)
+            want_sample = sense(want, A, SensorNoise(), None, ref.accel_ned_m_s2,
+                                ref.battery_reading)
+            state, sample = port.receive_state(want_state=i % 2 == 0)
+            assert state == (want if i % 2 == 0 else None), f"frame {i}"
+            assert sample == want_sample, f"frame {i}"
+        state, _ = port.exchange(301, DT, command(301))   # the whole form still works after
+        assert state == ref.step(command(301), DT)
+        assert (port.exchanges, port.ignored) == (301, 0)
+        with pytest.raises(RuntimeError, match="without a pending send_servo"):
+            port.receive_state()
+        port.send_servo(302, DT, (math.nan, HOVER, HOVER, HOVER))   # raises nothing here...
+        with pytest.raises(ValueError, match="finite"):              # ...but where exchange would
+            port.receive_state()
+        port.bye()
+        out = finish(proc)
+    assert "stepped=301" in out
+
+
+@pytest.mark.parametrize("watch_pid", [True, False])
+def test_plant_killed_between_send_and_receive_is_plant_lost(watch_pid):
+    with running_shm() as (proc, channel):
+        port = ShmPlantPort(channel, proc.pid if watch_pid else None, lost_after_s=0.5)
+        port.exchange(1, DT, (HOVER,) * 4)
+        proc.send_signal(signal.SIGSTOP)      # the plant cannot answer the SERVO sent now
+        port.send_servo(2, DT, (HOVER,) * 4)
+        proc.kill()
+        proc.wait()
+        with pytest.raises(PlantLostError, match="SERVO 2: plant process .* exited" if watch_pid
+                           else "SERVO 2 from the plant .* within 0.5 s"):
+            port.receive_state()
+        assert not port.pending
+        if watch_pid:  # once lost, always lost: send_servo is silent, receive_state raises
+            port.send_servo(3, DT, (HOVER,) * 4)
+            with pytest.raises(PlantLostError, match="SERVO 3"):
+                port.receive_state()
+        port.bye()
+
+
+def test_flight_loop_plant_killed_while_links_are_served_is_plant_link_lost():
+    """FlightLoop at speedup 0 over ShmPlantPort sends SERVO k+1 before serving the links of
+    tick k; a plant killed right then (from a link's poll) is the same 'Plant link lost'
+    failsafe as a plant killed during an exchange, and the loop keeps serving the links."""
+    import threading
+
+    from fc.commands import Arm, FlightMode, SetMode, Takeoff
+    from fc.flight_controller import FlightController
+    from fc.loop import FlightLoop
+    from fc.params import ParamStore
+    from fcsim.scenario import ScenarioLink, TimedCommand
+
+    with running_shm() as (proc, channel):
+        port = ShmPlantPort(channel, proc.pid, lost_after_s=5.0)
+        fc = FlightController(ParamStore(), A)
+        scen = ScenarioLink([TimedCommand(0.1, SetMode(FlightMode.GUIDED)),
+                             TimedCommand(0.2, Arm()), TimedCommand(0.3, Takeoff(3.0))],
+                            fc.commander.handle)
+        texts, polls = [], []
+
+        class Killer:
+            uses_status = False
+
+            def poll(self, now_s, _status):
+                polls.append((now_s, port.pending))
+                if len(polls) == 400:
+                    proc.kill()
+                    proc.wait()
+                return 0
+
+            def send_telemetry(self, now_s, _status):
+                pass
+
+            def send_statustext(self, st):
+                texts.append(st.text)
+
+        loop = FlightLoop(fc, port, [scen, Killer()], speedup=0)
+        threading.Timer(1.5, loop.stop).start()
+        loop.run(None)
+    assert all(pending for _, pending in polls[:400])   # links served with a SERVO out
+    assert texts[-2:] == ["Plant link lost", "Mode LAND"]
+    assert not loop.plant_ok and fc.commander.mode == FlightMode.LAND
+    # killed after sending SERVO 401: lost at its STATE, or (if the plant had answered it
+    # already) at the STATE of 402, sent to a dead plant
+    ticks = round(fc.last_sample.time_s / DT)
+    assert ticks in (400, 401) and port.exchanges == ticks
+    assert len(polls) > ticks + 10          # still serving the links after the loss
