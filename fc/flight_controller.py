@@ -54,6 +54,20 @@ def memory_to_state(mem: FlightMemory, state) -> None:
                   p.vel_int_n_m_s2, p.vel_int_e_m_s2)
 
 
+def _entry_point(kernel, args: tuple):
+    """The compiled entry of numba ``kernel`` for the argument types of ``args`` (a call
+    the warm-up made): the same machine code the dispatcher calls for them, without its
+    per-call type resolution of every argument (about 1 µs for the ~28 of a flying
+    tick). Later arguments are converted to those types (float64, bool, int64) as they
+    are passed. Falls back to the dispatcher if numba does not expose the entry."""
+    try:
+        from numba import typeof
+        entry = kernel.overloads[tuple(typeof(a) for a in args)].entry_point
+    except (ImportError, AttributeError, KeyError, TypeError, ValueError):
+        return kernel
+    return entry if callable(entry) else kernel
+
+
 class FlightController:
     """Commander, control laws and mixer wired for one tick.
 
@@ -94,13 +108,27 @@ class FlightController:
         numba loads a cached kernel at its first call (0.5-1 s; a first compile after
         install takes ~10 s): without this, a script's take-off would carry that pause.
         Flies both kernels once on a scratch copy of the memory and puts it back.
+        Then takes the kernels' compiled entries for the argument types of those calls
+        (``_entry_point``): the flying ticks call them without numba's dispatch.
         """
         saved = self._state.copy(), self._mem_src, self._mem_cache
+        jit = self._jit
+        calls: dict[str, tuple] = {}
+
+        def recording(kernel):
+            def call(*args):
+                calls[kernel.__name__] = args
+                return kernel(*args)
+            return call
+        self._fly_position = recording(jit.fly_position)
+        self._fly_attitude_k = recording(jit.fly_attitude)
         s = SensorSample(0.0, (0.0, 0.0, -1.0), ZERO3, ZERO3, ZERO3)
         self._fly_jit(s, FlyPosition(PositionSetpoint((0.0, 0.0, -1.0)), 5.0), NO_LIMITS)
         self._fly_jit(s, FlyAttitude(0.0, 0.0, 0.0, None, 0.5), NO_LIMITS)
         self._state[:] = saved[0]
         self._mem_src, self._mem_cache = saved[1], saved[2]
+        self._fly_position = _entry_point(jit.fly_position, calls["fly_position"])
+        self._fly_attitude_k = _entry_point(jit.fly_attitude, calls["fly_attitude"])
 
     def params_changed(self) -> None:
         """Rebuild the gains after a parameter set (takes effect at the next tick)."""
@@ -228,13 +256,13 @@ class FlightController:
             descent = demand.descent_m_s
             if descent is None:
                 descent = self._base_gains.position.descent_max_m_s
-            r = jit.fly_position(state, self._jit_params, pn, pe, pd, vn, ve, vd, roll, pitch,
+            r = self._fly_position(state, self._jit_params, pn, pe, pd, vn, ve, vd, roll, pitch,
                                  yaw, gp, gq, gr, pos is not None, spn, spe, spd, svn, sve, svd,
                                  san, sae, sad, sy is not None, 0.0 if sy is None else sy,
                                  demand.speed_m_s, descent, lim)
         else:
             alt, tf = demand.alt_m, demand.thrust_frac
-            r = jit.fly_attitude(state, self._jit_params, pn, pe, pd, vn, ve, vd, roll, pitch,
+            r = self._fly_attitude_k(state, self._jit_params, pn, pe, pd, vn, ve, vd, roll, pitch,
                                  yaw, gp, gq, gr, demand.roll_rad, demand.pitch_rad,
                                  demand.yaw_rad, alt is not None, 0.0 if alt is None else alt,
                                  tf is not None, 0.0 if tf is None else tf, lim)

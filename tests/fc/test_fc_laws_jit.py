@@ -378,3 +378,18 @@ def test_compiled_loop_cache_follows_its_dependencies():
         del d._cache.flush
     with open(stamp_file, encoding="ascii") as f:
         assert f.read() == F._dependency_stamp()
+
+
+@needs_numba
+def test_flying_tick_calls_the_compiled_entry_and_int_arguments_fly_as_floats():
+    """FlightController calls the kernels' compiled entry (no per-call dispatch); integer
+    setpoints and speeds (converted to float64 as they are passed) fly as in Python."""
+    fc = FlightController(ParamStore(), THESIS_AIRFRAME, backend="numba")
+    assert fc._fly_position is not fc._jit.fly_position
+    assert fc._fly_attitude_k is not fc._jit.fly_attitude
+    e = {_tick(0.1): [_cmd(SetMode(FlightMode.GUIDED))], _tick(0.2): [_cmd(Arm())],
+         _tick(0.3): [_cmd(Takeoff(3))],
+         _tick(2.0): [_cmd(GuidedTarget(pos_ned_m=(4, -2, -4), yaw_rad=1))],
+         _tick(2.5): [_param("WPNAV_SPEED", 250)]}
+    _, jit, _, kinds = _twin(e, [], _tick(4.0))
+    assert "FlyPosition" in kinds and jit._fly_position is not jit._jit.fly_position
