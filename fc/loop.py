@@ -233,7 +233,7 @@ class FlightLoop:
         frame, _state, sample = port.hello()
         sim_t = sample.time_s
         t_end = None if duration_s is None else sim_t + duration_s
-        t_stop = math.inf if t_end is None else t_end - 0.5 * dt
+        t_stop = None if t_end is None else t_end - 0.5 * dt
         fc = self.fc
         commander = fc.commander
         cmd = fc.tick(sample)
@@ -252,7 +252,7 @@ class FlightLoop:
         k = 0
         lost_since = lost_sim_t = 0.0
         try:
-            while not self.stop_requested and sim_t < t_stop:
+            while not self.stop_requested and (t_stop is None or sim_t < t_stop):
                 k += 1
                 if paced:
                     deadline = t0 + k * wall_dt
@@ -290,7 +290,7 @@ class FlightLoop:
                 cmd = fc.tick(sample)
                 if on_tick is not None:
                     on_tick(sim_t, state, cmd)
-                if split and not self.stop_requested and sim_t < t_stop:
+                if split and not self.stop_requested and (t_stop is None or sim_t < t_stop):
                     frame += 1
                     port.send_servo(frame, dt, cmd.omega_rad_s)
                     pending = True

@@ -109,9 +109,8 @@ class ShmPlantPort:
         if err is not None:
             self._pending_error = None
             raise err
-        what = f"SERVO {frame}"
         if self._lost is not None:
-            raise PlantLostError(f"no answer to {what}: {self._lost}")
+            raise PlantLostError(f"no answer to SERVO {frame}: {self._lost}")
         ch = self.channel
         remaining = self.lost_after_s
         give_up = time.monotonic() + remaining
@@ -120,10 +119,10 @@ class ShmPlantPort:
                 data = ch.recv(remaining) if remaining > 0 else None
             except PeerGone:
                 self._lost = f"plant process {self.plant_pid} exited"
-                raise PlantLostError(f"no answer to {what}: {self._lost}") from None
+                raise PlantLostError(f"no answer to SERVO {frame}: {self._lost}") from None
             if data is None:
-                raise PlantLostError(f"no answer to {what} from the plant over {ch.path} "
-                                     f"within {self.lost_after_s:g} s")
+                raise PlantLostError(f"no answer to SERVO {frame} from the plant over "
+                                     f"{ch.path} within {self.lost_after_s:g} s")
             try:
                 reply = decode_state_reply(data, want_state)
             except LinkError:
