@@ -327,9 +327,9 @@ def decode_state_reply(data: bytes, want_state: bool = True
     if ``want_state`` is False, without the true ``VehicleState`` (None in its place).
     None for any other well-formed datagram; LinkError (a ValueError) as ``decode``."""
     if len(data) == STATE_SIZE:
-        magic, version, msg_type, frame = _unpack_header(data)
-        if magic == MAGIC and version == VERSION and msg_type == MSG_STATE:
-            v = _unpack_state(data)
+        v = _unpack_state(data)   # any 300 bytes unpack; the header is v[0:4]
+        if v[0] == MAGIC and v[1] == VERSION and v[2] == MSG_STATE:
+            frame = v[3]
             on_ground = bool(v[39] & STATE_FLAG_ON_GROUND)
             t = v[4]
             rotor = v[17:21]

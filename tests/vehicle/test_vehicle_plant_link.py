@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 
 from vehicle.plant_link import (MAGIC, STATE_SIZE, SERVO_SIZE, VERSION, ByeFrame, HelloFrame, LinkError,
                                 ServoFrame, StateFrame, decode, encode_bye, encode_hello,
-                                encode_servo, encode_state)
+                                decode_state_reply, encode_servo, encode_state)
 from vehicle.types import SensorSample, VehicleState
 
 finite = st.floats(allow_nan=False, allow_infinity=False)
@@ -146,5 +146,43 @@ def test_encode_rejects_out_of_range_and_wrong_shape():
 def test_decode_never_raises_anything_but_link_error(data):
     try:
         decode(data)
+    except LinkError:
+        pass
+
+
+@given(u64, finite, vec3, vec3, vec3, vec3, vec4, st.booleans(), vec3, vec3, vec3, vec3, vec3,
+       st.tuples(finite | st.just(math.nan), finite | st.just(math.nan), finite))
+def test_decode_state_reply_is_decode_without_the_frame_object(
+        frame, t, pos, vel, eul, rates, rotor, on_ground, s_pos, s_vel, s_eul, s_gyro, s_acc,
+        batt):
+    state = VehicleState(t, pos, vel, eul, rates, rotor, on_ground)
+    sample = SensorSample(t, s_pos, s_vel, s_eul, s_gyro, s_acc, rotor, on_ground, *batt)
+    data = encode_state(frame, state, sample)
+    msg = decode(data)
+    got = decode_state_reply(data)
+    assert got == (msg.frame, msg.state, msg.sample)
+    assert repr(got) == repr((frame, msg.state, msg.sample))   # NaN battery fields too
+    assert decode_state_reply(data, want_state=False) == (frame, None, msg.sample)
+    assert repr(decode_state_reply(bytearray(data), False)[2]) == repr(msg.sample)
+
+
+def test_decode_state_reply_of_other_datagrams():
+    assert decode_state_reply(encode_servo(3, 0.002, (1.0,) * 4)) is None
+    assert decode_state_reply(encode_hello()) is None and decode_state_reply(encode_bye()) is None
+    state = VehicleState(0.0, pos_ned_m=(0.0, 0.0, 0.0))
+    sample = SensorSample(0.0, (0.0,) * 3, (0.0,) * 3, (0.0,) * 3, (0.0,) * 3, (0.0,) * 3)
+    good = encode_state(1, state, sample)
+    for bad, match in ((struct.pack("<I", 0x12345678) + good[4:], "magic"),
+                       (good[:4] + struct.pack("<H", 1) + good[6:], "version mismatch"),
+                       (good[:6] + struct.pack("<H", 9) + good[8:], "unknown"),
+                       (good[:-1], "300 bytes")):
+        with pytest.raises(LinkError, match=match):
+            decode_state_reply(bad)
+
+
+@given(st.binary(max_size=300))
+def test_decode_state_reply_never_raises_anything_but_link_error(data):
+    try:
+        decode_state_reply(data, want_state=False)
     except LinkError:
         pass
