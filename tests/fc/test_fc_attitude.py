@@ -41,7 +41,13 @@ def test_angle_law_lyapunov_derivative(xa, xb, r, r_d, r_dd, est, theta_true, c_
     expected = -c_a * z_a ** 2 - c_b * z_b ** 2
     scale = (sum(abs(t) for t in terms) + abs(expected)
              + abs(z_b) * (abs(coupling / inertia) + abs(tau / inertia) + abs(theta_true * xa)
-                           + abs(c_a * xb) + abs(c_a * r_d) + abs(r_dd)))
+                           + abs(c_a * xb) + abs(c_a * r_d) + abs(r_dd))
+             # absorption in the differences z_a = xa - r, za_dot = xb - r_d and
+             # z_b = xb + c_a z_a - r_d: their absolute rounding (~ulp of the operands)
+             # times what multiplies them
+             + (abs(xa) + abs(r)) * (abs(za_dot) + c_a * abs(z_a) + c_a * abs(z_b))
+             + (abs(xb) + abs(r_d)) * (abs(z_a) + abs(zb_dot) + c_b * abs(z_b))
+             + (abs(xb) + abs(c_a * z_a) + abs(r_d)) * (abs(zb_dot) + c_b * abs(z_b)))
     drate = 4 * EPS_MACH * max(abs(est), abs(new)) / dt
     tol = 1e-9 * scale + 4 * drate * lam * (abs(theta_true) + abs(est)) + 1e-300
     assert abs(vdot - expected) <= tol, (vdot, expected, tol)
