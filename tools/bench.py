@@ -756,7 +756,7 @@ def _per_call_us(fn, n: int) -> float:
 def bench_components(b: Bench) -> None:
     """The two-process tick's parts, unprofiled, against the 20 µs budget of 100x."""
     from sitl.server import Lockstep
-    from vehicle.plant_link import decode, encode_servo
+    from vehicle.plant_link import decode_state_reply, encode_servo
     n = 2000 if b.quick else 20000
     fc = FlightController(ParamStore(), THESIS_AIRFRAME, PLUS, RATE_HZ, backend=FAST)
     port = InProcessPlantPort(Plant("rigid_body", backend=FAST))
@@ -778,13 +778,13 @@ def bench_components(b: Bench) -> None:
     servo = _per_call_us(lambda: encode_servo(7, DT, omega), n)
     plant_us = _per_call_us(handle, n) - servo      # handle() encodes its SERVO first
     datagram = plant.state_datagram(frame[0])
-    dec = _per_call_us(lambda: decode(datagram), n)
+    dec = _per_call_us(lambda: decode_state_reply(datagram, False), n)
     parts = [("FlightController.tick (commander, laws kernel, MotorCommand)", tick),
              ("(of which Commander.step", commander),
              ("plant side: Lockstep.handle (SERVO decode, plant_tick, STATE in place)",
               plant_us),
-             ("FC side: encode_servo + decode(STATE) into VehicleState + SensorSample",
-              servo + dec)]
+             ("FC side: encode_servo + decode_state_reply(STATE) into the SensorSample (the "
+              "true state is decoded only for a flight log)", servo + dec)]
     rtt = b.rows.get("2n") or b.rows.get("2o")
     m = re.match(r"([\d.]+) µs", rtt.result) if rtt else None
     link = float(m.group(1)) if m else None
@@ -797,8 +797,8 @@ def bench_components(b: Bench) -> None:
     text += (f"; shm round trip (row {rtt.key}) {link:.1f} µs" if link is not None else "")
     text += f" → {total:.1f} µs of the 20 µs budget"
     if rest is not None:
-        text += (f"; row 2a's {float(period.group(1)):.1f} µs tick leaves {rest:.1f} µs for the "
-                 "loop itself (pacing bookkeeping, plant-link framing, ground links)")
+        text += (f"; row 2a's {float(period.group(1)):.1f} µs tick leaves {rest:+.1f} µs for the "
+                 "loop itself (bookkeeping, the ground links are served while the plant steps)")
     b.row("8", f"two-process tick, part by part (unprofiled, backend {FAST}, hovering)", text,
           "≤ 20 µs in all (100x)", met(total <= 20.0),
           f"best of 3 × {n} calls of each part in the bench process, after 12 s of the scenario")
