@@ -68,6 +68,9 @@ def _entry_point(kernel, args: tuple):
     return entry if callable(entry) else kernel
 
 
+_isfinite = math.isfinite
+
+
 class FlightController:
     """Commander, control laws and mixer wired for one tick.
 
@@ -99,6 +102,7 @@ class FlightController:
                                      ControlOutput(0.0, 0.0, ZERO3))
         self.last_sample: SensorSample | None = None
         self.last_demand: Demand = MotorsOff()
+        self.bad_samples = 0          # non-finite samples refused by tick()
         self._idle_version = -1       # ParamStore.version the cached idle speed was made at
         self._idle_w = 0.0
 
@@ -189,7 +193,18 @@ class FlightController:
         return self._idle_w
 
     def tick(self, sample: SensorSample) -> MotorCommand:
-        """Compute this tick's rotor commands from the sample (NED/FRD, SI)."""
+        """Compute this tick's rotor commands from the sample (NED/FRD, SI).
+
+        A sample with a non-finite time, position, velocity, attitude or rate changes
+        nothing: the last command is held and ``bad_samples`` counted (the plant link
+        already refuses such a STATE, so the plant-lost failsafe follows there).
+        """
+        p, v, a, g = sample.pos_ned_m, sample.vel_ned_m_s, sample.euler_rad, sample.gyro_b_rad_s
+        if not _isfinite(sample.time_s + p[0] + p[1] + p[2] + v[0] + v[1] + v[2] + a[0] + a[1]
+                         + a[2] + g[0] + g[1] + g[2]) and not all(
+                map(_isfinite, (sample.time_s, *p, *v, *a, *g))):  # (exact if the sum overflowed)
+            self.bad_samples += 1
+            return self.last_cmd
         self.last_sample = sample
         last_cmd = self.last_cmd
         thrust = last_cmd.achieved.thrust_n if last_cmd.achieved else 0.0

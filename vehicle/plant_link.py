@@ -51,6 +51,12 @@ _unpack_state = _STATE.unpack_from
 _unpack_servo = _SERVO.unpack_from
 _BYE_BYTES = _HEADER.pack(MAGIC, VERSION, MSG_BYE, 0)
 _isfinite = math.isfinite
+
+
+def _all_finite(values) -> bool:
+    """True if every value is finite: one sum on the common path, exact when it overflows."""
+    return _isfinite(sum(values)) or all(map(_isfinite, values))
+
 _nan = math.nan
 
 
@@ -290,6 +296,8 @@ def decode(data: bytes) -> Frame:
         if n != STATE_SIZE:
             _check_size(n, STATE_SIZE, "STATE")
         v = _unpack_state(data)
+        if not _all_finite(v[4:36]):
+            raise LinkError("STATE carries a non-finite time, state or sensor value")
         on_ground = bool(v[39] & STATE_FLAG_ON_GROUND)
         t = v[4]
         rotor = v[17:21]
@@ -328,7 +336,8 @@ def decode_state_reply(data: bytes, want_state: bool = True
     None for any other well-formed datagram; LinkError (a ValueError) as ``decode``."""
     if len(data) == STATE_SIZE:
         v = _unpack_state(data)   # any 300 bytes unpack; the header is v[0:4]
-        if v[0] == MAGIC and v[1] == VERSION and v[2] == MSG_STATE:
+        if (v[0] == MAGIC and v[1] == VERSION and v[2] == MSG_STATE
+                and _all_finite(v[4:36])):  # else decode() says what is wrong
             frame = v[3]
             on_ground = bool(v[39] & STATE_FLAG_ON_GROUND)
             t = v[4]

@@ -186,3 +186,27 @@ def test_decode_state_reply_never_raises_anything_but_link_error(data):
         decode_state_reply(data, want_state=False)
     except LinkError:
         pass
+
+
+# ------------------------------------------------------------ non-finite STATE refused
+def _state_values():
+    from vehicle.plant_link import decode, encode_state_values
+    good = [0.5 + 0.01 * i for i in range(35)]
+    good[32:35] = [math.nan] * 3                       # no battery monitor: allowed
+    return good, decode, encode_state_values
+
+
+@pytest.mark.parametrize("index", [0, 1, 5, 8, 11, 15, 18, 22, 25, 28, 31])
+@pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf])
+def test_state_with_a_non_finite_value_is_refused(index, bad):
+    """Time, true state, rotor speeds and sensor values must be finite (battery may be NaN)."""
+    from vehicle.plant_link import decode_state_reply
+    values, decode, encode = _state_values()
+    ok = encode(3, values, False)
+    assert decode(ok).frame == 3 and decode_state_reply(ok, False)[0] == 3
+    values[index] = bad
+    data = encode(3, values, False)
+    with pytest.raises(LinkError, match="non-finite"):
+        decode(data)
+    with pytest.raises(LinkError, match="non-finite"):
+        decode_state_reply(data)
