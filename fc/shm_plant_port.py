@@ -19,8 +19,8 @@ from __future__ import annotations
 import time
 
 from fc.plant_port import PlantLostError
-from vehicle.plant_link import (LinkError, StateFrame, decode, decode_state_reply, encode_bye,
-                                encode_hello, encode_servo)
+from vehicle.plant_link import (LinkError, decode_state_reply, encode_bye, encode_hello,
+                                encode_servo)
 from vehicle.shm_link import PeerGone, ShmChannel
 from vehicle.types import SensorSample, Vec4, VehicleState
 
@@ -60,8 +60,7 @@ class ShmPlantPort:
     def hello(self) -> tuple[int, VehicleState, SensorSample]:
         """Ask for the plant's current frame counter and state (answers any frame)."""
         self.channel.discard()
-        reply = self._request(encode_hello(), None, "HELLO")
-        return reply.frame, reply.state, reply.sample
+        return self._request(encode_hello(), None, "HELLO")
 
     def exchange(self, frame: int, dt_s: float, omega: Vec4) -> tuple[VehicleState, SensorSample]:
         """Send SERVO ``frame`` and wait for the STATE of that frame (others are ignored).
@@ -69,9 +68,9 @@ class ShmPlantPort:
         Raises LinkError (a ValueError) for non-finite dt_s or omega, PlantLostError
         after lost_after_s without the answer or when the plant process exits.
         """
-        reply = self._request(encode_servo(frame, dt_s, omega), frame, f"SERVO {frame}")
+        _, state, sample = self._request(encode_servo(frame, dt_s, omega), frame, None)
         self.exchanges += 1
-        return reply.state, reply.sample
+        return state, sample
 
     def send_servo(self, frame: int, dt_s: float, omega: Vec4) -> None:
         """First half of ``exchange``: publish SERVO ``frame`` and return without waiting.
@@ -111,27 +110,9 @@ class ShmPlantPort:
             raise err
         if self._lost is not None:
             raise PlantLostError(f"no answer to SERVO {frame}: {self._lost}")
-        ch = self.channel
-        remaining = self.lost_after_s
-        give_up = time.monotonic() + remaining
-        while True:
-            try:
-                data = ch.recv(remaining) if remaining > 0 else None
-            except PeerGone:
-                self._lost = f"plant process {self.plant_pid} exited"
-                raise PlantLostError(f"no answer to SERVO {frame}: {self._lost}") from None
-            if data is None:
-                raise PlantLostError(f"no answer to SERVO {frame} from the plant over "
-                                     f"{ch.path} within {self.lost_after_s:g} s")
-            try:
-                reply = decode_state_reply(data, want_state)
-            except LinkError:
-                reply = None
-            if reply is not None and reply[0] == frame:
-                self.exchanges += 1
-                return reply[1], reply[2]
-            self.ignored += 1
-            remaining = give_up - time.monotonic()  # keep waiting for the awaited answer
+        _, state, sample = self._await_state(frame, None, want_state)
+        self.exchanges += 1
+        return state, sample
 
     @property
     def pending(self) -> bool:
@@ -156,27 +137,36 @@ class ShmPlantPort:
         self.close()
 
     # ---------------------------------------------------------------- private
-    def _request(self, datagram: bytes, frame: int | None, what: str) -> StateFrame:
+    def _request(self, datagram: bytes, frame: int | None, what: str | None
+                 ) -> tuple[int, VehicleState, SensorSample]:
         if self._lost is not None:
-            raise PlantLostError(f"no answer to {what}: {self._lost}")
+            raise PlantLostError(f"no answer to {what or f'SERVO {frame}'}: {self._lost}")
+        self.channel.send(datagram)
+        return self._await_state(frame, what)
+
+    def _await_state(self, frame: int | None, what: str | None, want_state: bool = True
+                     ) -> tuple[int, VehicleState | None, SensorSample]:
+        """Wait up to lost_after_s for the STATE of ``frame`` (any frame if None); other
+        datagrams are counted in ``ignored``. what: the request, for errors (None: SERVO
+        frame, the text built only on an error)."""
         ch = self.channel
-        give_up = time.monotonic() + self.lost_after_s
-        ch.send(datagram)
         remaining = self.lost_after_s
+        give_up = time.monotonic() + remaining
         while True:
             try:
                 data = ch.recv(remaining) if remaining > 0 else None
             except PeerGone:
                 self._lost = f"plant process {self.plant_pid} exited"
-                raise PlantLostError(f"no answer to {what}: {self._lost}") from None
+                raise PlantLostError(f"no answer to {what or f'SERVO {frame}'}: "
+                                     f"{self._lost}") from None
             if data is None:
-                raise PlantLostError(f"no answer to {what} from the plant over {ch.path} "
-                                     f"within {self.lost_after_s:g} s")
+                raise PlantLostError(f"no answer to {what or f'SERVO {frame}'} from the plant "
+                                     f"over {ch.path} within {self.lost_after_s:g} s")
             try:
-                msg = decode(data)
+                reply = decode_state_reply(data, want_state)
             except LinkError:
-                msg = None
-            if type(msg) is StateFrame and (frame is None or msg.frame == frame):
-                return msg
+                reply = None
+            if reply is not None and (frame is None or reply[0] == frame):
+                return reply
             self.ignored += 1
             remaining = give_up - time.monotonic()  # keep waiting for the awaited answer
