@@ -163,7 +163,8 @@ class ShmChannel:
     costs at most this and is counted in ``lost_wakeups``.
     peer_pid: if given, a wait ends with PeerGone as soon as that process exits (pidfd).
 
-    Counters: ``sent``, ``received``, ``spin_hits`` (messages found while spinning),
+    Counters: ``sent``, ``received``, ``ready_hits`` (messages already there when
+    ``recv`` was called: no wait at all), ``spin_hits`` (messages found while spinning),
     ``blocked`` (waits that reached the blocking phase), ``wakeups`` (doorbells
     received), ``doorbells`` (doorbells rung), ``lost_wakeups`` (a blocking poll timed
     out although the message had arrived), ``timeouts`` (recv returned None),
@@ -210,7 +211,7 @@ class ShmChannel:
         self._pidfd = -1
         if peer_pid is not None:
             self.watch_peer(peer_pid)
-        self.spin_hits = self.blocked = 0
+        self.ready_hits = self.spin_hits = self.blocked = 0
         self.wakeups = self.doorbells = self.lost_wakeups = self.timeouts = self.skipped = 0
 
     # ------------------------------------------------------------ construction
@@ -320,9 +321,12 @@ class ShmChannel:
         """
         q = self._q
         i = self._rx_seq_i
-        if q[i] == self._rx_last and not self._wait(timeout_s):
-            self.timeouts += 1
-            return None
+        if q[i] == self._rx_last:
+            if not self._wait(timeout_s):
+                self.timeouts += 1
+                return None
+        else:
+            self.ready_hits += 1         # already there when recv was called
         seq = q[i]                       # counter first, then length and payload (TSO)
         off = self._rx_data
         data = self._mm[off:off + min(q[self._rx_len_i], CAPACITY)]
@@ -419,7 +423,8 @@ class ShmChannel:
             self._mm.close()
 
     def counters(self) -> dict[str, int]:
-        return {k: getattr(self, k) for k in ("sent", "received", "spin_hits", "blocked",
+        return {k: getattr(self, k) for k in ("sent", "received", "ready_hits", "spin_hits",
+                                              "blocked",
                                               "wakeups", "doorbells", "lost_wakeups",
                                               "timeouts", "skipped")}
 

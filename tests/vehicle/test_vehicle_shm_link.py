@@ -4,6 +4,7 @@ import os
 import struct
 import subprocess
 import sys
+import time
 
 import pytest
 
@@ -99,25 +100,36 @@ def test_round_trips_yield_spinning_on_one_cpu(channel):
         os.sched_setaffinity(0, old)
         out, err = peer.stop(channel)
     assert peer.proc.returncode == 0, err
-    assert channel.received == 500 and channel.spin_hits + channel.blocked == 500
+    assert channel.received == 500
+    assert channel.ready_hits + channel.spin_hits + channel.blocked == 500 and channel.timeouts == 0
 
 
 def test_blocking_fallback_both_sides(channel):
-    """spin 0 on both ends and a slow peer: every wait blocks and is woken by the doorbell."""
+    """spin 0 on both ends and a slow peer: a wait that finds nothing blocks and is woken
+    by the doorbell.
+
+    Each end pauses before it answers, so the other end is normally waiting already; a
+    wait can still find its message there on arrival when this loaded machine deschedules
+    a process at the wrong moment (counted as ``ready_hits``), hence "most", not "all".
+    """
     channel.spin_s = 0.0
     peer = Peer(channel, spin_s=0.0, delay_s=0.002)
     try:
         for i in range(50):
+            time.sleep(0.001)  # the peer is normally blocked by now
             channel.send(bytes([i]) * 60)
             assert channel.recv(10.0) == bytes([i]) * 60
     finally:
         out, err = peer.stop(channel)
     assert peer.proc.returncode == 0, err
-    assert channel.blocked == 50 and channel.spin_hits == 0
-    assert channel.wakeups + channel.lost_wakeups >= 50  # rung (or, rarely, recovered)
+    assert channel.spin_hits == 0 and channel.timeouts == 0
+    assert channel.blocked + channel.ready_hits == 50 and channel.blocked >= 40
+    assert channel.wakeups + channel.lost_wakeups >= channel.blocked  # rung (or recovered)
     assert channel.wakeups > 0
-    peer_counts = dict(kv.split("=") for kv in out.split())
-    assert int(peer_counts["blocked"]) >= 50 and int(peer_counts["doorbells"]) > 0
+    peer_counts = {k: int(v) for k, v in (kv.split("=") for kv in out.split())}
+    assert peer_counts["received"] == 51 and peer_counts["spin_hits"] == 0  # 50 + stop
+    assert peer_counts["blocked"] + peer_counts["ready_hits"] == 51
+    assert peer_counts["blocked"] >= 40 and peer_counts["doorbells"] > 0
 
 
 def test_lost_wakeup_recovered_by_the_poll_timeout(channel):
@@ -130,7 +142,9 @@ def test_lost_wakeup_recovered_by_the_poll_timeout(channel):
             assert channel.recv(10.0) == (b"ping %d" % i)[::-1]
     finally:
         peer.stop(channel)
-    assert channel.lost_wakeups == 5 and channel.wakeups == 0 and channel.blocked == 5
+    assert channel.wakeups == 0 and channel.timeouts == 0
+    assert channel.blocked + channel.ready_hits == 5 and channel.blocked >= 3
+    assert channel.lost_wakeups == channel.blocked  # every blocking wait ended on its timeout
 
 
 def test_recv_times_out_with_none(channel):
