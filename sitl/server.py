@@ -357,15 +357,23 @@ def main(bind: str, model: str, airframe_file: str | None, frame: str, substeps:
 
 def _main_shm(path: str, spin_s: float, spin_yield: bool, lockstep: Lockstep,
               idle_timeout_s: float) -> None:
-    """``sitl-plant --shm PATH``: attach, announce, serve, report (as the UDP path)."""
-    from vehicle.shm_link import ShmChannel
+    """``sitl-plant --shm PATH``: attach, announce, serve, report (as the UDP path).
+
+    The channel's creator (the FC) is watched by its pid: when it exits, by SIGKILL
+    too, the plant stops at once ("FC process exited") instead of on its idle timeout.
+    """
+    from vehicle.shm_link import PeerGone, ShmChannel
     try:
         channel = ShmChannel.attach(path, spin_s=spin_s, spin_yield=spin_yield)
     except (OSError, ValueError) as exc:
         raise click.ClickException(f"cannot attach {path}: {exc}") from None
     try:
-        print(f"sitl-plant listening on shm:{path}", flush=True)
-        reason = serve_shm(channel, lockstep, idle_timeout_s)
+        try:
+            channel.watch_peer(channel.creator_pid)
+            print(f"sitl-plant listening on shm:{path}", flush=True)
+            reason = serve_shm(channel, lockstep, idle_timeout_s)
+        except PeerGone:
+            reason = f"FC process {channel.creator_pid} exited"
     finally:
         c = channel.counters()
         channel.close()  # unlinks the name if its creator (the FC) is gone

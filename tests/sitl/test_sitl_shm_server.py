@@ -15,7 +15,7 @@ from fc.shm_plant_port import ShmPlantPort
 from sitl import Plant, SensorNoise, sense
 from sitl.process import running_shm
 from vehicle.airframe import THESIS_AIRFRAME as A
-from vehicle.shm_link import ShmChannel, shm_supported
+from vehicle.shm_link import ShmChannel, _pid_alive, shm_supported
 
 pytestmark = pytest.mark.skipif(not shm_supported(), reason="shm link needs x86-64 and /dev/shm")
 
@@ -223,3 +223,49 @@ def test_flight_loop_plant_killed_while_links_are_served_is_plant_link_lost():
     ticks = round(fc.last_sample.time_s / DT)
     assert ticks in (400, 401) and port.exchanges == ticks
     assert len(polls) > ticks + 10          # still serving the links after the loss
+
+
+# An FC stand-in in its own process: create the channel, start the plant on it with its
+# stdout in a file, do one exchange, print the plant's pid, then wait to be killed.
+FC_STANDIN = r"""
+import subprocess, sys, time
+from fc.shm_plant_port import ShmPlantPort
+from vehicle.airframe import THESIS_AIRFRAME as A
+from vehicle.shm_link import ShmChannel
+ch = ShmChannel.create()
+with open(sys.argv[1], "w") as out:
+    plant = subprocess.Popen([sys.executable, "-m", "sitl.server", "--shm", ch.path,
+                              "--idle-timeout", "60"], stdout=out, stderr=subprocess.STDOUT)
+while "listening" not in open(sys.argv[1]).read():
+    time.sleep(0.01)
+ch.unlink()
+ShmPlantPort(ch, plant.pid).exchange(1, 0.002, (A.hover_omega_rad_s,) * 4)
+print(plant.pid, flush=True)
+time.sleep(120)
+"""
+
+
+def test_plant_stops_at_once_when_its_fc_is_killed(tmp_path):
+    """The shm plant watches the channel's creator by pid: an FC killed by SIGKILL (no BYE)
+    stops the plant within a second, not on its 60 s idle timeout."""
+    import time
+    log = tmp_path / "plant.out"
+    fc = subprocess.Popen([sys.executable, "-c", FC_STANDIN, str(log)], stdout=subprocess.PIPE,
+                          text=True)
+    try:
+        plant_pid = int(fc.stdout.readline())
+        fc.kill()
+        fc.wait(timeout=30)
+        killed_at = time.monotonic()
+        while time.monotonic() - killed_at < 30:
+            if not _pid_alive(plant_pid):  # gone (or a zombie nobody has reaped yet)
+                break
+            time.sleep(0.01)
+        gone_after_s = time.monotonic() - killed_at
+    finally:
+        if fc.poll() is None:
+            fc.kill()
+            fc.wait()
+    text = log.read_text()
+    assert f"stopped (FC process {fc.pid} exited)" in text and "stepped=1" in text, text
+    assert gone_after_s < 10.0  # the idle timeout would be 60 s
