@@ -175,6 +175,12 @@ def main(rate_hz, speedup, plant, frame, parm_file, params, airframe_file, home_
     if sysid is not None:
         store.set("SYSID_THISMAV", sysid)
     endpoints = list(gcs) if gcs else ([] if scenario else [DEFAULT_GCS])
+    from mavlink_bridge.dialect import check_endpoint
+    for ep in endpoints:
+        try:
+            check_endpoint(ep)
+        except ValueError as exc:
+            raise click.BadParameter(str(exc), param_hint="--gcs") from None
     signing_key = None
     if signing_key_file:                     # the key itself never on the command line
         from mavlink_bridge.signing import KeyFileError, load_key_file

@@ -134,42 +134,77 @@ def run_sitl(store: ParamStore, airframe: Airframe, plant: str, frame: str,
     spin_yield = affinity != "split"
     if fc_cpu is not None:
         os.sched_setaffinity(0, {fc_cpu})
-    if plant_addr is None:
-        # the child plant exits by itself 3 s after the FC stops sending (even if the FC is killed)
-        args = ["--model", plant, "--frame", frame, "--idle-timeout", "3",
-                "--backend", plant_backend if plant == "rigid_body" else "python"]
-        if airframe_file:
-            args += ["--airframe", airframe_file]
-        if link == "shm":
-            port, proc = _start_shm_plant(args, spin_yield, plant_cpu)
-            where = f"over shm {port.channel.path}"
-        else:
-            proc, plant_addr = plant_process.start(*args, cpu=plant_cpu)
-    if link == "udp":
-        port = UdpPlantPort(plant_addr)
-        where = f"at {plant_addr[0]}:{plant_addr[1]}"
-    links = []
-    bridge = None
-    if endpoints:
-        from mavlink_bridge.bridge import MavlinkBridge
-        from mavlink_bridge.tlog import TlogWriter
-        bridge = MavlinkBridge(endpoints, sysid=int(store.get("SYSID_THISMAV")), params=store,
-                               home_lla=home, handler=fc.commander.handle,
-                               on_param_set=lambda n, v: _param_set(fc, param_storage, n, v),
-                               version=__version__,
-                               omega_range_rad_s=(airframe.omega_min_rad_s, airframe.omega_max_rad_s),
-                               signing_key=signing_key,
-                               tlog=TlogWriter(tlog_path) if tlog_path else None)
-        links.append(bridge)
+    # the ground side and the logs first: an endpoint or a path that cannot be opened is
+    # a clear error before any plant process exists
+    links: list = []
+    bridge = tlog = flog = None
+    try:
+        if tlog_path:
+            from mavlink_bridge.tlog import TlogWriter
+            try:
+                tlog = TlogWriter(tlog_path)
+            except OSError as exc:
+                raise click.ClickException(f"cannot open the telemetry log {tlog_path}: "
+                                           f"{exc}") from None
+        if endpoints:
+            from mavlink_bridge.bridge import MavlinkBridge
+            from mavlink_bridge.dialect import EndpointError
+            try:
+                bridge = MavlinkBridge(
+                    endpoints, sysid=int(store.get("SYSID_THISMAV")), params=store,
+                    home_lla=home, handler=fc.commander.handle,
+                    on_param_set=lambda n, v: _param_set(fc, param_storage, n, v),
+                    version=__version__,
+                    omega_range_rad_s=(airframe.omega_min_rad_s, airframe.omega_max_rad_s),
+                    signing_key=signing_key, tlog=tlog)
+            except EndpointError as exc:
+                raise click.ClickException(str(exc)) from None
+            links.append(bridge)
+        if log_dir:
+            from fcsim.flight_log import FlightLog
+            try:
+                flog = FlightLog(log_dir)
+            except OSError as exc:
+                raise click.ClickException(f"cannot write the flight log in {log_dir}: "
+                                           f"{exc}") from None
+    except BaseException:
+        if bridge is not None:
+            bridge.close()
+        elif tlog is not None:
+            tlog.close()
+        raise
+    try:
+        if plant_addr is None:
+            # the child plant exits by itself 3 s after the FC stops sending (over shm at
+            # once when the FC exits, even killed)
+            args = ["--model", plant, "--frame", frame, "--idle-timeout", "3",
+                    "--backend", plant_backend if plant == "rigid_body" else "python"]
+            if airframe_file:
+                args += ["--airframe", airframe_file]
+            if link == "shm":
+                port, proc = _start_shm_plant(args, spin_yield, plant_cpu)
+                where = f"over shm {port.channel.path}"
+            else:
+                proc, plant_addr = plant_process.start(*args, cpu=plant_cpu)
+        if link == "udp":
+            port = UdpPlantPort(plant_addr)
+            where = f"at {plant_addr[0]}:{plant_addr[1]}"
+    except BaseException:
+        if proc is not None:
+            proc.terminate()
+            plant_process.stop(proc)
+        if bridge is not None:
+            bridge.close()
+        elif tlog is not None:
+            tlog.close()
+        if flog is not None:
+            flog.close()
+        raise
     scen = None
     if scenario is not None:
         from fcsim.scenario import ScenarioLink
         scen = ScenarioLink(scenario, fc.commander.handle)
         links.append(scen)
-    flog = None
-    if log_dir:
-        from fcsim.flight_log import FlightLog
-        flog = FlightLog(log_dir)
     loop = FlightLoop(fc, port, links, speedup, on_tick=flog.on_tick if flog else None)
 
     def stop(_signum=None, _frame=None):
@@ -197,6 +232,8 @@ def run_sitl(store: ParamStore, airframe: Airframe, plant: str, frame: str,
         port.close()
         if bridge is not None:
             bridge.close()
+        elif tlog is not None:
+            tlog.close()
         if flog is not None:
             flog.close()
         if proc is not None:

@@ -29,16 +29,57 @@ def split_serial(endpoint: str) -> tuple[str, int | None]:
     return endpoint, None
 
 
+NET_SCHEMES = ("udpin", "udpout", "udp", "udpbcast", "tcp", "tcpin")   # SCHEME:HOST:PORT
+OTHER_SCHEMES = ("mcast", "uds", "unix", "ws", "wss", "wsserver")        # pymavlink's, as given
+
+
+def check_endpoint(endpoint: str) -> None:
+    """Raise ValueError (saying what is wrong) unless ``endpoint`` is a connection string
+    ``connect`` understands: SCHEME:HOST:PORT with SCHEME one of NET_SCHEMES and PORT an
+    integer 0..65535; one of pymavlink's OTHER_SCHEMES (passed on unchecked); or a
+    serial device as DEVICE or DEVICE,BAUD with a positive integer BAUD. Whether it can
+    be opened is ``connect``'s business."""
+    text = endpoint.strip()
+    if not text:
+        raise ValueError("empty MAVLink endpoint")
+    scheme, sep, rest = text.partition(":")
+    if sep and scheme.lower() in NET_SCHEMES:
+        host, sep2, port = rest.rpartition(":")
+        if not sep2 or not host:
+            raise ValueError(f"{endpoint!r}: expected {scheme}:HOST:PORT")
+        if not port.isdigit() or not 0 <= int(port) <= 65535:
+            raise ValueError(f"{endpoint!r}: port {port!r} is not an integer 0..65535")
+        return
+    if sep and scheme.lower() in OTHER_SCHEMES:
+        return
+    if sep and "/" not in scheme and not scheme.upper().startswith("COM"):
+        raise ValueError(f"{endpoint!r}: unknown scheme {scheme!r} (use one of "
+                         f"{', '.join(NET_SCHEMES + OTHER_SCHEMES)}, or a serial DEVICE,BAUD)")
+    device, sep3, baud = text.rpartition(",")
+    if sep3 and (not baud.isdigit() or int(baud) <= 0 or not device):
+        raise ValueError(f"{endpoint!r}: expected DEVICE,BAUD with a positive integer BAUD")
+
+
+class EndpointError(OSError):
+    """A MAVLink endpoint could not be opened (its text says which one and why)."""
+
+
 def connect(endpoint: str, sysid: int, compid: int) -> mavutil.mavfile:
     """Open one MAVLink 2 endpoint (``udpin:``, ``udpout:``, ``tcp:``, or a serial
     device as ``DEVICE,BAUD``, e.g. ``/dev/ttyUSB0,57600``; pyserial underneath).
 
     sysid/compid are what we put in the header of every message we send.
+    Raises EndpointError naming the endpoint when it cannot be opened (a TCP server
+    that refuses, after pymavlink's own retries; a serial device that is missing or busy;
+    an address that cannot be bound).
     """
     device, baud = split_serial(endpoint)
     kwargs = {"baud": baud} if baud is not None else {}
-    return mavutil.mavlink_connection(device, source_system=sysid, source_component=compid,
-                                      dialect=DIALECT, **kwargs)
+    try:
+        return mavutil.mavlink_connection(device, source_system=sysid, source_component=compid,
+                                          dialect=DIALECT, **kwargs)
+    except (OSError, ValueError, OverflowError) as exc:  # SerialException is an OSError
+        raise EndpointError(f"cannot open MAVLink endpoint {endpoint!r}: {exc}") from None
 
 
 # ----------------------------------------------------------------- frame scanning

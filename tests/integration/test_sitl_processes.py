@@ -89,3 +89,27 @@ def test_mistyped_option_is_a_clear_error():
     r = subprocess.run([sys.executable, "-m", "fcsim.cli", "--speedupp", "2"],
                        capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and "No such option" in r.stderr
+
+
+def _fc_sim(*args, timeout=90):
+    return subprocess.run([sys.executable, "-m", "fcsim.cli", "--no-param-store", "--duration",
+                           "1", *args], capture_output=True, text=True, timeout=timeout)
+
+
+def test_malformed_gcs_endpoint_is_a_usage_error():
+    for bad, why in (("udpin:127.0.0.1:99999", "0..65535"), ("udpot:127.0.0.1:14550", "scheme"),
+                     ("udpout:127.0.0.1", "HOST:PORT"), ("/dev/ttyUSB0,fast", "BAUD")):
+        r = _fc_sim("--gcs", bad)
+        assert r.returncode == 2 and "--gcs" in r.stderr and why in r.stderr, (bad, r.stderr)
+        assert "Traceback" not in r.stderr
+
+
+def test_endpoint_that_cannot_be_opened_is_a_clear_error_before_any_plant_starts(tmp_path):
+    closed = free_udp_port()  # nothing listens on this TCP port: connection refused
+    for ep, why in ((str(tmp_path / "no-such-tty") + ",57600", "No such file"),
+                    (f"tcp:127.0.0.1:{closed}", "refused")):
+        r = _fc_sim("--gcs", ep)
+        assert r.returncode == 1, r.stderr
+        assert f"cannot open MAVLink endpoint '{ep}'" in r.stderr and why in r.stderr, r.stderr
+        assert "Traceback" not in r.stderr
+        assert "plant" not in r.stderr  # refused before a plant process was started
