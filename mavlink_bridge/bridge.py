@@ -149,7 +149,10 @@ class MavlinkBridge:
         self.poll_interval_s = float(poll_interval_s)
         self._last_read_wall = -math.inf
         self._status_source: Callable[[], FlightStatus] | None = None
-        self._recheck = True          # home / current mission item may have changed: look again
+        # home / current mission item may have changed: look again in this many calls of
+        # send_telemetry (2 after handled messages: a snapshot built while they were being
+        # handled, this tick, predates their effect; the next tick's is fresh)
+        self._recheck = 1
         self.verifier = sg.Verifier(signing_key) if signing_key is not None else None
         self.missions = MissionServer(self._mav, send=self._send, send_all=self._send_all,
                                       call=self._call, warn=self._warn, home_lla=self.home_lla,
@@ -243,7 +246,7 @@ class MavlinkBridge:
             self.tlog.tick()
         self.stats["handled"] += handled
         if handled:
-            self._recheck = True
+            self._recheck = 2
         return handled
 
     def feed(self, data: bytes, now_s: float, status: FlightStatus, link: int = 0,
@@ -256,7 +259,7 @@ class MavlinkBridge:
         self._now_s = now_s
         lk = self._links[link]
         handled = 0
-        self._recheck = True
+        self._recheck = 2
         try:
             self._ingest(lk, data, lk.datagram if datagram is None else datagram)
             while lk.pending:
@@ -329,9 +332,11 @@ class MavlinkBridge:
 
         With status None (a status source set), a call with no stream due and nothing
         handled or announced since the last look returns at once; changes of home and
-        of the current mission item are then noticed with the next due stream, the next
-        handled message or STATUSTEXT / MISSION_ITEM_REACHED (every change of either
-        comes with one of these), at the latest with the next 10 Hz stream.
+        of the current mission item are looked for after every handled message (in this
+        call and the next: a snapshot built while the message was being handled may
+        predate its effect), STATUSTEXT and MISSION_ITEM_REACHED (every change of either
+        comes with one of these), and with every due stream. So HOME_POSITION follows a
+        DO_SET_HOME within one tick, as ArduCopter sends it at once.
         """
         if status is None and self._status_source is None:
             raise ValueError("send_telemetry needs a status, or a status source (set_status_source)")
@@ -357,7 +362,8 @@ class MavlinkBridge:
             if not self._recheck:
                 return
             status = self._status(status)
-        self._recheck = False
+        if self._recheck:
+            self._recheck -= 1
         home = tuple(status.home_ned_m)
         if home != self._last_home:
             self._last_home = home
@@ -371,12 +377,12 @@ class MavlinkBridge:
 
     def send_mission_item_reached(self, seq: int) -> None:
         """MISSION_ITEM_REACHED(seq) on every link; call once per reached item."""
-        self._recheck = True
+        self._recheck = max(self._recheck, 1)
         self._send_all(self._mav.mission_item_reached_encode(int(seq) & 0xFFFF))
 
     def send_statustext(self, st: StatusText) -> None:
         """Announce a text on every link (chunked with MAVLink 2 id/chunk_seq above 50 bytes)."""
-        self._recheck = True
+        self._recheck = max(self._recheck, 1)
         self._chunk_id = self._chunk_id % 65535 + 1
         for m in encode_statustext(self._mav, st.severity, st.text, self._chunk_id):
             self._send_all(m)

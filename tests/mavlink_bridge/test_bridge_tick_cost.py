@@ -127,3 +127,55 @@ def test_status_none_needs_a_source():
         b.send_telemetry(0.0, None)
     finally:
         b.close()
+
+
+def test_home_position_follows_do_set_home_on_the_next_tick():
+    """ArduCopter sends HOME_POSITION as soon as home is set. With a status source the
+    snapshot of the tick that handled DO_SET_HOME is built while the command is decoded,
+    before home moves: the change must be looked for again on the next tick, not left to
+    the next 10 Hz stream."""
+    from fc.commands import SetHome
+
+    port = free_udp_port()
+    client = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=255)
+    home = [(0.0, 0.0, 0.0)]
+    cap = Capture()
+
+    def handler(cmd):
+        if isinstance(cmd, SetHome):
+            home[0] = tuple(cmd.home_ned_m)
+        return ACCEPTED
+
+    b = MavlinkBridge([f"udpout:127.0.0.1:{port}"], params=ParamStore(), home_lla=HOME,
+                      handler=handler, tlog=cap, poll_interval_s=0.0)
+    k = 0
+    snapshots = {}
+
+    def source():  # FlightLoop.current_status: built at most once per tick
+        if k not in snapshots:
+            snapshots[k] = replace(fixed_status(k * TICK_S), home_ned_m=home[0])
+        return snapshots[k]
+    b.set_status_source(source)
+    sent_home_at = []
+    handled_at = None
+    try:
+        for k in range(400):
+            if k == 10:
+                assert client.wait_heartbeat(timeout=5) is not None
+                client.mav.command_int_send(1, 1, ml.MAV_FRAME_GLOBAL_INT, ml.MAV_CMD_DO_SET_HOME,
+                                            0, 0, 0, 0, 0, 0, int(HOME[0] * 1e7) + 1000,
+                                            int(HOME[1] * 1e7), HOME[2] + 2.0)
+            if b.poll(k * TICK_S) and handled_at is None:
+                handled_at = k
+            b.send_telemetry(k * TICK_S)
+            if ml.MAVLINK_MSG_ID_HOME_POSITION in cap.ids:
+                sent_home_at.append(k)
+            cap.ids.clear()
+            if k >= 10 and handled_at is None:
+                import time
+                time.sleep(0.002)  # let the datagram arrive
+    finally:
+        b.close()
+    assert handled_at is not None and home[0] != (0.0, 0.0, 0.0)
+    after = [t for t in sent_home_at if t >= handled_at]
+    assert after and after[0] <= handled_at + 1, (handled_at, sent_home_at)
