@@ -142,16 +142,27 @@ class RecordingPort:
 
 
 class EventLink(Link):
+    """Records polls and texts; with ``stop`` set, calls it 20 polls after "Plant link lost"
+    (so a test ends on what the loop did, not on the wall clock)."""
+
     def __init__(self, events):
         super().__init__(uses_status=False)
         self.events = events
+        self.stop = None
+        self._polls_after_loss = None
 
     def poll(self, now_s, status):
         self.events.append(("poll", round(now_s * 500)))
+        if self._polls_after_loss is not None:
+            self._polls_after_loss += 1
+            if self._polls_after_loss == 20 and self.stop is not None:
+                self.stop()
         return 0
 
     def send_statustext(self, st):
         self.events.append(("text", st.text))
+        if st.text == "Plant link lost" and self._polls_after_loss is None:
+            self._polls_after_loss = 0
 
 
 def _fly_port(split, lose_at=None, seconds=2.0, on_tick=None):
@@ -160,13 +171,17 @@ def _fly_port(split, lose_at=None, seconds=2.0, on_tick=None):
     scen = ScenarioLink([TimedCommand(t, c) for t, c in TAKEOFF], fc.commander.handle)
     scen.uses_status = False
     port = RecordingPort(events, split, lose_at)
-    loop = FlightLoop(fc, port, [scen, EventLink(events)], speedup=0, on_tick=on_tick)
+    link = EventLink(events)
+    loop = FlightLoop(fc, port, [scen, link], speedup=0, on_tick=on_tick)
     if lose_at is None:
         timing = loop.run(seconds)
     else:  # after the loss the loop serves the links on the wall clock until stopped
         import threading
-        threading.Timer(0.3, loop.stop).start()
+        link.stop = loop.stop
+        guard = threading.Timer(60.0, loop.stop)   # a hang guard only
+        guard.start()
         timing = loop.run(None)
+        guard.cancel()
     return fc, loop, port, events, timing
 
 

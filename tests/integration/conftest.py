@@ -2,9 +2,9 @@
 import os
 import re
 import signal
-import socket
 import subprocess
 import sys
+import threading
 import time
 
 import pytest
@@ -12,11 +12,14 @@ import pytest
 os.environ["MAVLINK20"] = "1"  # pymavlink reads this at import: speak MAVLink 2 like the vehicle
 from pymavlink import mavutil  # noqa: E402
 
+from netports import free_udp_port, free_udp_ports  # noqa: E402,F401 (used by the tests here)
 
-def free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+
+def _drain(stream, into: list) -> None:
+    """Read a child's pipe to its end in a thread, so a chatty child never blocks on a
+    full pipe; what it wrote is kept for the test's error messages."""
+    for line in iter(stream.readline, ""):
+        into.append(line)
 
 
 class Sitl:
@@ -35,8 +38,14 @@ class Sitl:
                 m = re.search(r"\(pid (\d+)\)", line)
                 break
         self.plant_pid = int(m.group(1)) if m else None
+        self._err: list[str] = []
+        self._drains = [threading.Thread(target=_drain, args=(f, into), daemon=True)
+                        for f, into in ((self.proc.stderr, self._err), (self.proc.stdout, []))]
+        for t in self._drains:
+            t.start()
 
     def stop(self) -> str:
+        """Stop fc-sim (SIGTERM, then SIGKILL) and its plant; fc-sim's stderr after the banner."""
         if self.proc.poll() is None:
             self.proc.send_signal(signal.SIGTERM)
             try:
@@ -44,7 +53,9 @@ class Sitl:
             except subprocess.TimeoutExpired:
                 self.proc.kill()
                 self.proc.wait()
-        err = self.proc.stderr.read()
+        for t in self._drains:
+            t.join(10)
+        err = "".join(self._err)
         if self.plant_pid is not None:
             try:
                 os.kill(self.plant_pid, signal.SIGKILL)

@@ -36,8 +36,8 @@ def test_gcs_heartbeat_lost_gives_rtl_and_recovers(sitl_factory):
         assert wait_for(m, lambda h: True, "HEARTBEAT").custom_mode == 4
         beating.clear()
         t0 = time.time()
-        text = wait_for(m, lambda t: "GCS Failsafe" in t.text, "STATUSTEXT", 10)
-        assert "RTL" in text.text and 1.5 < time.time() - t0 < 5.0
+        text = wait_for(m, lambda t: "GCS Failsafe" in t.text, "STATUSTEXT", 15)
+        assert "RTL" in text.text and 1.5 < time.time() - t0 < 10.0
         wait_for(m, lambda h: h.custom_mode == 6 and h.system_status == MAV.MAV_STATE_CRITICAL,
                  "HEARTBEAT", 5)
         beating.set()

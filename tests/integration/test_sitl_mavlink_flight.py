@@ -4,7 +4,7 @@ import os
 import signal
 import time
 
-from conftest import client, free_udp_port, mavutil, wait_for
+from conftest import client, free_udp_port, free_udp_ports, mavutil, wait_for
 
 MAV = mavutil.mavlink
 
@@ -15,9 +15,10 @@ def ack(conn, command, timeout_s=10.0):
 
 def test_guided_takeoff_goto_rtl_land(sitl_factory):
     port = free_udp_port()
-    sitl_factory("--speedup", "0", "--gcs", f"udpout:127.0.0.1:{port}")
+    sitl = sitl_factory("--speedup", "0", "--gcs", f"udpout:127.0.0.1:{port}")
     m = client(port)
     hb = m.wait_heartbeat(timeout=20)
+    assert hb is not None, (sitl.proc.poll(), sitl.banner, sitl.stop())  # say why, if ever
     assert hb.type == MAV.MAV_TYPE_QUADROTOR and hb.autopilot == MAV.MAV_AUTOPILOT_ARDUPILOTMEGA
     assert "GUIDED" in m.mode_mapping()
 
@@ -69,7 +70,7 @@ def test_guided_takeoff_goto_rtl_land(sitl_factory):
 
 
 def test_two_ground_stations_see_the_same_vehicle(sitl_factory):
-    p1, p2 = free_udp_port(), free_udp_port()
+    p1, p2 = free_udp_ports(2)
     sitl_factory("--speedup", "5", "--gcs", f"udpout:127.0.0.1:{p1}",
                  "--gcs", f"udpout:127.0.0.1:{p2}")
     a, b = client(p1), client(p2)

@@ -41,7 +41,7 @@ def fly_auto(m):
     assert ack.result == MAV.MAV_RESULT_ACCEPTED
 
 
-def collect_until_disarmed(m, timeout_s=120.0):
+def collect_until_disarmed(m, timeout_s=600.0):  # a hang guard, not a speed check
     """MISSION_ITEM_REACHED seqs with the LOCAL_POSITION_NED at each, until disarmed."""
     reached, last_pos = [], None
     deadline = time.time() + timeout_s
@@ -127,7 +127,7 @@ def test_mission_tool_flies_the_example_square(sitl_factory):
     m.close()
     r = subprocess.run([sys.executable, str(ROOT / "tools" / "mission.py"), "fly",
                         str(ROOT / "examples" / "square.plan"), "--connect",
-                        f"udpin:127.0.0.1:{port}", "--timeout", "120"],
-                       capture_output=True, text=True, timeout=180)
+                        f"udpin:127.0.0.1:{port}", "--timeout", "600"],
+                       capture_output=True, text=True, timeout=660)
     assert r.returncode == 0, r.stdout + r.stderr
     assert "waypoints reached: 6 of 6" in r.stdout

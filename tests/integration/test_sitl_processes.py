@@ -105,7 +105,10 @@ def test_malformed_gcs_endpoint_is_a_usage_error():
 
 
 def test_endpoint_that_cannot_be_opened_is_a_clear_error_before_any_plant_starts(tmp_path):
-    closed = free_udp_port()  # nothing listens on this TCP port: connection refused
+    import socket
+    bound = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+    bound.bind(("127.0.0.1", 0))  # bound, never listening: a connect is refused
+    closed = bound.getsockname()[1]
     for ep, why in ((str(tmp_path / "no-such-tty") + ",57600", "No such file"),
                     (f"tcp:127.0.0.1:{closed}", "refused")):
         r = _fc_sim("--gcs", ep)
@@ -113,3 +116,4 @@ def test_endpoint_that_cannot_be_opened_is_a_clear_error_before_any_plant_starts
         assert f"cannot open MAVLink endpoint '{ep}'" in r.stderr and why in r.stderr, r.stderr
         assert "Traceback" not in r.stderr
         assert "plant" not in r.stderr  # refused before a plant process was started
+    bound.close()

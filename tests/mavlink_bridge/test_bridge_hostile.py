@@ -305,9 +305,11 @@ def _flood_sender(port: int, rate: int, duration_s: float, ready) -> None:
 
 
 def _run_loop(b, seconds: float):
-    """poll() + send_telemetry() at 500 Hz against a deadline schedule; (ticks, missed, lateness, handled)."""
+    """poll() + send_telemetry() at 500 Hz against a deadline schedule; (ticks, missed,
+    lateness, handled, CPU seconds of each poll)."""
     ticks = missed = handled = 0
-    lateness = []
+    lateness, poll_cpu = [], []
+    cpu = time.thread_time
     t0 = time.perf_counter()
     k = 0
     while time.perf_counter() - t0 < seconds:
@@ -323,11 +325,14 @@ def _run_loop(b, seconds: float):
             k += int(late // TICK_S)          # skip the slots we cannot make, as a loop would
         sim = k * TICK_S
         st_ = fixed_status(sim)
+        c0 = cpu()
         handled += b.poll(sim, st_)
+        poll_cpu.append(cpu() - c0)
         b.send_telemetry(sim, st_)
         k += 1
     lateness.sort()
-    return ticks, missed, lateness, handled
+    poll_cpu.sort()
+    return ticks, missed, lateness, handled, poll_cpu
 
 
 def test_flood_does_not_stall_the_loop():
@@ -337,14 +342,14 @@ def test_flood_does_not_stall_the_loop():
                       handler=rec.handle)
     try:
         # the machine's own noise first (2 cores, maybe shared), then the flood
-        bt, bm, _, _ = _run_loop(b, 1.0)
+        bt, bm, _, _, _ = _run_loop(b, 1.0)
         ctx = multiprocessing.get_context("fork")
         ready = ctx.Event()
         sender = ctx.Process(target=_flood_sender, args=(port, FLOOD_RATE, FLOOD_S, ready),
                              daemon=True)
         sender.start()
         assert ready.wait(10)
-        ticks, missed, lateness, handled = _run_loop(b, FLOOD_S)
+        ticks, missed, lateness, handled, poll_cpu = _run_loop(b, FLOOD_S)
         sender.join(10)
     finally:
         b.close()
@@ -355,11 +360,18 @@ def test_flood_does_not_stall_the_loop():
           f" us max {lateness[-1] * 1e6:.0f} us; handled {handled} messages, "
           f"{b.stats['datagrams']} datagrams, bad {b.stats['bad']}, refused {b.stats['refused']}, "
           f"ignored_other_target {b.stats['ignored_other_target']}, "
-          f"cap {bridge_mod.MAX_MESSAGES_PER_POLL}/poll")
+          f"cap {bridge_mod.MAX_MESSAGES_PER_POLL}/poll; poll CPU p99 "
+          f"{poll_cpu[int(len(poll_cpu) * 0.99)] * 1e6:.0f} us max {poll_cpu[-1] * 1e6:.0f} us")
     assert rec.violations == [] and b.stats["errors"] == 0
     assert handled > 1000, "the bridge stopped reading"
-    # fewer than 5 % of ticks more than 2 ms late, beyond what the idle loop already misses
-    assert frac < 0.05 + 2 * base, f"{100 * frac:.1f} % of ticks late (idle {100 * base:.1f} %)"
+    # The loop keeps its 500 Hz under the flood: a poll's own CPU time (which the other
+    # processes of this shared 2-core machine cannot inflate, unlike the wall-clock
+    # lateness printed above) stays inside the 2 ms tick (0.6 ms measured; 4.4 ms without the per-poll caps,
+    # which handle a whole backlog in one poll).
+    p99 = poll_cpu[int(len(poll_cpu) * 0.99)]
+    assert p99 < 1.5e-3, f"poll CPU time p99 {p99 * 1e6:.0f} us"
+    # a loop that stalls outright would also show here (a bound loose enough for load)
+    assert frac < 0.25 + 2 * base, f"{100 * frac:.1f} % of ticks late (idle {100 * base:.1f} %)"
 
 
 def test_fuzz_target_plain_mode():

@@ -7,7 +7,6 @@ upload takes well under a second.
 from __future__ import annotations
 
 import math
-import socket
 import struct
 import time
 from dataclasses import fields
@@ -28,7 +27,7 @@ from vehicle.types import ControlOutput, MixerLimits, SensorSample
 
 from bridge_harness import HOME, BridgeHarness
 DT_S = 0.01
-TIMEOUT_S = 0.15
+TIMEOUT_S = 0.5   # wall s; well above a thread hand-over delay on a loaded machine
 RETRIES = 3
 HAS_MISSION_FIELDS = "mission_current" in {f.name for f in fields(FlightStatus)}
 
@@ -193,10 +192,7 @@ def test_server_timeouts_on_an_injected_clock():
 
 
 # ------------------------------------------------------------------ sockets
-def free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+from netports import free_udp_port  # noqa: E402
 
 
 class Harness(BridgeHarness):
@@ -351,7 +347,7 @@ def test_interrupted_upload_times_out_then_new_upload_works(link):
     h, client = link
     assert upload(client, MISSION_INT[:3])[0].type == ml.MAV_MISSION_ACCEPTED
     t0 = time.monotonic()
-    ack, requested = upload(client, MISSION_INT, stop_after=2, timeout=3.0)
+    ack, requested = upload(client, MISSION_INT, stop_after=2, timeout=8.0)
     elapsed = time.monotonic() - t0
     assert ack is not None and ack.type == ml.MAV_MISSION_OPERATION_CANCELLED
     assert requested[:2] == [0, 1] and requested[2:] == [2] * (RETRIES + 1)   # re-requests first

@@ -111,7 +111,9 @@ def test_replayed_command_refused(signed_bridge):
     sg.setup_outgoing(old, KEY, 7, sg.timestamp_now() - 2 * sg.ONE_MINUTE)
     c.write(old.command_long_encode(1, 1, ml.MAV_CMD_COMPONENT_ARM_DISARM, 0,
                                     1, 0, 0, 0, 0, 0, 0).pack(old))
-    time.sleep(0.3)
+    deadline = time.monotonic() + 10.0               # until the bridge thread has read it
+    while h.bridge.stats["stale_refused"] == 0 and time.monotonic() < deadline:
+        time.sleep(0.01)
     assert h.commands == [Arm(force=False)] and h.bridge.stats["stale_refused"] == 1
 
 

@@ -8,7 +8,6 @@ from __future__ import annotations
 import math
 import os
 import random
-import socket
 import time
 
 import pytest
@@ -22,10 +21,7 @@ from bridge_harness import HOME, BridgeHarness  # noqa: F401 (HOME is re-exporte
 DT_S = 0.01
 
 
-def free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+from netports import free_udp_port, free_udp_ports  # noqa: E402,F401 (re-exported)
 
 
 def fixed_status(t: float) -> FlightStatus:
@@ -186,7 +182,9 @@ def test_other_sysid_ignored_and_garbage_survived(link):
             junk = b"\xfd" + junk                  # looks like a MAVLink 2 start
         client.write(junk)
     client.write(os.urandom(2000))
-    time.sleep(0.3)
+    deadline = time.monotonic() + 10.0               # until the bridge thread has read some
+    while h.bridge.stats["bad"] == 0 and time.monotonic() < deadline:
+        time.sleep(0.01)
     assert h.bridge.stats["bad"] > 0
     # Garbage that ends in a fake frame header can hold the next bytes until the
     # parser resynchronises, so retry like QGC/MAVSDK do after a missing ACK.
@@ -219,7 +217,7 @@ def test_gcs_heartbeat_timesync_statustext(link):
 
 
 def test_two_endpoints_both_receive():
-    ports = [free_udp_port(), free_udp_port()]
+    ports = free_udp_ports(2)
     clients = [mavutil.mavlink_connection(f"udpin:127.0.0.1:{p}", source_system=255) for p in ports]
     h = Harness(ports)
     try:

@@ -127,10 +127,9 @@ def test_garbage_does_not_kill_the_server():
     with plant_server() as (proc, port), client(port) as sock:
         for g in garbage:
             sock.send(g)
-        time.sleep(0.05)
-        sock.settimeout(0.1)
-        with contextlib.suppress(socket.timeout):  # random SERVO-sized data may step it once
-            while True:
+        sock.settimeout(0.5)
+        with contextlib.suppress(socket.timeout):  # random SERVO-sized data may step it once:
+            while True:                            # drain until 0.5 s without a datagram
                 sock.recv(1024)
         sock.settimeout(1.0)
         assert proc.poll() is None

@@ -204,6 +204,8 @@ def test_flight_loop_plant_killed_while_links_are_served_is_plant_link_lost():
                 if len(polls) == 400:
                     proc.kill()
                     proc.wait()
+                if len(polls) == 450:   # 50 polls of serving the links after the loss
+                    loop.stop()
                 return 0
 
             def send_telemetry(self, now_s, _status):
@@ -213,8 +215,10 @@ def test_flight_loop_plant_killed_while_links_are_served_is_plant_link_lost():
                 texts.append(st.text)
 
         loop = FlightLoop(fc, port, [scen, Killer()], speedup=0)
-        threading.Timer(1.5, loop.stop).start()
+        guard = threading.Timer(60.0, loop.stop)   # a hang guard only: the Killer stops it
+        guard.start()
         loop.run(None)
+        guard.cancel()
     assert all(pending for _, pending in polls[:400])   # links served with a SERVO out
     assert texts[-2:] == ["Plant link lost", "Mode LAND"]
     assert not loop.plant_ok and fc.commander.mode == FlightMode.LAND
