@@ -192,15 +192,21 @@ class FlightController:
             self._idle_version = version
         return self._idle_w
 
-    def tick(self, sample: SensorSample) -> MotorCommand:
+    def tick(self, sample: SensorSample, publish=None, finite: bool = False) -> MotorCommand:
         """Compute this tick's rotor commands from the sample (NED/FRD, SI).
 
         A sample with a non-finite time, position, velocity, attitude or rate changes
         nothing: the last command is held and ``bad_samples`` counted (the plant link
         already refuses such a STATE, so the plant-lost failsafe follows there).
+
+        publish: called with the rotor speeds (a 4-tuple, rad/s) as soon as they are
+        known, before the MotorCommand is built (the lockstep loop sends its SERVO from
+        there, so the plant steps while the rest of the tick is done); not called for a
+        refused sample. finite: the caller has already checked the sample's values
+        (the plant link's decoder does), so the check here is skipped.
         """
         p, v, a, g = sample.pos_ned_m, sample.vel_ned_m_s, sample.euler_rad, sample.gyro_b_rad_s
-        if not _isfinite(sample.time_s + p[0] + p[1] + p[2] + v[0] + v[1] + v[2] + a[0] + a[1]
+        if not finite and not _isfinite(sample.time_s + p[0] + p[1] + p[2] + v[0] + v[1] + v[2] + a[0] + a[1]
                          + a[2] + g[0] + g[1] + g[2]) and not all(
                 map(_isfinite, (sample.time_s, *p, *v, *a, *g))):  # (exact if the sum overflowed)
             self.bad_samples += 1
@@ -219,11 +225,13 @@ class FlightController:
                 self._mem_src = _MEM_IDLE
             w = 0.0 if isinstance(demand, MotorsOff) else self._idle_speed()
             omega = (w, w, w, w)
+            if publish is not None:
+                publish(omega)
             forces = self.mixer.speeds_to_forces(omega)
             cmd = MotorCommand(sample.time_s, omega, NO_LIMITS,
                                self.mixer.forces_to_control(forces, sample.time_s))
         elif self._jit is not None:
-            cmd = self._fly_jit(sample, demand, limits)
+            cmd = self._fly_jit(sample, demand, limits, publish)
         else:
             if self._memory is None:
                 self._memory = initial_memory(sample)
@@ -234,11 +242,13 @@ class FlightController:
             else:
                 u = self._fly_attitude(sample, demand, limits)
             cmd = self.mixer.mix(u)
+            if publish is not None:
+                publish(cmd.omega_rad_s)
         self.last_cmd = cmd
         return cmd
 
     def _fly_jit(self, sample: SensorSample, demand: FlyPosition | FlyAttitude,
-                 limits) -> MotorCommand:
+                 limits, publish=None) -> MotorCommand:
         """The numba backend's flying tick: the same laws and mixer as the Python branch
         (position_control_step / _fly_attitude, then Mixer.mix) in one compiled call."""
         jit, state = self._jit, self._state
@@ -283,7 +293,12 @@ class FlightController:
                                  tf is not None, 0.0 if tf is None else tf, lim)
         t = sample.time_s
         if r[0]:  # non-finite, huge or ideal: not the kernel's case, the Python mixer
-            return self.mixer.mix(ControlOutput(t, r[9], (r[10], r[11], r[12])))
+            cmd = self.mixer.mix(ControlOutput(t, r[9], (r[10], r[11], r[12])))
+            if publish is not None:
+                publish(cmd.omega_rad_s)
+            return cmd
+        if publish is not None:
+            publish((r[1], r[2], r[3], r[4]))
         return jit.motor_command(r, t)
 
     def _fly_attitude(self, sample: SensorSample, d: FlyAttitude, limits) -> ControlOutput:

@@ -23,9 +23,12 @@ ticks, as before. At ``--speedup 0`` the loop keeps no per-tick lateness (it is 
 definition), only the tick count and the period.
 
 Split exchange (speedup 0, a port with ``send_servo``/``receive_state``, e.g.
-``ShmPlantPort``): step 2 is cut in two. Right after step 3 of tick k the loop sends
-the SERVO of tick k+1 (the commands just computed), serves the ground links of tick k
-(step 4) while the plant steps, and waits for the STATE at step 2 of tick k+1. The FC
+``ShmPlantPort``): step 2 is cut in two. During step 3 of tick k, as soon as
+``FlightController.tick`` knows the rotor speeds (its ``publish`` callback, before it
+builds the MotorCommand), the loop sends the SERVO of tick k+1; the rest of the tick
+and the ground links of tick k (step 4) are done while the plant steps, and the STATE
+is awaited at step 2 of tick k+1. A sample the tick refuses (non-finite) gets the held
+command's SERVO after the tick, as before. The FC
 sees the same events in the same order (commands from the links of tick k are
 applied by the tick of k+1, as before), so the flight is bit-identical; only the
 plant works while the links are served. No SERVO is sent after the last tick (the
@@ -152,6 +155,7 @@ class FlightLoop:
         self._fresh_tick = -1
         self._gcs_wall: float | None = None
         self._wired: list | None = None
+        self._next_frame = [0]   # the frame the split exchange's publish sends next
 
     def _wire(self) -> None:
         """Sort the links once: which take the snapshot lazily, which hear GCS heartbeats,
@@ -246,6 +250,15 @@ class FlightLoop:
         on_tick = self.on_tick
         want_state = on_tick is not None
         pending = False
+        # the port's decoder already refuses non-finite samples: tick need not check again
+        finite = bool(getattr(port, "samples_finite", False))
+        if split:
+            send_servo = port.send_servo
+            sent = [0]  # the frame of the last SERVO published from inside fc.tick
+
+            def publish(omega, frame_box=sent, next_frame=self._next_frame):
+                send_servo(next_frame[0], dt, omega)   # as soon as tick knows the speeds
+                frame_box[0] = next_frame[0]
         clock = time.perf_counter
         meter = self.meter
         t0 = clock()
@@ -287,13 +300,21 @@ class FlightLoop:
                     continue
                 sim_t = sample.time_s
                 commander.gcs_age_s = self._gcs_heartbeat_age() if self._hb_links else None
-                cmd = fc.tick(sample)
+                if split and not self.stop_requested and (t_stop is None or sim_t < t_stop):
+                    # split exchange: tick k+1's SERVO goes out from inside the tick, as
+                    # soon as the speeds are known; the plant steps while the tick's
+                    # objects are built and the links of tick k are served
+                    frame += 1
+                    self._next_frame[0] = frame
+                    cmd = fc.tick(sample, publish, finite)
+                    if sent[0] != frame:   # the sample was refused: the held command
+                        port.send_servo(frame, dt, cmd.omega_rad_s)
+                        sent[0] = frame
+                    pending = True
+                else:
+                    cmd = fc.tick(sample, None, finite)
                 if on_tick is not None:
                     on_tick(sim_t, state, cmd)
-                if split and not self.stop_requested and (t_stop is None or sim_t < t_stop):
-                    frame += 1
-                    port.send_servo(frame, dt, cmd.omega_rad_s)
-                    pending = True
                 self._serve_links(sim_t)
         finally:
             if pending:  # stopped during the links of a tick whose successor was sent

@@ -48,6 +48,10 @@ class PlantPort(Protocol):
         """Tell the plant to stop."""
         ...
 
+    # Optional: ``samples_finite = True`` when every sample has been checked finite
+    # already (FlightLoop then skips FlightController.tick's own check); the split
+    # exchange's ``send_servo(frame, dt_s, omega)`` / ``receive_state(want_state)``.
+
     def close(self) -> None:
         """Release the port's resources."""
         ...
@@ -64,6 +68,10 @@ class UdpPlantPort:
     ``ignored`` (datagrams received that were not the awaited answer: late
     duplicates, stale frames, malformed data).
     """
+
+    # every sample comes through the plant link's decoder, which refuses a STATE with a
+    # non-finite value: FlightLoop tells FlightController.tick to skip its own check
+    samples_finite = True
 
     def __init__(self, address: tuple[str, int], reply_timeout_s: float = 0.05,
                  lost_after_s: float = 1.0) -> None:

@@ -37,6 +37,10 @@ class ShmPlantPort:
     (replies that were not the awaited STATE), and the channel's (``link_counters()``).
     """
 
+    # every sample comes through the plant link's decoder, which refuses a STATE with a
+    # non-finite value: FlightLoop tells FlightController.tick to skip its own check
+    samples_finite = True
+
     def __init__(self, channel: ShmChannel, plant_pid: int | None = None,
                  lost_after_s: float = 1.0) -> None:
         if not lost_after_s > 0.0:
