@@ -766,8 +766,14 @@ def bench_components(b: Bench) -> None:
     omega = fc.last_cmd.omega_rad_s
     weight = THESIS_AIRFRAME.weight_n
     thrust = fc.last_cmd.achieved.thrust_n
-    tick = _per_call_us(lambda: fc.tick(sample), n)
+    tick = _per_call_us(lambda: fc.tick(sample, None, True), n)
     commander = _per_call_us(lambda: fc.commander.step(sample, thrust, weight), n)
+    # what the tick does after its publish callback has sent the SERVO (the MotorCommand
+    # of the kernel's result): off the critical path, it overlaps the plant step
+    from fc import laws_jit
+    r = (0, *omega, thrust, 0.0, 0.0, 0.0, thrust, 0.0, 0.0, 0.0, 0)
+    after = _per_call_us(lambda: laws_jit.motor_command(r, 1.0), n) if FAST == "numba" else 0.0
+    tick -= after
     plant = Plant("rigid_body", backend=FAST)
     lock = Lockstep(plant)
     frame = [lock.last_frame]
@@ -779,7 +785,8 @@ def bench_components(b: Bench) -> None:
     plant_us = _per_call_us(handle, n) - servo      # handle() encodes its SERVO first
     datagram = plant.state_datagram(frame[0])
     dec = _per_call_us(lambda: decode_state_reply(datagram, False), n)
-    parts = [("FlightController.tick (commander, laws kernel, MotorCommand)", tick),
+    parts = [("FlightController.tick up to its SERVO (commander, laws kernel; the MotorCommand, "
+              f"{after:.1f} µs, is built after the SERVO is out, while the plant steps)", tick),
              ("(of which Commander.step", commander),
              ("plant side: Lockstep.handle (SERVO decode, plant_tick, STATE in place)",
               plant_us),
