@@ -317,7 +317,10 @@ class FlightLoop:
                     on_tick(sim_t, state, cmd)
                 self._serve_links(sim_t)
         finally:
-            if pending:  # stopped during the links of a tick whose successor was sent
+            # the port's own flag when it has one: a tick that raised after its publish
+            # had sent the SERVO left the local flag unset
+            outstanding = getattr(port, "pending", pending) if split else False
+            if outstanding is True:  # stopped during the links of a tick whose successor was sent
                 try:
                     port.receive_state(False)
                 except (PlantLostError, ValueError):

@@ -99,7 +99,13 @@ def _start_shm_plant(args: list[str], spin_yield: bool, plant_cpu: int | None
         channel.close()
         raise
     channel.unlink()  # both ends have it mapped: from now on nothing can be left behind
-    return ShmPlantPort(channel, proc.pid), proc
+    try:
+        return ShmPlantPort(channel, proc.pid), proc
+    except BaseException:
+        proc.kill()
+        plant_process.stop(proc)
+        channel.close()
+        raise
 
 
 def run_sitl(store: ParamStore, airframe: Airframe, plant: str, frame: str,
@@ -139,7 +145,7 @@ def run_sitl(store: ParamStore, airframe: Airframe, plant: str, frame: str,
     links: list = []
     bridge = tlog = flog = None
     try:
-        if tlog_path:
+        if tlog_path and endpoints:   # a telemetry log records the MAVLink links
             from mavlink_bridge.tlog import TlogWriter
             try:
                 tlog = TlogWriter(tlog_path)
@@ -173,6 +179,8 @@ def run_sitl(store: ParamStore, airframe: Airframe, plant: str, frame: str,
         elif tlog is not None:
             tlog.close()
         raise
+    port = None
+    code, timing = 0, None
     try:
         if plant_addr is None:
             # the child plant exits by itself 3 s after the FC stops sending (over shm at
@@ -189,47 +197,36 @@ def run_sitl(store: ParamStore, airframe: Airframe, plant: str, frame: str,
         if link == "udp":
             port = UdpPlantPort(plant_addr)
             where = f"at {plant_addr[0]}:{plant_addr[1]}"
-    except BaseException:
-        if proc is not None:
-            proc.terminate()
-            plant_process.stop(proc)
-        if bridge is not None:
-            bridge.close()
-        elif tlog is not None:
-            tlog.close()
-        if flog is not None:
-            flog.close()
-        raise
-    scen = None
-    if scenario is not None:
-        from fcsim.scenario import ScenarioLink
-        scen = ScenarioLink(scenario, fc.commander.handle)
-        links.append(scen)
-    loop = FlightLoop(fc, port, links, speedup, on_tick=flog.on_tick if flog else None)
+        scen = None
+        if scenario is not None:
+            from fcsim.scenario import ScenarioLink
+            scen = ScenarioLink(scenario, fc.commander.handle)
+            links.append(scen)
+        loop = FlightLoop(fc, port, links, speedup, on_tick=flog.on_tick if flog else None)
 
-    def stop(_signum=None, _frame=None):
-        loop.stop()
-    signal.signal(signal.SIGINT, stop)
-    signal.signal(signal.SIGTERM, stop)
-    gcs_where = ", ".join(endpoints) if endpoints else "no MAVLink endpoint"
-    pinned = ("" if fc_cpu is None else f", fc-sim on CPU {fc_cpu}"
-              + ("" if plant_cpu is None else f", plant on CPU {plant_cpu}"))
-    click.echo(f"fc-sim: {plant} plant {where}"
-               f"{f' (pid {proc.pid})' if proc else ''}, {rate_hz:g} Hz, speedup "
-               f"{speedup:g}, MAVLink on {gcs_where}{pinned}; backends: laws {fc.backend}, "
-               f"plant {plant_backend if plant == 'rigid_body' else 'python'}", err=True)
-    code = 0
-    try:
-        timing = loop.run(duration_s)
-    except PlantLostError as exc:
-        click.echo(f"fc-sim: plant not reachable at start: {exc}", err=True)
-        timing, code = None, 3
-    finally:
+        def stop(_signum=None, _frame=None):
+            loop.stop()
+        signal.signal(signal.SIGINT, stop)
+        signal.signal(signal.SIGTERM, stop)
+        gcs_where = ", ".join(endpoints) if endpoints else "no MAVLink endpoint"
+        pinned = ("" if fc_cpu is None else f", fc-sim on CPU {fc_cpu}"
+                  + ("" if plant_cpu is None else f", plant on CPU {plant_cpu}"))
+        click.echo(f"fc-sim: {plant} plant {where}"
+                   f"{f' (pid {proc.pid})' if proc else ''}, {rate_hz:g} Hz, speedup "
+                   f"{speedup:g}, MAVLink on {gcs_where}{pinned}; backends: laws {fc.backend}, "
+                   f"plant {plant_backend if plant == 'rigid_body' else 'python'}", err=True)
         try:
-            port.bye()
-        except OSError:
-            pass
-        port.close()
+            timing = loop.run(duration_s)
+        except PlantLostError as exc:
+            click.echo(f"fc-sim: plant not reachable at start: {exc}", err=True)
+            code = 3
+    finally:  # whatever happened after the links were opened: close all, stop the plant
+        if port is not None:
+            try:
+                port.bye()
+            except OSError:
+                pass
+            port.close()
         if bridge is not None:
             bridge.close()
         elif tlog is not None:
@@ -237,6 +234,8 @@ def run_sitl(store: ParamStore, airframe: Airframe, plant: str, frame: str,
         if flog is not None:
             flog.close()
         if proc is not None:
+            if port is None:        # never got as far as a port: no BYE was sent
+                proc.terminate()
             plant_process.stop(proc)
     if timing is not None:
         s = fc.last_sample

@@ -17,12 +17,17 @@ def _launch(argv: list[str], cpu: int | None) -> tuple[subprocess.Popen, str]:
     announce itself."""
     proc = subprocess.Popen([sys.executable, "-m", "sitl.server", *argv],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    if cpu is not None:
-        try:
-            os.sched_setaffinity(proc.pid, {cpu})
-        except OSError:
-            pass  # already gone: reported below
-    line = proc.stdout.readline() if proc.stdout else ""
+    try:
+        if cpu is not None:
+            try:
+                os.sched_setaffinity(proc.pid, {cpu})
+            except OSError:
+                pass  # already gone: reported below
+        line = proc.stdout.readline() if proc.stdout else ""
+    except BaseException:  # e.g. Ctrl-C while it starts: never leave it behind
+        proc.kill()
+        stop(proc, 1.0)
+        raise
     if not line.startswith(READY_PREFIX):
         proc.kill()
         err = proc.stderr.read() if proc.stderr else ""

@@ -63,7 +63,7 @@ def test_publish_gets_each_ticks_speeds_first_and_nothing_for_a_refused_sample(b
     port = InProcessPlantPort(Plant("rigid_body"))
     frame, _, sample = port.hello()
     script = {100: SetMode(FlightMode.GUIDED), 200: Arm(), 300: Takeoff(3.0)}
-    published, kinds = [], set()
+    published, kinds, fallbacks = [], set(), []
     cmd = None
     for k in range(1, 1500):
         if k in script:
@@ -73,6 +73,14 @@ def test_publish_gets_each_ticks_speeds_first_and_nothing_for_a_refused_sample(b
         assert got == [cmd.omega_rad_s], k
         published.append(got[0])
         kinds.add(type(fc.last_demand).__name__)
+        if k == 900 and backend == "numba":   # from here on the kernel's result goes
+            kernel = fc._fly_position          # through the Python mixer (flag r[0])
+
+            def via_python_mixer(*args, kernel=kernel):
+                r = kernel(*args)
+                fallbacks.append(k)
+                return (1, *r[1:])
+            fc._fly_position = via_python_mixer
         if k == 1000:   # a refused sample: nothing published, the last command held
             broken = replace(sample, pos_ned_m=(math.nan, 0.0, 0.0))
             held = []
@@ -80,6 +88,7 @@ def test_publish_gets_each_ticks_speeds_first_and_nothing_for_a_refused_sample(b
         _, sample = port.exchange(frame + k, fc.dt_s, cmd.omega_rad_s)
     assert {"MotorsOff", "MotorsIdle", "FlyPosition"} <= kinds
     assert -sample.pos_ned_m[2] > 2.5 and fc.bad_samples == 1
+    assert backend == "python" or len(fallbacks) > 500
 
 
 def test_split_loop_sends_the_held_command_for_a_refused_sample():

@@ -55,6 +55,8 @@ class Sitl:
                 self.proc.wait()
         for t in self._drains:
             t.join(10)
+        for f in (self.proc.stderr, self.proc.stdout):
+            f.close()
         err = "".join(self._err)
         if self.plant_pid is not None:
             try:

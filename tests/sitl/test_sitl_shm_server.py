@@ -256,6 +256,7 @@ def test_plant_stops_at_once_when_its_fc_is_killed(tmp_path):
     log = tmp_path / "plant.out"
     fc = subprocess.Popen([sys.executable, "-c", FC_STANDIN, str(log)], stdout=subprocess.PIPE,
                           text=True)
+    plant_pid = None
     try:
         plant_pid = int(fc.stdout.readline())
         fc.kill()
@@ -270,6 +271,9 @@ def test_plant_stops_at_once_when_its_fc_is_killed(tmp_path):
         if fc.poll() is None:
             fc.kill()
             fc.wait()
+        fc.stdout.close()
+        if plant_pid is not None and _pid_alive(plant_pid):  # the test failed: no orphan
+            os.kill(plant_pid, signal.SIGKILL)
     text = log.read_text()
     assert f"stopped (FC process {fc.pid} exited)" in text and "stepped=1" in text, text
     assert gone_after_s < 10.0  # the idle timeout would be 60 s
