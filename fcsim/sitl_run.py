@@ -108,6 +108,17 @@ def _start_shm_plant(args: list[str], spin_yield: bool, plant_cpu: int | None
         raise
 
 
+def _close_ground(bridge, tlog, flog) -> None:
+    """Close what run_sitl opened before the plant: the bridge (which closes its tlog),
+    else a tlog of its own, and the flight log; None for what was not opened."""
+    if bridge is not None:
+        bridge.close()
+    elif tlog is not None:
+        tlog.close()
+    if flog is not None:
+        flog.close()
+
+
 def run_sitl(store: ParamStore, airframe: Airframe, plant: str, frame: str,
              airframe_file: str | None, rate_hz: float, speedup: float,
              home: tuple[float, float, float], endpoints: list[str], duration_s: float | None,
@@ -174,10 +185,7 @@ def run_sitl(store: ParamStore, airframe: Airframe, plant: str, frame: str,
                 raise click.ClickException(f"cannot write the flight log in {log_dir}: "
                                            f"{exc}") from None
     except BaseException:
-        if bridge is not None:
-            bridge.close()
-        elif tlog is not None:
-            tlog.close()
+        _close_ground(bridge, tlog, flog)
         raise
     port = None
     code, timing = 0, None
@@ -227,12 +235,7 @@ def run_sitl(store: ParamStore, airframe: Airframe, plant: str, frame: str,
             except OSError:
                 pass
             port.close()
-        if bridge is not None:
-            bridge.close()
-        elif tlog is not None:
-            tlog.close()
-        if flog is not None:
-            flog.close()
+        _close_ground(bridge, tlog, flog)
         if proc is not None:
             if port is None:        # never got as far as a port: no BYE was sent
                 proc.terminate()
