@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import replace
+from typing import Callable
 
 from fc.backend import load_kernel, resolve_backend
 from fc.commander import Commander, Demand, FlyAttitude, FlyPosition, MotorsIdle, MotorsOff
@@ -28,7 +29,7 @@ from mixer import Mixer
 from vehicle.airframe import Airframe
 from vehicle.geometry import PLUS, FrameGeometry
 from vehicle.types import (ControlOutput, MotorCommand, NO_LIMITS, PositionSetpoint, SensorSample,
-                           ZERO3)
+                           Vec4, ZERO3)
 
 
 # where the numba backend's memory of the laws is (FlightController._mem_src)
@@ -192,7 +193,8 @@ class FlightController:
             self._idle_version = version
         return self._idle_w
 
-    def tick(self, sample: SensorSample, publish=None, finite: bool = False) -> MotorCommand:
+    def tick(self, sample: SensorSample, publish: Callable[[Vec4], None] | None = None,
+             finite: bool = False) -> MotorCommand:
         """Compute this tick's rotor commands from the sample (NED/FRD, SI).
 
         A sample with a non-finite time, position, velocity, attitude or rate changes
@@ -206,8 +208,9 @@ class FlightController:
         (the plant link's decoder does), so the check here is skipped.
         """
         p, v, a, g = sample.pos_ned_m, sample.vel_ned_m_s, sample.euler_rad, sample.gyro_b_rad_s
-        if not finite and not _isfinite(sample.time_s + p[0] + p[1] + p[2] + v[0] + v[1] + v[2] + a[0] + a[1]
-                         + a[2] + g[0] + g[1] + g[2]) and not all(
+        if not finite and not _isfinite(
+                sample.time_s + p[0] + p[1] + p[2] + v[0] + v[1] + v[2] + a[0] + a[1] + a[2]
+                + g[0] + g[1] + g[2]) and not all(
                 map(_isfinite, (sample.time_s, *p, *v, *a, *g))):  # (exact if the sum overflowed)
             self.bad_samples += 1
             return self.last_cmd
