@@ -89,8 +89,9 @@ def test_sqrt_controller_shape():
 @settings(max_examples=25, deadline=None)
 @given(step=fin(-10, 10).filter(lambda s: abs(s) > 1e-3), wn=fin(2, 40), a_lim=fin(0.5, 50))
 def test_accel_limit_respected_and_target_reached(step, wn, a_lim):
-    # bang-bang travel time 2·sqrt(|step|/a), then a linear tail of time constant ~2/ωn
-    t_end = 2.0 * math.sqrt(abs(step) / a_lim) + 30.0 / wn + 1.0
+    # travel: accelerate at a until the braking curve (built at a/2) is met, at a third of
+    # the step, then brake at a/2: sqrt(6·|step|/a) in all; then a linear tail of ~2/ωn
+    t_end = math.sqrt(6.0 * abs(step) / a_lim) + 30.0 / wn + 1.0
     vals, rates, accs = run(step, wn, int(t_end / DT), accel_limit=a_lim)
     assert np.max(np.abs(accs)) <= a_lim * (1 + 1e-12)
     assert vals[-1] == pytest.approx(step, abs=1e-4 * abs(step) + 1e-9)
