@@ -116,11 +116,27 @@ class Mixer:
     @classmethod
     def from_airframe(cls, airframe: Airframe, geometry: FrameGeometry = PLUS,
                       ideal: bool = False) -> "Mixer":
-        """Build the mixer for ``airframe`` (Kp, Kt = Kd/Kp, d, ω limits) on ``geometry``."""
+        """Build the mixer for ``airframe`` (Kp, Kt = Kd/Kp, d, ω limits) on ``geometry``.
+
+        The mixer is the controller's model: one Kp and one Kd for every rotor. An airframe
+        with per-rotor factors (``rotor_kp_scale``, ``rotor_kd_scale``) describes a plant
+        and is refused (ValueError) rather than silently flown as a nominal one.
+        """
+        if not airframe.uniform_rotors:
+            raise ValueError("per-rotor factors (rotor_kp_scale, rotor_kd_scale) describe a "
+                             "plant, not the controller's model: give that airframe to the "
+                             "plant (fc-sim --plant-airframe) and keep a nominal one for the "
+                             "controller (--airframe)")
         return cls(geometry=geometry, arm_m=airframe.arm_m, kt_m=airframe.kt_m,
                    kp_n_s2_rad2=airframe.kp_n_s2_rad2,
                    omega_min_rad_s=airframe.omega_min_rad_s,
                    omega_max_rad_s=airframe.omega_max_rad_s, ideal=ideal)
+
+    @property
+    def max_thrust_n(self) -> float:
+        """The largest collective thrust the rotors can give with no torque, N (every rotor
+        at omega_max for the symmetric frames; inf for the ideal actuator)."""
+        return math.inf if self.ideal else min(self._h)
 
     # ------------------------------------------------------------------ exact chain
     def control_to_forces(self, u: ControlOutput) -> tuple[float, float, float, float]:

@@ -78,7 +78,7 @@ class BatchPlant:
         self.substeps = substeps
         self.params = rigid_body.RigidBodyParams(airframe, geometry, motor_lag=True)
         (kp_m, g, kfx, kfy, kfz, r1, r2, r3, r4, ix, iy, iz, ixi, iyi, izi,
-         kax, kay, kaz, inv_tau) = self.params._c
+         kax, kay, kaz, inv_tau, *kp_scale) = self.params._c
         self._g = g
         self._inv_tau = inv_tau
         self._lagged = self.params.has_lag
@@ -88,7 +88,9 @@ class BatchPlant:
         self._weight = airframe.weight_n
         rc = (r1, r2, r3, r4)
         # per stage s: [-ΣF/m, τx/Ix, τy/Iy, τz/Iz] = MF·f_s,  [-h_r/Ix, h_r/Iy] = MW·ω_s
-        self._mf = np.array([[-kp_m] * 4, [r[0] * ixi for r in rc], [r[1] * iyi for r in rc],
+        self._kp_scale = np.array(kp_scale)[:, None]
+        self._mf = np.array([[-kp_m * a for a in kp_scale], [r[0] * ixi for r in rc],
+                             [r[1] * iyi for r in rc],
                              [r[2] * izi for r in rc]])
         self._mw = np.array([[-r[3] * ixi for r in rc], [r[3] * iyi for r in rc]])
         self._kft = np.array([kfx, kfy, kfz])[:, None]
@@ -406,7 +408,8 @@ class BatchPlant:
         xs = x[:, idx]
         w = xs[13:17]
         qx, qy = xs[7], xs[8]
-        lift = self._kp * (w * np.abs(w)).sum(axis=0) * (1.0 - 2.0 * (qx * qx + qy * qy))
+        lift = self._kp * (self._kp_scale * (w * np.abs(w))).sum(axis=0) \
+            * (1.0 - 2.0 * (qx * qx + qy * qy))
         put = (xs[5] > 0.0) | (lift <= self._weight)
         x[2, idx] = 0.0                           # lifting off (or landing) from d = 0
         if put.any():

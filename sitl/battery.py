@@ -108,9 +108,11 @@ class BatteryReading:
     used_mah: float
 
 
-def motor_power_w(omega_rad_s: Sequence[float], kd_nm_s2_rad2: float, efficiency: float) -> float:
-    """Electrical power of the motors, W: Σ τ_i·|ω_i| / η with τ_i = Kd·ω_i²."""
-    return sum(abs(w) ** 3 for w in omega_rad_s) * kd_nm_s2_rad2 / efficiency
+def motor_power_w(omega_rad_s: Sequence[float], kd_nm_s2_rad2: float, efficiency: float,
+                  kd_scale: Sequence[float] = (1.0, 1.0, 1.0, 1.0)) -> float:
+    """Electrical power of the motors, W: Σ τ_i·|ω_i| / η with τ_i = Kd·b_i·ω_i² (b_i: the
+    airframe's per-rotor ``rotor_kd_scale``)."""
+    return sum(b * abs(w) ** 3 for b, w in zip(kd_scale, omega_rad_s)) * kd_nm_s2_rad2 / efficiency
 
 
 def pack_current_a(power_w: float, ocv_v: float, resistance_ohm: float, avionics_a: float) -> float:
@@ -139,9 +141,11 @@ class Battery:
     path calls ``step`` and never builds one unless asked).
     """
 
-    def __init__(self, params: BatteryParams, kd_nm_s2_rad2: float) -> None:
+    def __init__(self, params: BatteryParams, kd_nm_s2_rad2: float,
+                 kd_scale: Sequence[float] = (1.0, 1.0, 1.0, 1.0)) -> None:
         self.params = params.validate()
         self.kd = float(kd_nm_s2_rad2)
+        self.kd_scale = tuple(float(b) for b in kd_scale)
         p = self.params
         # constants of the hot path, computed as the properties compute them
         self._cells = p.cells
@@ -170,7 +174,7 @@ class Battery:
     def current_for(self, omega_rad_s: Sequence[float]) -> float:
         """Current, A, the pack would deliver now at these rotor speeds (rad/s)."""
         p = self.params
-        power = motor_power_w(omega_rad_s, self.kd, p.motor_efficiency)
+        power = motor_power_w(omega_rad_s, self.kd, p.motor_efficiency, self.kd_scale)
         return pack_current_a(power, self.ocv_v, p.resistance_ohm, p.avionics_a)
 
     @property
@@ -204,7 +208,9 @@ class Battery:
         for bit (the sum of ``motor_power_w`` starts from the integer 0, and 0 + a == a
         for the non-negative a here).
         """
-        power = (abs(w1) ** 3 + abs(w2) ** 3 + abs(w3) ** 3 + abs(w4) ** 3) * self.kd / self._eff
+        b1, b2, b3, b4 = self.kd_scale
+        power = (b1 * abs(w1) ** 3 + b2 * abs(w2) ** 3 + b3 * abs(w3) ** 3
+                 + b4 * abs(w4) ** 3) * self.kd / self._eff
         r, av = self._r, self._av
         e = self._cells * ocv_cell_v(self._soc0 - self.used_mah / self._capacity) - av * r
         disc = e * e - 4.0 * r * power

@@ -138,7 +138,8 @@ class Plant:
             self.params = thesis.ThesisParams(airframe, geometry, uncertainty, full_terms)
             self._deriv = thesis.state_derivative
             self._post = None
-        self._battery = Battery(battery, airframe.kd_nm_s2_rad2) if battery is not None else None
+        self._battery = (Battery(battery, airframe.kd_nm_s2_rad2, airframe.rotor_kd_scale)
+                         if battery is not None else None)
         self.reset(initial if initial is not None else VehicleState(time_s=0.0))
 
     # ------------------------------------------------------------------ state

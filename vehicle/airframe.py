@@ -39,6 +39,10 @@ class Airframe:
     omega_min_rad_s: float = 0.0           # lowest rotor speed the ESC holds while armed, rad/s
     omega_max_rad_s: float = 400.0         # highest rotor speed, rad/s (thrust/weight = 4)
     motor_tau_s: float = 0.02              # first-order motor time constant, s
+    # per-rotor factors on Kp and Kd (motor order 1..4): a plant property, e.g. a weak
+    # motor or a worn prop; the controller's model has none (its mixer refuses them)
+    rotor_kp_scale: tuple[float, float, float, float] = (1.0, 1.0, 1.0, 1.0)
+    rotor_kd_scale: tuple[float, float, float, float] = (1.0, 1.0, 1.0, 1.0)
 
     @property
     def kt_m(self) -> float:
@@ -56,11 +60,26 @@ class Airframe:
 
     @property
     def max_thrust_n(self) -> float:
-        return 4.0 * self.kp_n_s2_rad2 * self.omega_max_rad_s**2
+        """Thrust of the four rotors at omega_max (the per-rotor Kp factors included), N."""
+        return sum(self.rotor_kp_scale) * self.kp_n_s2_rad2 * self.omega_max_rad_s**2
+
+    @property
+    def uniform_rotors(self) -> bool:
+        """True when every rotor has the airframe's Kp and Kd (no per-rotor factor)."""
+        return self.rotor_kp_scale == UNIFORM and self.rotor_kd_scale == UNIFORM
 
     def validate(self) -> "Airframe":
         """Raise ValueError unless every field is finite and physically possible."""
+        for name in ROTOR_SCALE_FIELDS:
+            v = getattr(self, name)
+            if not (isinstance(v, tuple) and len(v) == 4
+                    and all(isinstance(x, (int, float)) and math.isfinite(x) and x > 0.0
+                            for x in v)):
+                raise ValueError(f"airframe field {name} must be 4 finite numbers > 0 "
+                                 f"(motors 1..4), got {v!r}")
         for f in fields(self):
+            if f.name in ROTOR_SCALE_FIELDS:
+                continue
             v = getattr(self, f.name)
             if not isinstance(v, (int, float)) or not math.isfinite(v):
                 raise ValueError(f"airframe field {f.name} must be a finite number, got {v!r}")
@@ -70,7 +89,7 @@ class Airframe:
             if getattr(self, name) <= 0.0:
                 raise ValueError(f"airframe field {name} must be > 0, got {getattr(self, name)}")
         for f in fields(self):
-            if getattr(self, f.name) < 0.0:
+            if f.name not in ROTOR_SCALE_FIELDS and getattr(self, f.name) < 0.0:
                 raise ValueError(f"airframe field {f.name} must be >= 0")
         if self.omega_min_rad_s >= self.omega_max_rad_s:
             raise ValueError("omega_min_rad_s must be below omega_max_rad_s")
@@ -79,6 +98,8 @@ class Airframe:
         return self
 
 
+UNIFORM = (1.0, 1.0, 1.0, 1.0)
+ROTOR_SCALE_FIELDS = ("rotor_kp_scale", "rotor_kd_scale")
 THESIS_AIRFRAME = Airframe()
 
 
@@ -96,5 +117,18 @@ def load_airframe(path: str | Path | None = None) -> Airframe:
     unknown = set(table) - known
     if unknown:
         raise ValueError(f"{path}: unknown airframe keys {sorted(unknown)}; known: {sorted(known)}")
-    values = {k: float(v) for k, v in table.items()}
-    return replace(Airframe(), **values).validate()
+    values = {}
+    for k, v in table.items():
+        if k in ROTOR_SCALE_FIELDS:
+            if not isinstance(v, list) or not all(isinstance(x, (int, float)) for x in v):
+                raise ValueError(f"{path}: {k} must be a list of 4 numbers (motors 1..4), "
+                                 f"got {v!r}")
+            values[k] = tuple(float(x) for x in v)
+        elif isinstance(v, bool) or not isinstance(v, (int, float)):
+            raise ValueError(f"{path}: {k} must be a number, got {v!r}")
+        else:
+            values[k] = float(v)
+    try:
+        return replace(Airframe(), **values).validate()
+    except ValueError as exc:
+        raise ValueError(f"{path}: {exc}") from None

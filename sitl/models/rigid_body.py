@@ -5,7 +5,8 @@ State (17 floats)::
     x = [n, e, d,  v_n, v_e, v_d,  q_w, q_x, q_y, q_z,  p, q, r,  ω1, ω2, ω3, ω4]
          m (NED)   m/s (NED)       q_nb (unit, Hamilton) rad/s FRD  rad/s (rotors)
 
-Equations as coded (F_i = Kp·ω_i|ω_i|, torques and h_r from the rotor table,
+Equations as coded (F_i = Kp·a_i·ω_i|ω_i| with a_i the per-rotor factor
+``rotor_kp_scale``, 1 on a nominal airframe; torques and h_r from the rotor table,
 ``sitl.models.rotors``)::
 
     ζ̇ = v                                                        (3-1)
@@ -74,6 +75,7 @@ class RigidBodyParams:
             1.0 / a.ix_kg_m2, 1.0 / a.iy_kg_m2, 1.0 / a.iz_kg_m2,
             a.kfax_nm_s2_rad2, a.kfay_nm_s2_rad2, a.kfaz_nm_s2_rad2,
             1.0 / a.motor_tau_s if self.has_lag else 0.0,
+            *a.rotor_kp_scale,
         ))
 
 
@@ -84,7 +86,7 @@ def state_derivative(x: Sequence[float], omega_cmd: Sequence[float],
     Plain floats, no numpy: it is called four times per RK4 step.
     """
     (kp_m, g, kfx, kfy, kfz, r1, r2, r3, r4, ix, iy, iz, ixi, iyi, izi,
-     kax, kay, kaz, inv_tau) = params._c
+     kax, kay, kaz, inv_tau, a1, a2, a3, a4) = params._c
     (_, _, _, vn, ve, vd, qw, qx, qy, qz, p, q, r, w1, w2, w3, w4) = x
     c1, c2, c3, c4 = omega_cmd
     if inv_tau:
@@ -93,7 +95,7 @@ def state_derivative(x: Sequence[float], omega_cmd: Sequence[float],
         w1, w2, w3, w4 = c1, c2, c3, c4
         dw1 = dw2 = dw3 = dw4 = 0.0
     f1, f2, f3, f4 = w1 * abs(w1), w2 * abs(w2), w3 * abs(w3), w4 * abs(w4)
-    k = -kp_m * (f1 + f2 + f3 + f4)  # -ΣF/m
+    k = -kp_m * (a1 * f1 + a2 * f2 + a3 * f3 + a4 * f4)  # -ΣF/m (a_i = 1.0: exact)
     # v̇ = R_nb·(0,0,-ΣF)/m + g·e_z - Kft⊙v/m; R_nb·e_z from the quaternion
     an = k * 2.0 * (qx * qz + qw * qy) - kfx * vn
     ae = k * 2.0 * (qy * qz - qw * qx) - kfy * ve
@@ -130,7 +132,8 @@ def normalize_quaternion(x: list[float]) -> list[float]:
 def vertical_thrust_n(x: Sequence[float], params: RigidBodyParams) -> float:
     """Upward (−d) component of the total rotor thrust for state x, N (uses the rotor states)."""
     kp = params.airframe.kp_n_s2_rad2
-    thrust = kp * sum(w * abs(w) for w in x[ROTOR_SLICE])
+    thrust = kp * sum(a * (w * abs(w)) for a, w in zip(params.airframe.rotor_kp_scale,
+                                                        x[ROTOR_SLICE]))
     qx, qy = x[7], x[8]
     return thrust * (1.0 - 2.0 * (qx * qx + qy * qy))
 

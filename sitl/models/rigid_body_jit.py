@@ -55,7 +55,9 @@ P_BAT, P_CELLS, P_CAP, P_SOC0, P_RES, P_EFF, P_AV, P_KD = 38, 39, 40, 41, 42, 43
 P_OCV_S = 46                             # 12 state-of-charge points
 P_OCV_V = 58                             # 12 cell voltages
 N_OCV = 12
-N_PARAMS = P_OCV_V + N_OCV
+P_AKP = P_OCV_V + N_OCV                  # 4 per-rotor Kp factors (rotor_kp_scale)
+P_BKD = P_AKP + 4                        # 4 per-rotor Kd factors (rotor_kd_scale, battery)
+N_PARAMS = P_BKD + 4
 
 # plant_tick's work array (one per Plant, float64)
 W_X = 0                  # the 17 states
@@ -89,7 +91,7 @@ def pack_params(params: RigidBodyParams, ground: bool = True, ideal_actuator: bo
     """
     from sitl.battery import OCV_CELL_V, OCV_SOC
     (kp_m, g, kfx, kfy, kfz, r1, r2, r3, r4, ix, iy, iz, ixi, iyi, izi,
-     kax, kay, kaz, inv_tau) = params._c
+     kax, kay, kaz, inv_tau, a1, a2, a3, a4) = params._c
     a = params.airframe
     out = np.zeros(N_PARAMS, dtype=np.float64)
     out[:P_ROT] = (kp_m, g, kfx, kfy, kfz, ix, iy, iz, ixi, iyi, izi, kax, kay, kaz, inv_tau,
@@ -105,6 +107,8 @@ def pack_params(params: RigidBodyParams, ground: bool = True, ideal_actuator: bo
                                b.motor_efficiency, b.avionics_a, float(a.kd_nm_s2_rad2))
     out[P_OCV_S:P_OCV_S + N_OCV] = OCV_SOC
     out[P_OCV_V:P_OCV_V + N_OCV] = OCV_CELL_V
+    out[P_AKP:P_AKP + 4] = (a1, a2, a3, a4)
+    out[P_BKD:P_BKD + 4] = a.rotor_kd_scale
     return out
 
 
@@ -126,7 +130,7 @@ def _derivative(x, c, p, out):
         w1, w2, w3, w4 = c[0], c[1], c[2], c[3]
         dw1 = dw2 = dw3 = dw4 = 0.0
     f1, f2, f3, f4 = w1 * abs(w1), w2 * abs(w2), w3 * abs(w3), w4 * abs(w4)
-    k = -kp_m * (f1 + f2 + f3 + f4)
+    k = -kp_m * (p[P_AKP] * f1 + p[P_AKP + 1] * f2 + p[P_AKP + 2] * f3 + p[P_AKP + 3] * f4)
     an = k * 2.0 * (qx * qz + qw * qy) - p[P_KFX] * vn
     ae = k * 2.0 * (qy * qz - qw * qx) - p[P_KFY] * ve
     ad = k * (1.0 - 2.0 * (qx * qx + qy * qy)) + p[P_G] - p[P_KFZ] * vd
@@ -200,7 +204,8 @@ def _ground_contact(x, p):
         return False
     w1, w2, w3, w4 = x[13], x[14], x[15], x[16]
     # sum(...) in Python starts from the integer 0: 0 + f1 == f1 (up to the sign of a zero)
-    thrust = p[P_KP] * (0.0 + w1 * abs(w1) + w2 * abs(w2) + w3 * abs(w3) + w4 * abs(w4))
+    thrust = p[P_KP] * (0.0 + p[P_AKP] * (w1 * abs(w1)) + p[P_AKP + 1] * (w2 * abs(w2))
+                        + p[P_AKP + 2] * (w3 * abs(w3)) + p[P_AKP + 3] * (w4 * abs(w4)))
     lift = thrust * (1.0 - 2.0 * (x[7] * x[7] + x[8] * x[8]))
     if x[5] > 0.0 or lift <= p[P_WEIGHT]:
         _put_on_ground(x)
@@ -325,7 +330,8 @@ def _battery(w, p, dt):
     a4 = _cube(w[16])
     if a1 < 0.0 or a2 < 0.0 or a3 < 0.0 or a4 < 0.0:
         return ST_OVERFLOW
-    power = (a1 + a2 + a3 + a4) * p[P_KD] / p[P_EFF]
+    power = (p[P_BKD] * a1 + p[P_BKD + 1] * a2 + p[P_BKD + 2] * a3 + p[P_BKD + 3] * a4) \
+        * p[P_KD] / p[P_EFF]
     r, av, cells, cap, soc0 = p[P_RES], p[P_AV], p[P_CELLS], p[P_CAP], p[P_SOC0]
     e = cells * _ocv_cell(soc0 - w[W_USED] / cap, p) - av * r
     disc = e * e - 4.0 * r * power

@@ -76,6 +76,7 @@ class ThesisParams:
             self.full_terms,
             a.kftx_n_s_m / a.mass_kg, a.kfty_n_s_m / a.mass_kg, a.kftz_n_s_m / a.mass_kg,
             a.kfax_nm_s2_rad2, a.kfay_nm_s2_rad2, a.kfaz_nm_s2_rad2,
+            *a.rotor_kp_scale,
         ))
 
 
@@ -85,7 +86,7 @@ def state_derivative(x: Sequence[float], omega: Sequence[float], params: ThesisP
     Plain floats, no numpy: it is called four times per RK4 step.
     """
     (kp_m, g, r1, r2, r3, r4, a_x, a_y, a_z, ixi, iyi, izi,
-     eps, eta, mu, rho, full, kfx, kfy, kfz, kax, kay, kaz) = params._c
+     eps, eta, mu, rho, full, kfx, kfy, kfz, kax, kay, kaz, a1, a2, a3, a4) = params._c
     _, vn, _, ve, d, vd, phi, dphi, th, dth, psi, dpsi = x
     w1, w2, w3, w4 = omega
     f1, f2, f3, f4 = w1 * abs(w1), w2 * abs(w2), w3 * abs(w3), w4 * abs(w4)
@@ -93,7 +94,7 @@ def state_derivative(x: Sequence[float], omega: Sequence[float], params: ThesisP
     tx = r1[0] * f1 + r2[0] * f2 + r3[0] * f3 + r4[0] * f4
     ty = r1[1] * f1 + r2[1] * f2 + r3[1] * f3 + r4[1] * f4
     tz = r1[2] * f1 + r2[2] * f2 + r3[2] * f3 + r4[2] * f4
-    k = -kp_m * (f1 + f2 + f3 + f4)  # -U1/m
+    k = -kp_m * (a1 * f1 + a2 * f2 + a3 * f3 + a4 * f4)  # -U1/m (a_i: rotor_kp_scale)
     cf, sf = math.cos(phi), math.sin(phi)
     ct, st = math.cos(th), math.sin(th)
     cp, sp = math.cos(psi), math.sin(psi)
