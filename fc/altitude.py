@@ -43,9 +43,11 @@ MIN_TILT_COS = 0.2  # cosφ·cosθ below this (tilt > ~78°) is not divided by
 
 @dataclass(frozen=True, slots=True)
 class AltitudeGains:
-    c1: float = 20.0          # 1/s, first-step gain
-    c2: float = 60.0          # 1/s, second-step gain
-    lam: float = 1.0          # λ1, inverse adaptation gain (thesis value)
+    # defaults: the gains the flying vehicle starts with (ABS_C1, ABS_C2, ABS_LAM1;
+    # docs/control.md, "Default gains"); the thesis reproduction sets its own
+    c1: float = 10.0          # 1/s, first-step gain
+    c2: float = 30.0          # 1/s, second-step gain
+    lam: float = 10.0         # λ1, inverse adaptation gain (the thesis's is 1)
     variant: str = "tuning"   # "tuning" (one estimate) or "thesis" (ε̂ and ε̂2)
     norm_1_m2: float = 1.0    # ν, regressor normalisation of the tuning variant, 1/m²
     adapt: bool = True

@@ -29,8 +29,10 @@ from vehicle.types import Reference
 
 @dataclass(frozen=True, slots=True)
 class AngleGains:
-    c_a: float = 20.0   # 1/s, first-step gain (c3, c5, c7)
-    c_b: float = 60.0   # 1/s, second-step gain (c4, c6, c8)
+    # defaults: the gains the flying vehicle starts with (ABS_C3..C8; docs/control.md,
+    # "Default gains": the loop stays stable with a motor up to 0.13 s slow)
+    c_a: float = 10.0   # 1/s, first-step gain (c3, c5, c7)
+    c_b: float = 30.0   # 1/s, second-step gain (c4, c6, c8)
     lam: float = 1.0    # λ2..λ4, inverse adaptation gain (thesis value)
     adapt: bool = True
     est_bound: float = 50.0  # |ϑ̂| bound, 1/s²

@@ -19,12 +19,16 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Callable, NamedTuple
 
 from fc.commands import (ACCEPTED, Arm, AttitudeTarget, ChangeSpeed, ClearMission, Command,
                          CommandResult, ConditionYaw, Disarm, FlightMode, GuidedTarget, Land,
                          LoadMission, ManualControl, Result, ReturnToLaunch, SetCurrentItem,
                          SetHome, SetMode, StartMission, Takeoff)
 from fc.failsafe import FailsafeState, check_battery, check_fence, check_gcs, fence_ok_to_arm
+from fc.hover import (HOVER_LEARN_HZ, LEARN_AND_SAVE, LEARN_OFF, hover_learning_allowed,
+                      learn_hover, non_takeoff_throttle, pilot_throttle)
+from fc.land_detector import LandDetector
 from fc.mission_items import Mission
 from fc.params import ParamStore
 from fc.status import LandedState, Severity, StatusText, fast_frozen_init
@@ -34,7 +38,6 @@ from vehicle.types import PositionSetpoint, SensorSample, Vec3, ZERO3
 ARMABLE_MODES = {FlightMode.STABILIZE, FlightMode.ALT_HOLD, FlightMode.GUIDED, FlightMode.LOITER}
 MANUAL_THROTTLE_MODES = {FlightMode.STABILIZE, FlightMode.ALT_HOLD}
 MAX_PREARM_TILT_RAD = math.radians(25.0)
-LANDED_CONFIRM_S = 1.0
 TAKEOFF_DONE_M = 0.1
 MANUAL_STALE_S = 0.5
 ATTITUDE_TIMEOUT_S = 1.0
@@ -72,7 +75,8 @@ class FlyPosition:
 
 @dataclass(frozen=True, slots=True)
 class FlyAttitude:
-    """Lean angles and heading (rad); altitude held at alt_m (up, m) or thrust_frac given."""
+    """Lean angles and heading (rad); altitude held at alt_m (up, m) or thrust_frac given
+    (STABILIZE: the throttle as a fraction of the mixer's maximum thrust, ``fc.hover``)."""
 
     roll_rad: float
     pitch_rad: float
@@ -82,6 +86,20 @@ class FlyAttitude:
 
 
 Demand = MotorsOff | MotorsIdle | FlyPosition | FlyAttitude
+
+
+class ControlFeedback(NamedTuple):
+    """What the laws and the mixer did on the previous tick (FlightController -> Commander):
+    all the land detector and the hover learner know of the vehicle's thrust."""
+
+    thrust_frac: float = 0.0       # thrust commanded, fraction of the mixer's maximum thrust
+    at_lower_limit: bool = False   # the mixer's lower thrust limit was hit (MixerLimits.thrust_low)
+    climb_ref_m_s: float = 0.0     # rate of the altitude reference (command filter), up, m/s
+    roll_ref_rad: float = 0.0      # the attitude references the laws were given
+    pitch_ref_rad: float = 0.0
+
+
+NO_FEEDBACK = ControlFeedback()
 fast_frozen_init(FlyPosition)   # one or two per tick
 fast_frozen_init(FlyAttitude)
 _MOTORS_OFF, _MOTORS_IDLE = MotorsOff(), MotorsIdle()   # fieldless: one instance each
@@ -106,6 +124,8 @@ class _Cfg:
     stick_yaw_rate_rad_s: float
     loit_speed_m_s: float
     arm_volt: float
+    hover_learn: int
+    hover_param: float
 
     @staticmethod
     def of(p: ParamStore) -> "_Cfg":
@@ -116,7 +136,8 @@ class _Cfg:
                     p.get("PILOT_SPEED_DN") / 100.0 or up,
                     math.radians(p.get("ANGLE_MAX") / 100.0), math.radians(p.get("ACRO_Y_RATE")),
                     p.get("LOIT_SPEED") / 100.0,
-                    p.get("BATT_ARM_VOLT") or p.get("BATT_LOW_VOLT"))
+                    p.get("BATT_ARM_VOLT") or p.get("BATT_LOW_VOLT"),
+                    int(p.get("MOT_HOVER_LEARN")), p.get("MOT_THST_HOVER"))
 
 
 def _rejected(result: Result, reason: str) -> CommandResult:
@@ -157,7 +178,6 @@ class Commander:
         self._alt_hold_m = 0.0
         self._manual: ManualControl | None = None
         self._manual_s = -math.inf
-        self._landed_since_s: float | None = None
         self._armed_idle_since_s = 0.0
         self._rtl_phase = ""
         self._rtl_phase_since_s = 0.0
@@ -176,6 +196,15 @@ class Commander:
         self._checks_quiet = (math.inf, -math.inf)  # (from, until): sim times with no check due
         self._last_demand: FlyPosition | None = None
         self._fly = {mode: getattr(self, name) for mode, name in _FLY_METHOD.items()}
+        self._land = LandDetector()
+        self._prev_demand: Demand = _MOTORS_OFF   # what the laws flew on the previous tick
+        self.hover_frac = params.get("MOT_THST_HOVER")  # learnt hover thrust (fc.hover)
+        self._hover_in_store = self.hover_frac  # the value last written to MOT_THST_HOVER
+        self._hover_saved = self.hover_frac     # ... and last saved (MOT_HOVER_LEARN 2)
+        self._hover_slot = -1                   # last 100 Hz sim-time slot the learner ran
+        # called with (name, value) when a learnt parameter is saved (MOT_HOVER_LEARN 2, on
+        # disarm): fc-sim persists it like a PARAM_SET
+        self.on_param_saved: Callable[[str, float], None] | None = None
 
     def _cfg(self) -> _Cfg:
         """The per-tick parameters, re-read only when the ParamStore version moved."""
@@ -298,7 +327,6 @@ class Commander:
         self._target_pos = (n, e, self.home_ned_m[2] - cmd.alt_m)
         self._target_vel = ZERO3
         self.landed = LandedState.TAKEOFF
-        self._landed_since_s = None
         self.say(f"Takeoff to {cmd.alt_m:.1f} m")
         return ACCEPTED
 
@@ -474,7 +502,22 @@ class Commander:
         self.armed = False
         self.landed = LandedState.ON_GROUND
         self._target_pos = None
+        self._land.reset()
         self.say(text)
+        self._store_hover(save=True)
+
+    def _store_hover(self, save: bool = False) -> None:
+        """Write the learnt hover thrust to MOT_THST_HOVER (learning on); on disarm with
+        MOT_HOVER_LEARN 2 also save it (ArduCopter: save_params_on_disarm)."""
+        learn = self._cfg().hover_learn
+        if learn == LEARN_OFF:
+            return
+        if self.hover_frac != self._hover_in_store:
+            self._hover_in_store = self.params.set("MOT_THST_HOVER", self.hover_frac)
+        if save and learn == LEARN_AND_SAVE and self._hover_saved != self.hover_frac:
+            self._hover_saved = self.hover_frac
+            if self.on_param_saved is not None:
+                self.on_param_saved("MOT_THST_HOVER", self.hover_frac)
 
     def plant_lost(self) -> None:
         """The plant stopped answering: fail safe per FS_PLANT_ACTION."""
@@ -486,15 +529,20 @@ class Commander:
             self._enter(FlightMode.LAND)
 
     # ------------------------------------------------------------------ per tick
-    def step(self, sample: SensorSample, last_thrust_n: float, weight_n: float) -> Demand:
-        """Decide this tick's demand from the current sample (simulation time)."""
+    def step(self, sample: SensorSample, fb: ControlFeedback = NO_FEEDBACK) -> Demand:
+        """Decide this tick's demand from the current sample (simulation time) and what the
+        laws and the mixer did on the previous tick (``fb``)."""
         self._tick_dt_s = max(0.0, sample.time_s - self._now) if self._sample else 0.0
         self._now = sample.time_s
         self._sample = sample
+        d = self._prev_demand = self._step(sample, fb)
+        return d
+
+    def _step(self, sample: SensorSample, fb: ControlFeedback) -> Demand:
         if not self.armed:
             self._hold_here()
             return _MOTORS_OFF
-        self._update_landed(sample, last_thrust_n, weight_n)
+        self._update_landed(sample, fb)
         self._check_failsafes(sample)
         if not self.armed:
             return _MOTORS_OFF
@@ -504,19 +552,21 @@ class Commander:
                 self._disarm("Auto-disarm: landed")
                 return _MOTORS_OFF
             if self.mode in MANUAL_THROTTLE_MODES or self.mode == FlightMode.LOITER:
-                throttle = self._sticks().z
-                if throttle > 0.55 or (self.mode == FlightMode.STABILIZE and throttle > 0.05):
-                    self.landed = LandedState.TAKEOFF  # pilot takes off
-                    self._alt_hold_m = -sample.pos_ned_m[2]
-                else:
+                z = self._sticks().z
+                if self.mode == FlightMode.STABILIZE:   # the throttle clears "landed"
+                    up = pilot_throttle(z, self.hover_frac) > non_takeoff_throttle(self.hover_frac)
+                else:                                    # a climb is asked for
+                    up = self._climb_from_throttle(z) > 0.0
+                if not up:
                     return _MOTORS_IDLE
+                self.landed = LandedState.TAKEOFF  # the pilot takes off
+                self._alt_hold_m = -sample.pos_ned_m[2]
             elif self.mode == FlightMode.AUTO:
                 demand = self._fly_AUTO(sample)
                 sp = getattr(demand, "setpoint", None)
                 if sp is None or sp.pos_ned_m is None or sp.pos_ned_m[2] > sample.pos_ned_m[2] - 0.3:
                     return _MOTORS_IDLE  # the mission does not ask to climb (yet)
                 self.landed = LandedState.TAKEOFF
-                self._landed_since_s = None
                 return demand
             else:
                 self._hold_here()
@@ -568,9 +618,11 @@ class Commander:
                                                    and action.mode == FlightMode.RTL):
                 self._enter(action.mode)  # LAND is never upgraded to RTL
 
-    def _update_landed(self, s: SensorSample, thrust_n: float, weight_n: float) -> None:
+    def _update_landed(self, s: SensorSample, fb: ControlFeedback) -> None:
+        """Take-off completion, the land detector (``fc.land_detector``) and the hover
+        learner (``fc.hover``); none of them knows the modelled airframe."""
         if self.landed == LandedState.ON_GROUND:
-            self._landed_since_s = None
+            self._land.reset()
             return
         if self.landed == LandedState.TAKEOFF:
             if self.mode == FlightMode.AUTO:
@@ -579,26 +631,59 @@ class Commander:
             elif self._target_pos is not None and \
                     abs(s.pos_ned_m[2] - self._target_pos[2]) < TAKEOFF_DONE_M:
                 self.landed = LandedState.IN_AIR
-        # cheapest test first: in flight the thrust is near the weight
-        v = s.vel_ned_m_s
-        if thrust_n < 0.75 * weight_n and self.landed != LandedState.TAKEOFF \
-                and abs(v[2]) < 0.15 and math.hypot(v[0], v[1]) < 0.3:
-            descending_mode = self.mode == FlightMode.LAND or (
-                self.mode == FlightMode.RTL and self._rtl_phase == "land") or (
-                self.mode == FlightMode.AUTO and self._auto_descending)
-            if self._landed_since_s is None:
-                self._landed_since_s = self._now
-            elif self._now - self._landed_since_s >= LANDED_CONFIRM_S:
-                self.landed = LandedState.ON_GROUND
-                self._armed_idle_since_s = self._now
-                if descending_mode:
-                    if self.mode == FlightMode.AUTO and self._executor is not None:
-                        self._fly_AUTO(s)  # let the mission see the touchdown (item reached)
-                    self._disarm("Land complete: disarming")
-                else:
-                    self.say("Landed")
+        self._learn_hover(s, fb)
+        roll, pitch, _ = s.euler_rad
+        rr, pr = fb.roll_ref_rad, fb.pitch_ref_rad
+        if not self._land.update(self._tick_dt_s, s.vel_ned_m_s, s.gyro_b_rad_s,
+                                 fb.at_lower_limit, self._descent_demanded(s, fb),
+                                 math.hypot(rr, pr), math.hypot(roll - rr, pitch - pr)):
+            return
+        self._land.reset()
+        self.landed = LandedState.ON_GROUND
+        self._armed_idle_since_s = self._now
+        if self.mode == FlightMode.LAND or (self.mode == FlightMode.RTL and self._rtl_phase == "land") \
+                or (self.mode == FlightMode.AUTO and self._auto_descending):
+            if self.mode == FlightMode.AUTO and self._executor is not None:
+                self._fly_AUTO(s)  # let the mission see the touchdown (item reached)
+            self._disarm("Land complete: disarming")
         else:
-            self._landed_since_s = None
+            self.say("Landed")
+
+    def _descent_demanded(self, s: SensorSample, fb: ControlFeedback) -> bool:
+        """ArduCopter's "throttle mix at minimum" condition of the land detector: the laws
+        were asked to go down (a landing descent, a target below the vehicle, a falling
+        altitude reference), or, with a manual throttle, the stick is at zero."""
+        d = self._prev_demand
+        t = type(d)
+        if t is FlyPosition:
+            if d.descent_m_s is not None or fb.climb_ref_m_s < 0.0:
+                return True
+            pos = d.setpoint.pos_ned_m
+            return pos[2] > s.pos_ned_m[2] if pos is not None else d.setpoint.vel_ned_m_s[2] > 0.0
+        if t is FlyAttitude:
+            if d.thrust_frac is not None:
+                return d.thrust_frac <= 0.0
+            return fb.climb_ref_m_s < 0.0 or (d.alt_m is not None and d.alt_m < -s.pos_ned_m[2])
+        return False
+
+    def _learn_hover(self, s: SensorSample, fb: ControlFeedback) -> None:
+        """MOT_THST_HOVER learnt at 100 Hz of simulation time (``fc.hover``); a value set over
+        MAVLink since the last write is taken over first."""
+        cfg = self._cfg()
+        if cfg.hover_param != self._hover_in_store:   # set by the user (PARAM_SET, file)
+            self.hover_frac = self._hover_in_store = cfg.hover_param
+        slot = int(self._now * HOVER_LEARN_HZ + 1e-9)
+        if slot == self._hover_slot:
+            return
+        self._hover_slot = slot
+        if cfg.hover_learn == LEARN_OFF or self.mode == FlightMode.STABILIZE:
+            return
+        roll, pitch, _ = s.euler_rad
+        if hover_learning_allowed(fb.climb_ref_m_s, s.vel_ned_m_s[2], roll, pitch,
+                                  fb.thrust_frac):
+            self.hover_frac = learn_hover(self.hover_frac, fb.thrust_frac, 1.0 / HOVER_LEARN_HZ)
+            if slot % int(HOVER_LEARN_HZ) == 0:   # the live value readable over MAVLink (1 Hz)
+                self._store_hover()
 
     def _sticks(self) -> ManualControl:
         if self._manual is None or self._now - self._manual_s > MANUAL_STALE_S:
@@ -629,7 +714,9 @@ class Commander:
         sticks = self._sticks()
         roll, pitch = self._stick_attitude(sticks)
         yaw = self._stick_yaw(sticks, self._dt(s))
-        return FlyAttitude(roll, pitch, yaw, None, thrust_frac=sticks.z)
+        # the stick through ArduCopter's throttle curve: mid-stick is the learnt hover thrust
+        return FlyAttitude(roll, pitch, yaw, None, thrust_frac=pilot_throttle(sticks.z,
+                                                                           self.hover_frac))
 
     def _fly_ALT_HOLD(self, s: SensorSample) -> Demand:
         sticks = self._sticks()

@@ -17,7 +17,8 @@ from dataclasses import replace
 from typing import Callable
 
 from fc.backend import load_kernel, resolve_backend
-from fc.commander import Commander, Demand, FlyAttitude, FlyPosition, MotorsIdle, MotorsOff
+from fc.commander import (NO_FEEDBACK, Commander, ControlFeedback, Demand, FlyAttitude,
+                          FlyPosition, MotorsIdle, MotorsOff)
 from fc.command_filter import FilterState
 from fc.controller import (FlightMemory, ReferenceFilters, backstepping_step, initial_memory,
                            position_control_step, shape_references)
@@ -85,7 +86,10 @@ class FlightController:
         self.model = model
         self.dt_s = 1.0 / rate_hz
         self.mixer = Mixer.from_airframe(model, geometry)
+        self._max_thrust_n = self.mixer.max_thrust_n
         self.commander = Commander(params)
+        self._law_model = model    # the model with the mass the vehicle has shown (_hover_mass)
+        self._law_hover = None     # the hover thrust fraction _law_model was made for
         self._gains_cache: dict[tuple[float, float | None], ControllerGains] = {}
         self._base_gains = controller_gains(params)
         self._memory: FlightMemory | None = None
@@ -93,6 +97,8 @@ class FlightController:
         self._jit = load_kernel() if self.backend == "numba" else None
         if self._jit is not None:
             self._state = self._jit.new_state()
+            jit = self._jit
+            self._fb_idx = [jit.S_ALT + 1, jit.S_ROLL, jit.S_PITCH]  # reference rate, angles
             self._jit_params = self._jit.pack_params(self._base_gains, model, self.mixer,
                                                      self.dt_s)
             self._mem_src = _MEM_NONE
@@ -142,6 +148,21 @@ class FlightController:
         if self._jit is not None:
             self._jit_params = self._jit.pack_params(self._base_gains, self.model, self.mixer,
                                                      self.dt_s)
+            self._law_hover = None   # the new array has the model's mass: set it again
+
+    def _hover_mass(self) -> None:
+        """The altitude law's m (eq. 4-10) is the mass the vehicle has shown it has: the
+        learnt hover thrust (``Commander.hover_frac`` x the mixer's maximum thrust) / g, not
+        the model's; ArduCopter's altitude controller likewise feeds MOT_THST_HOVER
+        forward. Equal to the model's mass while MOT_THST_HOVER is the model's prior."""
+        hover = self.commander.hover_frac
+        if hover == self._law_hover:
+            return
+        self._law_hover = hover
+        mass = hover * self._max_thrust_n / self.model.gravity_m_s2
+        self._law_model = replace(self.model, mass_kg=mass)
+        if self._jit is not None:
+            self._jit_params[self._jit.P_MASS] = mass
 
     @property
     def memory(self) -> FlightMemory | None:
@@ -216,8 +237,7 @@ class FlightController:
             return self.last_cmd
         self.last_sample = sample
         last_cmd = self.last_cmd
-        thrust = last_cmd.achieved.thrust_n if last_cmd.achieved else 0.0
-        demand = self.commander.step(sample, thrust, self.model.weight_n)
+        demand = self.commander.step(sample, self._feedback(last_cmd))
         self.last_demand = demand
         limits = last_cmd.limits
         if isinstance(demand, (MotorsOff, MotorsIdle)):
@@ -234,14 +254,19 @@ class FlightController:
             cmd = MotorCommand(sample.time_s, omega, NO_LIMITS,
                                self.mixer.forces_to_control(forces, sample.time_s))
         elif self._jit is not None:
+            if self.commander.hover_frac != self._law_hover:
+                self._hover_mass()
             cmd = self._fly_jit(sample, demand, limits, publish)
         else:
+            if self.commander.hover_frac != self._law_hover:
+                self._hover_mass()
             if self._memory is None:
                 self._memory = initial_memory(sample)
             if isinstance(demand, FlyPosition):
                 gains = self._gains(demand.speed_m_s, demand.descent_m_s)
                 u, self._memory, _ = position_control_step(sample, demand.setpoint, self._memory,
-                                                           gains, self.model, limits, self.dt_s)
+                                                           gains, self._law_model, limits,
+                                                           self.dt_s)
             else:
                 u = self._fly_attitude(sample, demand, limits)
             cmd = self.mixer.mix(u)
@@ -249,6 +274,26 @@ class FlightController:
                 publish(cmd.omega_rad_s)
         self.last_cmd = cmd
         return cmd
+
+    def _feedback(self, cmd: MotorCommand) -> ControlFeedback:
+        """What the last tick's laws and mixer did, for the commander's land detector and
+        hover learner: thrust as a fraction of the mixer's maximum, the lower-limit flag,
+        the altitude reference's rate and the attitude references. Nothing of the model."""
+        if self.last_demand.__class__ in (MotorsOff, MotorsIdle) or cmd.achieved is None:
+            return NO_FEEDBACK
+        frac = cmd.achieved.thrust_n / self._max_thrust_n
+        mem = self._memory
+        if self._jit is not None:
+            if self._mem_src == _MEM_ARRAYS:
+                climb, roll, pitch = self._state[self._fb_idx].tolist()
+                return ControlFeedback(frac, cmd.limits.thrust_low, climb, roll, pitch)
+            if self._mem_src != _MEM_OBJECT:   # (the Python backend's memory is that object)
+                mem = None
+        if mem is None:
+            return ControlFeedback(frac, cmd.limits.thrust_low)
+        f = mem.filters
+        return ControlFeedback(frac, cmd.limits.thrust_low, f.alt.rate, f.roll.value,
+                               f.pitch.value)
 
     def _fly_jit(self, sample: SensorSample, demand: FlyPosition | FlyAttitude,
                  limits, publish=None) -> MotorCommand:
@@ -315,11 +360,11 @@ class FlightController:
         pg = gains.position
         target, filters = shape_references(alt, d.roll_rad, d.pitch_rad, d.yaw_rad, filters, gains,
                                            self.dt_s, (pg.climb_max_m_s, pg.descent_max_m_s))
-        u, est = backstepping_step(sample, target, mem.estimates, gains, self.model, limits,
+        u, est = backstepping_step(sample, target, mem.estimates, gains, self._law_model, limits,
                                    self.dt_s)
-        if d.thrust_frac is not None:  # STABILIZE: throttle sets thrust (0.5 = hover), tilt-boosted
+        if d.thrust_frac is not None:  # STABILIZE: throttle (fraction of the maximum thrust),
             tilt = max(math.cos(sample.euler_rad[0]) * math.cos(sample.euler_rad[1]), 0.5)
-            u = ControlOutput(u.time_s, 2.0 * d.thrust_frac * self.model.weight_n / tilt,
+            u = ControlOutput(u.time_s, d.thrust_frac * self._max_thrust_n / tilt,  # boosted
                               u.torque_b_nm)
             est = AdaptiveEstimates(mem.estimates.eps1, mem.estimates.eps2, est.rho, est.eta,
                                     est.mu)

@@ -81,7 +81,7 @@ P_MAX_SPEED, P_MAX_ACCEL, P_CLIMB, P_DESCENT = 27, 28, 29, 30
 # command filters
 P_ATT_WN, P_ALT_WN, P_YAW_WN, P_ALT_ACC, P_ATT_ACC, P_YAW_ACC = 31, 32, 33, 34, 35, 36
 # the airframe the controller believes in, and the tick
-P_MASS, P_G, P_IX, P_IY, P_IZ, P_WEIGHT, P_DT = 37, 38, 39, 40, 41, 42, 43
+P_MASS, P_G, P_IX, P_IY, P_IZ, P_MAX_THRUST, P_DT = 37, 38, 39, 40, 41, 42, 43
 # mixer (mixer.mix.Mixer): ideal flag, A (row-major 4x4, F_i per u_j), B (row-major 4x4)
 P_IDEAL, P_A, P_B = 44, 45, 61
 P_F_MIN, P_F_MAX, P_KP, P_W_MIN, P_W_MAX = 77, 78, 79, 80, 81
@@ -176,7 +176,7 @@ def pack_params(gains: ControllerGains, model: Airframe, mixer, dt_s: float) -> 
                                                 gains.yaw_accel_limit_rad_s2)
     p[P_MASS], p[P_G] = model.mass_kg, model.gravity_m_s2
     p[P_IX], p[P_IY], p[P_IZ] = model.ix_kg_m2, model.iy_kg_m2, model.iz_kg_m2
-    p[P_WEIGHT], p[P_DT] = model.weight_n, dt_s
+    p[P_MAX_THRUST], p[P_DT] = mixer.max_thrust_n, dt_s
     p[P_IDEAL] = 1.0 if mixer.ideal else 0.0
     for i in range(4):
         for j in range(4):
@@ -682,9 +682,9 @@ def _finish(S, P, pd, vd, roll, pitch, yaw, gp, gq, gr, lim, dt, has_thrust, thr
     """Laws on the shaped target, estimates stored, STABILIZE override, mixer."""
     thrust, tx, ty, tz, eps1, eps2, rho, eta, mu = _backstepping(S, P, pd, vd, roll, pitch, yaw,
                                                                  gp, gq, gr, lim, dt)
-    if has_thrust:  # STABILIZE: throttle sets thrust (0.5 = hover), tilt-boosted
+    if has_thrust:  # STABILIZE: throttle (fraction of the maximum thrust), tilt-boosted
         tilt = _py_max(math.cos(roll) * math.cos(pitch), 0.5)
-        thrust = 2.0 * thrust_frac * P[P_WEIGHT] / tilt
+        thrust = thrust_frac * P[P_MAX_THRUST] / tilt
     else:                   # altitude estimates are only kept when the law sets the thrust
         S[S_EPS1] = eps1
         S[S_EPS2] = eps2

@@ -14,7 +14,20 @@ from dataclasses import dataclass, replace
 
 from fc.altitude import AltitudeGains
 from fc.attitude import AngleGains
-from vehicle.airframe import Airframe
+from fc.hover import HOVER_MAX, HOVER_MIN
+from vehicle.airframe import THESIS_AIRFRAME, Airframe
+
+
+def hover_prior(airframe: Airframe) -> float:
+    """MOT_THST_HOVER's default for a controller that believes ``airframe``: its weight as a
+    fraction of its maximum thrust (Table 3-1: 4.77 N of 19.1 N = 0.2496), within the
+    learner's bounds. Only the prior the first flight starts from (ArduCopter's default is
+    0.35, a typical quadrotor's): MOT_HOVER_LEARN learns the vehicle's own value."""
+    return min(max(airframe.weight_n / airframe.max_thrust_n, HOVER_MIN), HOVER_MAX)
+
+
+HOVER_DEFAULT = hover_prior(THESIS_AIRFRAME)
+_ALT, _ANG = AltitudeGains(), AngleGains()   # the laws' default gains: ABS_C1..C8, ABS_LAM1
 
 
 @dataclass(frozen=True, slots=True)
@@ -30,15 +43,15 @@ class ParamSpec:
 
 PARAM_SPECS: tuple[ParamSpec, ...] = (
     # --- adaptive backstepping (thesis ch. 4; gains are not given in the thesis) ---
-    ParamSpec("ABS_C1", 20.0, 0.1, 500.0, "1/s", "altitude step-1 gain c1 (eq. 4-6)"),
-    ParamSpec("ABS_C2", 60.0, 0.1, 500.0, "1/s", "altitude step-2 gain c2 (eq. 4-10)"),
-    ParamSpec("ABS_C3", 20.0, 0.1, 500.0, "1/s", "yaw step-1 gain c3 (eq. 4-17)"),
-    ParamSpec("ABS_C4", 60.0, 0.1, 500.0, "1/s", "yaw step-2 gain c4 (eq. 4-20)"),
-    ParamSpec("ABS_C5", 20.0, 0.1, 500.0, "1/s", "roll step-1 gain c5 (eq. 4-25)"),
-    ParamSpec("ABS_C6", 60.0, 0.1, 500.0, "1/s", "roll step-2 gain c6 (eq. 4-21)"),
-    ParamSpec("ABS_C7", 20.0, 0.1, 500.0, "1/s", "pitch step-1 gain c7 (eq. 4-30)"),
-    ParamSpec("ABS_C8", 60.0, 0.1, 500.0, "1/s", "pitch step-2 gain c8 (eq. 4-26)"),
-    ParamSpec("ABS_LAM1", 1.0, 1e-5, 1e3, "-", "altitude inverse adaptation gain λ1 (thesis value)"),
+    ParamSpec("ABS_C1", _ALT.c1, 0.1, 500.0, "1/s", "altitude step-1 gain c1 (eq. 4-6)"),
+    ParamSpec("ABS_C2", _ALT.c2, 0.1, 500.0, "1/s", "altitude step-2 gain c2 (eq. 4-10)"),
+    ParamSpec("ABS_C3", _ANG.c_a, 0.1, 500.0, "1/s", "yaw step-1 gain c3 (eq. 4-17)"),
+    ParamSpec("ABS_C4", _ANG.c_b, 0.1, 500.0, "1/s", "yaw step-2 gain c4 (eq. 4-20)"),
+    ParamSpec("ABS_C5", _ANG.c_a, 0.1, 500.0, "1/s", "roll step-1 gain c5 (eq. 4-25)"),
+    ParamSpec("ABS_C6", _ANG.c_b, 0.1, 500.0, "1/s", "roll step-2 gain c6 (eq. 4-21)"),
+    ParamSpec("ABS_C7", _ANG.c_a, 0.1, 500.0, "1/s", "pitch step-1 gain c7 (eq. 4-30)"),
+    ParamSpec("ABS_C8", _ANG.c_b, 0.1, 500.0, "1/s", "pitch step-2 gain c8 (eq. 4-26)"),
+    ParamSpec("ABS_LAM1", _ALT.lam, 1e-5, 1e3, "-", "altitude inverse adaptation gain λ1 (thesis: 1)"),
     ParamSpec("ABS_LAM2", 1.0, 1e-6, 1e3, "-", "yaw inverse adaptation gain λ2 (thesis value)"),
     ParamSpec("ABS_LAM3", 1.0, 1e-6, 1e3, "-", "roll inverse adaptation gain λ3 (thesis value)"),
     ParamSpec("ABS_LAM4", 1.0, 1e-6, 1e3, "-", "pitch inverse adaptation gain λ4 (thesis value)"),
@@ -73,6 +86,10 @@ PARAM_SPECS: tuple[ParamSpec, ...] = (
     ParamSpec("DISARM_DELAY", 10.0, 0.0, 127.0, "s", "auto-disarm on the ground after this (0: never)", True),
     ParamSpec("GUID_TIMEOUT", 3.0, 0.1, 5.0, "s", "GUIDED velocity/attitude target timeout"),
     ParamSpec("MOT_SPIN_ARM", 0.10, 0.0, 0.2, "-", "armed idle rotor speed, fraction of the speed range"),
+    ParamSpec("MOT_THST_HOVER", HOVER_DEFAULT, 0.125, 0.6875, "-",
+              "thrust to hover, fraction of the maximum thrust (learnt with MOT_HOVER_LEARN)"),
+    ParamSpec("MOT_HOVER_LEARN", 2, 0, 2, "-",
+              "hover thrust learning: 0 off, 1 learn, 2 learn and save on disarm", True),
     ParamSpec("FS_PLANT_ACTION", 1, 0, 1, "-", "plant link lost: 0 cut motors and disarm, 1 land", True),
     # --- failsafes (ArduCopter names, units, meanings; defaults: docs/safety.md) ---
     ParamSpec("FS_GCS_ENABLE", 1, 0, 7, "-", "GCS heartbeat lost: 0 off, 1 RTL, 2 continue AUTO else RTL, 5 LAND", True),
@@ -97,6 +114,15 @@ PARAM_SPECS: tuple[ParamSpec, ...] = (
 SPEC_BY_NAME: dict[str, ParamSpec] = {s.name: s for s in PARAM_SPECS}
 
 
+def param_specs(airframe: Airframe = THESIS_AIRFRAME) -> tuple[ParamSpec, ...]:
+    """The table with the defaults that depend on the controller's airframe (MOT_THST_HOVER:
+    ``hover_prior``); PARAM_SPECS itself is the table for Table 3-1."""
+    if airframe == THESIS_AIRFRAME:
+        return PARAM_SPECS
+    return tuple(replace(s, default=hover_prior(airframe)) if s.name == "MOT_THST_HOVER" else s
+                 for s in PARAM_SPECS)
+
+
 class ParamError(ValueError):
     """A parameter set was refused; the stored value is unchanged."""
 
@@ -116,6 +142,12 @@ class ParamStore:
         self.version = 0
         for name, value in (overrides or {}).items():
             self.set(name, value)
+
+    @classmethod
+    def for_airframe(cls, airframe: Airframe,
+                     overrides: dict[str, float] | None = None) -> "ParamStore":
+        """The store of a controller that believes ``airframe`` (``param_specs``)."""
+        return cls(param_specs(airframe), overrides)
 
     @property
     def names(self) -> list[str]:

@@ -117,7 +117,15 @@ def main(rate_hz, speedup, plant, frame, parm_file, params, airframe_file, home_
          no_param_store=False, signing_key_file=None, tlog_path=None,
          plant_backend=None, plant_link=None, cpu_affinity=None, backend="auto") -> None:
     """Fly the thesis's adaptive backstepping controller, reachable over MAVLink like an ArduCopter."""
-    store = ParamStore()
+    try:
+        airframe = load_airframe(airframe_file)
+    except (OSError, ValueError) as exc:
+        raise click.BadParameter(str(exc), param_hint="--airframe") from None
+    if not airframe.uniform_rotors:
+        raise click.BadParameter(
+            f"{airframe_file}: rotor_kp_scale/rotor_kd_scale describe a plant, not the "
+            "controller's model: pass this file with --plant-airframe", param_hint="--airframe")
+    store = ParamStore.for_airframe(airframe)
     storage = None
     if not (in_process or no_param_store):  # precedence: defaults < store < --params < --param
         from fcsim.param_storage import ParamStorage, ParamStoreError, default_store_path
@@ -140,10 +148,6 @@ def main(rate_hz, speedup, plant, frame, parm_file, params, airframe_file, home_
             click.echo(f"--params: skipped {len(unknown)} parameters this vehicle does not have: "
                        f"{', '.join(unknown[:10])}{' ...' if len(unknown) > 10 else ''}", err=True)
     _parse_params(params, store)
-    try:
-        airframe = load_airframe(airframe_file)
-    except (OSError, ValueError) as exc:
-        raise click.BadParameter(str(exc), param_hint="--airframe") from None
     home = _parse_home(home_text)
     from fc.backend import resolve_backend
     try:

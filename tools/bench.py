@@ -764,10 +764,10 @@ def bench_components(b: Bench) -> None:
     FlightLoop(fc, port, [scen], speedup=0).run(12.0)      # flying, hovering at 5 m
     sample = fc.last_sample
     omega = fc.last_cmd.omega_rad_s
-    weight = THESIS_AIRFRAME.weight_n
     thrust = fc.last_cmd.achieved.thrust_n
     tick = _per_call_us(lambda: fc.tick(sample, None, True), n)
-    commander = _per_call_us(lambda: fc.commander.step(sample, thrust, weight), n)
+    feedback = fc._feedback(fc.last_cmd)
+    commander = _per_call_us(lambda: fc.commander.step(sample, feedback), n)
     # what the tick does after its publish callback has sent the SERVO (the MotorCommand
     # of the kernel's result): off the critical path, it overlaps the plant step
     from fc import laws_jit

@@ -3,14 +3,14 @@ import math
 
 import pytest
 
-from fc.commander import Commander, FlyPosition, MotorsIdle, MotorsOff
+from fc.commander import Commander, ControlFeedback, FlyPosition, MotorsIdle, MotorsOff
 from fc.commands import (Arm, ConditionYaw, Disarm, FlightMode, GuidedTarget, ManualControl,
                          Result, SetMode, Takeoff)
 from fc.params import ParamStore
 from fc.status import LandedState
 from vehicle.types import SensorSample
 
-W = 0.486 * 9.81
+FLYING = ControlFeedback(thrust_frac=0.25)  # what the laws did last tick: about a hover
 
 
 def sample(t=0.0, pos=(0.0, 0.0, 0.0), vel=(0.0, 0.0, 0.0), euler=(0.0, 0.0, 0.0)):
@@ -19,7 +19,7 @@ def sample(t=0.0, pos=(0.0, 0.0, 0.0), vel=(0.0, 0.0, 0.0), euler=(0.0, 0.0, 0.0
 
 def ready(mode=FlightMode.GUIDED):
     c = Commander(ParamStore())
-    c.step(sample(), 0.0, W)
+    c.step(sample())
     assert c.handle(SetMode(mode)).ok
     return c
 
@@ -27,13 +27,13 @@ def ready(mode=FlightMode.GUIDED):
 def test_boots_disarmed_in_stabilize_with_motors_off():
     c = Commander(ParamStore())
     assert c.mode == FlightMode.STABILIZE and not c.armed
-    assert isinstance(c.step(sample(), 0.0, W), MotorsOff)
+    assert isinstance(c.step(sample()), MotorsOff)
 
 
 def test_arm_in_guided_idles_on_ground():
     c = ready()
     assert c.handle(Arm()).ok and c.armed
-    assert isinstance(c.step(sample(0.002), 0.0, W), MotorsIdle)
+    assert isinstance(c.step(sample(0.002)), MotorsIdle)
     assert any("Arming" in e.text for e in c.drain_events())
 
 
@@ -53,7 +53,7 @@ def test_unknown_mode_unsupported_and_auto_without_mission_fails():
 
 def test_prearm_refuses_leaning_vehicle_unless_forced():
     c = Commander(ParamStore())
-    c.step(sample(euler=(0.6, 0.0, 0.0)), 0.0, W)
+    c.step(sample(euler=(0.6, 0.0, 0.0)))
     c.handle(SetMode(FlightMode.GUIDED))
     r = c.handle(Arm())
     assert r.result == Result.FAILED and "leaning" in r.reason and not c.armed
@@ -81,7 +81,7 @@ def test_takeoff_needs_arming_and_guided():
     assert c.handle(Takeoff(3.0)).result == Result.FAILED
     c.handle(Arm())
     assert c.handle(Takeoff(3.0)).ok and c.landed == LandedState.TAKEOFF
-    d = c.step(sample(0.01), 0.0, W)
+    d = c.step(sample(0.01))
     assert isinstance(d, FlyPosition) and d.setpoint.pos_ned_m == (0.0, 0.0, -3.0)
 
 
@@ -89,7 +89,7 @@ def test_disarm_in_flight_needs_force():
     c = ready()
     c.handle(Arm())
     c.handle(Takeoff(3.0))
-    c.step(sample(0.01, pos=(0, 0, -3.0)), W, W)
+    c.step(sample(0.01, pos=(0, 0, -3.0)), FLYING)
     r = c.handle(Disarm())
     assert r.result == Result.DENIED and c.armed
     assert c.handle(Disarm(force=True)).ok and not c.armed
@@ -99,11 +99,11 @@ def test_nan_setpoint_denied_and_target_kept():
     c = ready()
     c.handle(Arm())
     c.handle(Takeoff(3.0))
-    c.step(sample(0.01, pos=(0, 0, -3.0)), W, W)
+    c.step(sample(0.01, pos=(0, 0, -3.0)), FLYING)
     assert c.handle(GuidedTarget(pos_ned_m=(5.0, 0.0, -3.0))).ok
     r = c.handle(GuidedTarget(pos_ned_m=(math.nan, 0.0, -3.0)))
     assert r.result == Result.DENIED
-    d = c.step(sample(0.02, pos=(0, 0, -3.0)), W, W)
+    d = c.step(sample(0.02, pos=(0, 0, -3.0)), FLYING)
     assert d.setpoint.pos_ned_m == (5.0, 0.0, -3.0)
 
 
@@ -116,11 +116,11 @@ def test_velocity_target_times_out_to_hold():
     c = ready()
     c.handle(Arm())
     c.handle(Takeoff(3.0))
-    c.step(sample(0.01, pos=(0, 0, -3.0)), W, W)
+    c.step(sample(0.01, pos=(0, 0, -3.0)), FLYING)
     assert c.handle(GuidedTarget(vel_ned_m_s=(1.0, 0.0, 0.0))).ok
-    d = c.step(sample(1.0, pos=(1, 0, -3.0)), W, W)
+    d = c.step(sample(1.0, pos=(1, 0, -3.0)), FLYING)
     assert d.setpoint.pos_ned_m is None and d.setpoint.vel_ned_m_s == (1.0, 0.0, 0.0)
-    d = c.step(sample(3.5, pos=(3, 0, -3.0)), W, W)  # GUID_TIMEOUT = 3 s
+    d = c.step(sample(3.5, pos=(3, 0, -3.0)), FLYING)  # GUID_TIMEOUT = 3 s
     assert d.setpoint.pos_ned_m == (3, 0, -3.0)
 
 
@@ -136,7 +136,7 @@ def test_condition_yaw_relative_and_absolute():
 def test_auto_disarm_after_delay_on_ground():
     c = ready()
     c.handle(Arm())
-    c.step(sample(0.1), 0.0, W)
+    c.step(sample(0.1))
     assert c.armed
-    c.step(sample(10.2), 0.0, W)
+    c.step(sample(10.2))
     assert not c.armed

@@ -3,10 +3,13 @@ import math
 
 import pytest
 
+from fc.commander import ControlFeedback
 from fc.commands import FlightMode
 from fc.failsafe import FailsafeState, check_battery, check_fence, check_gcs
 from fc.params import ParamStore
 from vehicle.types import SensorSample
+
+FLYING = ControlFeedback(thrust_frac=0.25)  # what the laws did last tick: about a hover
 
 
 def sample(t=0.0, v=12.4, used=100.0, pos=(0.0, 0.0, -5.0)):
@@ -80,7 +83,7 @@ def _flying_commander(**params):
     from fc.commander import Commander
     from fc.commands import Arm, SetMode, Takeoff
     c = Commander(ParamStore(overrides=params))
-    c.step(sample(0.0, pos=(0.0, 0.0, 0.0)), 0.0, 4.8)
+    c.step(sample(0.0, pos=(0.0, 0.0, 0.0)))
     assert c.handle(SetMode(FlightMode.GUIDED)).ok and c.handle(Arm()).ok
     assert c.handle(Takeoff(5.0)).ok
     return c
@@ -93,7 +96,7 @@ def _first_action_time(c, t0, t1, make_sample, text):
         t = round(t0 + k * 0.002, 6)
         if t > t1:
             return None
-        c.step(make_sample(t), 4.8, 4.8)
+        c.step(make_sample(t), FLYING)
         if any(text in e.text for e in c.drain_events()):
             return t
         k += 1

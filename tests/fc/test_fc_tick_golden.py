@@ -36,9 +36,9 @@ from vehicle.airframe import THESIS_AIRFRAME
 from vehicle.types import PositionSetpoint
 
 GOLDEN = {
-    "fc_modes": "9017d576699d7193f462f1da67cc05dad71de93409375efc85cf049bdc6da398",
-    "fc_attitude_modes": "9ed28d8b189ab604b137cc861b80fa3121c0c17bfaed13feff9e61b7ec2fba8d",
-    "closed_loop_position": "ddc4b7320ae614593d9c28ed9b65d8c846c5eb23a3ecb62ea3e5112f9db532ae",
+    "fc_modes": "d4e4a17b6419bcc18c294f16fc92cbbdb2bf327961dd37c51b5fcd39f9513ed1",
+    "fc_attitude_modes": "e0027d6604cea28399f101d49e80e0ba6baeb7d030a356df41be0817f081c74f",
+    "closed_loop_position": "f7273b7592e1c751554a9f6425ab11735df403a1a10a49532d52ec863bd5b294",
     "thesis_alt_1_thesis_ideal": "bd01a3472e89af0d3ce8b185c5dc8f9e945851615ac7c92079266bedc7df5433",
     "thesis_pitch_0.5_project_saturated": "4cf7520a267c3f71396e2228dd8ff3ff02d39053cee8f3d02c380443408cf607",
 }

@@ -482,7 +482,8 @@ def test_param_server():
     assert int_msg.param_type == ml.MAV_PARAM_TYPE_INT32 and int_msg.param_value == 1.0
     bad = roundtrip(GCS.param_set_encode(1, 1, b"ABS_C1", 1e6, ml.MAV_PARAM_TYPE_REAL32), src=(255, 190))
     reply = srv.set(packer(), bad)
-    assert reply.messages[0].param_value == 20.0 and reply.text is not None and not seen
+    assert reply.messages[0].param_value == store.spec("ABS_C1").default and reply.text is not None \
+        and not seen
     ok = roundtrip(GCS.param_set_encode(1, 1, b"ABS_C1", 25.0, ml.MAV_PARAM_TYPE_REAL32), src=(255, 190))
     reply = srv.set(packer(), ok)
     assert reply.messages[0].param_value == 25.0 and seen == [("ABS_C1", 25.0)]
