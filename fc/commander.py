@@ -26,8 +26,7 @@ from fc.commands import (ACCEPTED, Arm, AttitudeTarget, ChangeSpeed, ClearMissio
                          LoadMission, ManualControl, Result, ReturnToLaunch, SetCurrentItem,
                          SetHome, SetMode, StartMission, Takeoff)
 from fc.failsafe import FailsafeState, check_battery, check_fence, check_gcs, fence_ok_to_arm
-from fc.hover import (HOVER_LEARN_HZ, LEARN_AND_SAVE, LEARN_OFF, hover_learning_allowed,
-                      learn_hover, non_takeoff_throttle, pilot_throttle)
+from fc.hover import HoverLearner, hover_learning_allowed, non_takeoff_throttle, pilot_throttle
 from fc.land_detector import LandDetector
 from fc.mission_items import Mission
 from fc.params import ParamStore
@@ -198,13 +197,22 @@ class Commander:
         self._fly = {mode: getattr(self, name) for mode, name in _FLY_METHOD.items()}
         self._land = LandDetector()
         self._prev_demand: Demand = _MOTORS_OFF   # what the laws flew on the previous tick
-        self.hover_frac = params.get("MOT_THST_HOVER")  # learnt hover thrust (fc.hover)
-        self._hover_in_store = self.hover_frac  # the value last written to MOT_THST_HOVER
-        self._hover_saved = self.hover_frac     # ... and last saved (MOT_HOVER_LEARN 2)
-        self._hover_slot = -1                   # last 100 Hz sim-time slot the learner ran
-        # called with (name, value) when a learnt parameter is saved (MOT_HOVER_LEARN 2, on
-        # disarm): fc-sim persists it like a PARAM_SET
-        self.on_param_saved: Callable[[str, float], None] | None = None
+        self.hover = HoverLearner(params)        # MOT_THST_HOVER learnt in flight (fc.hover)
+
+    @property
+    def hover_frac(self) -> float:
+        """The hover thrust in use, fraction of the mixer's maximum (MOT_THST_HOVER, learnt)."""
+        return self.hover.value
+
+    @property
+    def on_param_saved(self) -> Callable[[str, float], None] | None:
+        """Called with (name, value) when a learnt parameter is saved (MOT_THST_HOVER with
+        MOT_HOVER_LEARN 2, on disarm): fc-sim persists it like a PARAM_SET."""
+        return self.hover.on_saved
+
+    @on_param_saved.setter
+    def on_param_saved(self, fn: Callable[[str, float], None] | None) -> None:
+        self.hover.on_saved = fn
 
     def _cfg(self) -> _Cfg:
         """The per-tick parameters, re-read only when the ParamStore version moved."""
@@ -504,20 +512,7 @@ class Commander:
         self._target_pos = None
         self._land.reset()
         self.say(text)
-        self._store_hover(save=True)
-
-    def _store_hover(self, save: bool = False) -> None:
-        """Write the learnt hover thrust to MOT_THST_HOVER (learning on); on disarm with
-        MOT_HOVER_LEARN 2 also save it (ArduCopter: save_params_on_disarm)."""
-        learn = self._cfg().hover_learn
-        if learn == LEARN_OFF:
-            return
-        if self.hover_frac != self._hover_in_store:
-            self._hover_in_store = self.params.set("MOT_THST_HOVER", self.hover_frac)
-        if save and learn == LEARN_AND_SAVE and self._hover_saved != self.hover_frac:
-            self._hover_saved = self.hover_frac
-            if self.on_param_saved is not None:
-                self.on_param_saved("MOT_THST_HOVER", self.hover_frac)
+        self.hover.store(self._cfg().hover_learn, save=True)
 
     def plant_lost(self) -> None:
         """The plant stopped answering: fail safe per FS_PLANT_ACTION."""
@@ -631,8 +626,12 @@ class Commander:
             elif self._target_pos is not None and \
                     abs(s.pos_ned_m[2] - self._target_pos[2]) < TAKEOFF_DONE_M:
                 self.landed = LandedState.IN_AIR
-        self._learn_hover(s, fb)
         roll, pitch, _ = s.euler_rad
+        cfg = self._cfg()   # MOT_THST_HOVER learnt where the mode controls the throttle
+        if self.hover.due(self._now, cfg.hover_param) and self.mode != FlightMode.STABILIZE \
+                and hover_learning_allowed(fb.climb_ref_m_s, s.vel_ned_m_s[2], roll, pitch,
+                                           fb.thrust_frac):
+            self.hover.learn(cfg.hover_learn, fb.thrust_frac)
         rr, pr = fb.roll_ref_rad, fb.pitch_ref_rad
         if not self._land.update(self._tick_dt_s, s.vel_ned_m_s, s.gyro_b_rad_s,
                                  fb.at_lower_limit, self._descent_demanded(s, fb),
@@ -665,25 +664,6 @@ class Commander:
                 return d.thrust_frac <= 0.0
             return fb.climb_ref_m_s < 0.0 or (d.alt_m is not None and d.alt_m < -s.pos_ned_m[2])
         return False
-
-    def _learn_hover(self, s: SensorSample, fb: ControlFeedback) -> None:
-        """MOT_THST_HOVER learnt at 100 Hz of simulation time (``fc.hover``); a value set over
-        MAVLink since the last write is taken over first."""
-        cfg = self._cfg()
-        if cfg.hover_param != self._hover_in_store:   # set by the user (PARAM_SET, file)
-            self.hover_frac = self._hover_in_store = cfg.hover_param
-        slot = int(self._now * HOVER_LEARN_HZ + 1e-9)
-        if slot == self._hover_slot:
-            return
-        self._hover_slot = slot
-        if cfg.hover_learn == LEARN_OFF or self.mode == FlightMode.STABILIZE:
-            return
-        roll, pitch, _ = s.euler_rad
-        if hover_learning_allowed(fb.climb_ref_m_s, s.vel_ned_m_s[2], roll, pitch,
-                                  fb.thrust_frac):
-            self.hover_frac = learn_hover(self.hover_frac, fb.thrust_frac, 1.0 / HOVER_LEARN_HZ)
-            if slot % int(HOVER_LEARN_HZ) == 0:   # the live value readable over MAVLink (1 Hz)
-                self._store_hover()
 
     def _sticks(self) -> ManualControl:
         if self._manual is None or self._now - self._manual_s > MANUAL_STALE_S:

@@ -68,3 +68,58 @@ def pilot_throttle(stick: float, hover_frac: float) -> float:
 def non_takeoff_throttle(hover_frac: float) -> float:
     """Below this throttle a landed vehicle stays landed (ArduCopter: half the hover)."""
     return max(0.0, hover_frac / 2.0)
+
+
+class HoverLearner:
+    """MOT_THST_HOVER's live value, learnt in flight and kept in the parameter store.
+
+    params: the ParamStore (``get``/``set``). ``value`` is the hover thrust fraction in use;
+    ``step`` learns at HOVER_LEARN_HZ of simulation time and writes the value to the store
+    once a second (a ground station reads the live value, as on ArduCopter); ``store`` on
+    disarm writes it and, with MOT_HOVER_LEARN 2, hands it to ``on_saved(name, value)``
+    (fc-sim persists it like a PARAM_SET). A value set in the store by someone else (a
+    PARAM_SET, a .parm file) is taken over at the next ``step``.
+    """
+
+    __slots__ = ("params", "value", "on_saved", "_in_store", "_saved", "_slot")
+
+    def __init__(self, params) -> None:
+        self.params = params
+        self.value = params.get("MOT_THST_HOVER")
+        self.on_saved = None            # Callable[[str, float], None] | None
+        self._in_store = self.value     # the value last written to MOT_THST_HOVER
+        self._saved = self.value        # ... and last handed to on_saved
+        self._slot = -1                 # the last HOVER_LEARN_HZ slot of simulation time
+
+    def due(self, now_s: float, param_value: float) -> bool:
+        """True on the first tick of each HOVER_LEARN_HZ slot of simulation time (then call
+        ``learn`` if the vehicle is in a level hover). param_value: MOT_THST_HOVER now; a
+        value someone else set there is taken over."""
+        if param_value != self._in_store:
+            self.value = self._in_store = param_value
+        slot = int(now_s * HOVER_LEARN_HZ + 1e-9)
+        if slot == self._slot:
+            return False
+        self._slot = slot
+        return True
+
+    def learn(self, learn: int, thrust_frac: float) -> None:
+        """One learning step (MOT_HOVER_LEARN ``learn``) towards the thrust commanded now;
+        the value goes to the store once a second."""
+        if learn == LEARN_OFF:
+            return
+        self.value = learn_hover(self.value, thrust_frac, 1.0 / HOVER_LEARN_HZ)
+        if self._slot % int(HOVER_LEARN_HZ) == 0:
+            self.store(learn)
+
+    def store(self, learn: int, save: bool = False) -> None:
+        """Write the learnt value to MOT_THST_HOVER (learning on); with ``save`` (on disarm)
+        and MOT_HOVER_LEARN 2 also save it (ArduCopter: ``save_params_on_disarm``)."""
+        if learn == LEARN_OFF:
+            return
+        if self.value != self._in_store:
+            self._in_store = self.params.set("MOT_THST_HOVER", self.value)
+        if save and learn == LEARN_AND_SAVE and self._saved != self.value:
+            self._saved = self.value
+            if self.on_saved is not None:
+                self.on_saved("MOT_THST_HOVER", self.value)
