@@ -83,6 +83,11 @@ def _parse_addr(text: str) -> tuple[str, int]:
               help="Neither load nor save a parameter store.")
 @click.option("--airframe", "airframe_file", type=click.Path(exists=True, dir_okay=False),
               default=None, help="Airframe TOML (default: thesis Table 3-1).")
+@click.option("--plant-airframe", "plant_airframe_file",
+              type=click.Path(exists=True, dir_okay=False), default=None,
+              help="Airframe TOML the plant flies, while the controller keeps --airframe's "
+                   "(model mismatch; per-rotor rotor_kp_scale/rotor_kd_scale allowed) "
+                   "[default: the --airframe file].")
 @click.option("--home", "home_text", default=",".join(map(str, DEFAULT_HOME)), show_default=True,
               metavar="LAT,LON,ALT", help="Home / local origin, deg, deg, m AMSL.")
 @click.option("--gcs", "gcs", multiple=True, metavar="CONNECTION",
@@ -115,7 +120,8 @@ def _parse_addr(text: str) -> tuple[str, int]:
 def main(rate_hz, speedup, plant, frame, parm_file, params, airframe_file, home_text, gcs, sysid,
          duration_s, log_dir, plant_addr, scenario_file, in_process, param_store=None,
          no_param_store=False, signing_key_file=None, tlog_path=None,
-         plant_backend=None, plant_link=None, cpu_affinity=None, backend="auto") -> None:
+         plant_backend=None, plant_link=None, cpu_affinity=None, backend="auto",
+         plant_airframe_file=None) -> None:
     """Fly the thesis's adaptive backstepping controller, reachable over MAVLink like an ArduCopter."""
     try:
         airframe = load_airframe(airframe_file)
@@ -125,6 +131,16 @@ def main(rate_hz, speedup, plant, frame, parm_file, params, airframe_file, home_
         raise click.BadParameter(
             f"{airframe_file}: rotor_kp_scale/rotor_kd_scale describe a plant, not the "
             "controller's model: pass this file with --plant-airframe", param_hint="--airframe")
+    plant_airframe = airframe
+    if plant_airframe_file:
+        if plant_addr:
+            raise click.BadParameter("a plant started elsewhere (--plant-addr) flies its own "
+                                     "airframe: give it to sitl-plant --airframe",
+                                     param_hint="--plant-airframe")
+        try:
+            plant_airframe = load_airframe(plant_airframe_file)
+        except (OSError, ValueError) as exc:
+            raise click.BadParameter(str(exc), param_hint="--plant-airframe") from None
     store = ParamStore.for_airframe(airframe)
     storage = None
     if not (in_process or no_param_store):  # precedence: defaults < store < --params < --param
@@ -157,7 +173,7 @@ def main(rate_hz, speedup, plant, frame, parm_file, params, airframe_file, home_
         raise click.BadParameter(str(exc), param_hint="--backend") from None
     if in_process:
         _in_process_demo(store, airframe, plant, frame, rate_hz, duration_s or 20.0,
-                         fc_backend, plant_backend)
+                         fc_backend, plant_backend, plant_airframe, plant_airframe_file)
         return
     addr = _parse_addr(plant_addr) if plant_addr else None
     if addr is not None and plant_link == "shm":
@@ -200,21 +216,28 @@ def main(rate_hz, speedup, plant, frame, parm_file, params, airframe_file, home_
                       endpoints, duration_s, log_dir, addr, scenario,
                       param_storage=storage, signing_key=signing_key, tlog_path=tlog_path,
                       plant_backend=plant_backend, plant_link=plant_link,
-                      cpu_affinity=cpu_affinity, fc_backend=fc_backend))
+                      cpu_affinity=cpu_affinity, fc_backend=fc_backend,
+                      plant_airframe_file=plant_airframe_file,
+                      plant_airframe=plant_airframe))
 
 
 def _in_process_demo(store: ParamStore, airframe, plant: str, frame: str, rate_hz: float,
                      duration_s: float, fc_backend: str = "python",
-                     plant_backend: str = "python") -> None:
+                     plant_backend: str = "python", plant_airframe=None,
+                     plant_airframe_file: str | None = None) -> None:
+    from fcsim.sitl_run import airframe_banner
     gains = controller_gains(store)
-    cfg = SimConfig(plant_model=plant, rate_hz=rate_hz, airframe=airframe,
-                    geometry=frame_by_name(frame), fc_backend=fc_backend,
+    plant_airframe = plant_airframe or airframe
+    cfg = SimConfig(plant_model=plant, rate_hz=rate_hz, airframe=plant_airframe,
+                    controller_model=airframe, geometry=frame_by_name(frame),
+                    fc_backend=fc_backend,
                     plant_backend=plant_backend if plant == "rigid_body" else "python")
     legs = takeoff_step_hover(2.0)
     if plant == "thesis":
         click.echo("note: the thesis plant has no ground; the flight starts at 0 m in the air")
     click.echo(f"fc-sim: {plant} plant, {frame} frame, controller {rate_hz:g} Hz, "
-               f"{duration_s:g} s simulated (in-process loop)")
+               f"{duration_s:g} s simulated (in-process loop); "
+               + airframe_banner(airframe, plant_airframe, plant_airframe_file))
     t0 = time.perf_counter()
     log = simulate(cfg, position_tick(cfg, gains, lambda t: setpoint_at(legs, t)), duration_s)
     wall = time.perf_counter() - t0

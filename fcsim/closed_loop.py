@@ -110,8 +110,10 @@ def simulate(cfg: SimConfig, tick: TickFn, duration_s: float,
 
 
 def _run(cfg: SimConfig, tick: TickFn, plant: Plant, rng, n_ticks: int, dt: float) -> list[tuple]:
-    """The loop for any TickFn: laws, then the Python mixer; one log row per tick."""
-    mixer = Mixer.from_airframe(cfg.airframe, cfg.geometry, ideal=cfg.ideal_actuator)
+    """The loop for any TickFn: laws, then the Python mixer (the controller's model, as in
+    the FC: it cannot know the plant's Kp); one log row per tick."""
+    mixer = Mixer.from_airframe(cfg.controller_model or cfg.airframe, cfg.geometry,
+                                ideal=cfg.ideal_actuator)
     limits = NO_LIMITS
     rows: list[tuple] = []
     for _ in range(n_ticks):
@@ -197,8 +199,9 @@ class JitPositionTick:
     def __init__(self, cfg: SimConfig, gains: ControllerGains,
                  setpoint: Callable[[float], PositionSetpoint]) -> None:
         self.jit = jit = load_kernel()
-        self.mixer = Mixer.from_airframe(cfg.airframe, cfg.geometry, ideal=cfg.ideal_actuator)
-        self.params = jit.pack_params(gains, cfg.controller_model or cfg.airframe, self.mixer,
+        model = cfg.controller_model or cfg.airframe
+        self.mixer = Mixer.from_airframe(model, cfg.geometry, ideal=cfg.ideal_actuator)
+        self.params = jit.pack_params(gains, model, self.mixer,
                                       1.0 / cfg.rate_hz)
         self.state = jit.new_state()
         self.setpoint = setpoint

@@ -119,6 +119,14 @@ def _close_ground(bridge, tlog, flog) -> None:
         flog.close()
 
 
+def airframe_banner(controller, plant_airframe, plant_airframe_file: str | None) -> str:
+    """What the banner says of the airframes: the plant's own only when it differs."""
+    if plant_airframe_file is None:
+        return f"airframe mass {controller.mass_kg:g} kg (plant and controller)"
+    return (f"plant airframe {plant_airframe_file} (mass {plant_airframe.mass_kg:g} kg), "
+            f"controller airframe mass {controller.mass_kg:g} kg")
+
+
 def run_sitl(store: ParamStore, airframe: Airframe, plant: str, frame: str,
              airframe_file: str | None, rate_hz: float, speedup: float,
              home: tuple[float, float, float], endpoints: list[str], duration_s: float | None,
@@ -126,7 +134,8 @@ def run_sitl(store: ParamStore, airframe: Airframe, plant: str, frame: str,
              param_storage=None, signing_key: bytes | None = None,
              tlog_path: str | None = None, plant_backend: str = "python",
              plant_link: str | None = None, cpu_affinity: str | None = None,
-             fc_backend: str = "python") -> int:
+             fc_backend: str = "python", plant_airframe_file: str | None = None,
+             plant_airframe: Airframe | None = None) -> int:
     """Run fc-sim's main job; returns the process exit code.
 
     plant_link: "shm", "udp" or None (shm when fc-sim starts the plant and the machine
@@ -134,10 +143,16 @@ def run_sitl(store: ParamStore, airframe: Airframe, plant: str, frame: str,
     at speedup 0 when two CPUs are idle, else none); see ``choose_cpus``.
 
     ``param_storage`` (fcsim.param_storage.ParamStorage or None): each accepted PARAM_SET
-    is saved to it synchronously (atomic file replace), after fc.params_changed().
+    is saved to it synchronously (atomic file replace), after fc.params_changed(); so is a
+    learnt parameter when the commander saves it (MOT_THST_HOVER with MOT_HOVER_LEARN 2).
+
+    plant_airframe_file, plant_airframe: the airframe the plant process flies
+    (``--plant-airframe``) and its contents; None: ``airframe_file``, the controller's.
     """
     t_load = time.perf_counter()
     fc = FlightController(store, airframe, frame_by_name(frame), rate_hz, backend=fc_backend)
+    if param_storage is not None:
+        fc.commander.on_param_saved = param_storage.record
     t_load = time.perf_counter() - t_load
     if t_load > 3.0:  # a first compile of the numba kernels (cached from now on)
         click.echo(f"fc-sim: compiled the control-law kernels in {t_load:.0f} s (first run "
@@ -195,8 +210,8 @@ def run_sitl(store: ParamStore, airframe: Airframe, plant: str, frame: str,
             # once when the FC exits, even killed)
             args = ["--model", plant, "--frame", frame, "--idle-timeout", "3",
                     "--backend", plant_backend if plant == "rigid_body" else "python"]
-            if airframe_file:
-                args += ["--airframe", airframe_file]
+            if plant_airframe_file or airframe_file:
+                args += ["--airframe", plant_airframe_file or airframe_file]
             if link == "shm":
                 port, proc = _start_shm_plant(args, spin_yield, plant_cpu)
                 where = f"over shm {port.channel.path}"
@@ -222,7 +237,10 @@ def run_sitl(store: ParamStore, airframe: Airframe, plant: str, frame: str,
         click.echo(f"fc-sim: {plant} plant {where}"
                    f"{f' (pid {proc.pid})' if proc else ''}, {rate_hz:g} Hz, speedup "
                    f"{speedup:g}, MAVLink on {gcs_where}{pinned}; backends: laws {fc.backend}, "
-                   f"plant {plant_backend if plant == 'rigid_body' else 'python'}", err=True)
+                   f"plant {plant_backend if plant == 'rigid_body' else 'python'}; "
+                   + (airframe_banner(airframe, plant_airframe or airframe, plant_airframe_file)
+                      if proc is not None else f"controller airframe mass {airframe.mass_kg:g} "
+                      "kg (the plant at the address flies its own)"), err=True)
         try:
             timing = loop.run(duration_s)
         except PlantLostError as exc:

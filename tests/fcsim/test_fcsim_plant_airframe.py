@@ -1,0 +1,75 @@
+"""fc-sim --plant-airframe: the plant flies another airframe than the controller's."""
+from __future__ import annotations
+
+import json
+import re
+
+import pytest
+from click.testing import CliRunner
+
+import fcsim.sitl_run as sitl_run
+from fcsim.cli import main
+
+
+def _never(*_a, **_k):
+    raise AssertionError("a plant process was started")
+
+
+@pytest.fixture
+def light(tmp_path):
+    f = tmp_path / "light.toml"
+    f.write_text("[airframe]\nmass_kg = 0.3402\nrotor_kp_scale = [1.0, 1.0, 1.0, 0.9]\n")
+    return f
+
+
+def test_the_plant_process_gets_the_plant_airframe(monkeypatch, light, tmp_path):
+    """The plant is started with --airframe <plant file>; the controller keeps Table 3-1
+    (the banner says both); a scenario flight takes off and hovers on it."""
+    seen = []
+    real = sitl_run._start_shm_plant
+
+    def start(args, *a, **k):
+        seen.append(list(args))
+        return real(args, *a, **k)
+    monkeypatch.setattr(sitl_run, "_start_shm_plant", start)
+    scen = tmp_path / "s.json"
+    scen.write_text(json.dumps([{"t": 0.1, "cmd": "mode", "mode": "GUIDED"},
+                                {"t": 0.2, "cmd": "arm"}, {"t": 0.3, "cmd": "takeoff", "alt": 3.0}]))
+    r = CliRunner().invoke(main, ["--no-param-store", "--speedup", "0", "--duration", "8",
+                                  "--plant-link", "shm", "--plant-airframe", str(light),
+                                  "--scenario", str(scen)])
+    assert r.exit_code == 0, r.output
+    args = seen[0]
+    assert args[args.index("--airframe") + 1] == str(light)
+    assert f"plant airframe {light} (mass 0.3402 kg), controller airframe mass 0.486 kg" \
+        in r.output
+    final = next(line for line in r.output.splitlines() if "final NED" in line)
+    down = float(re.search(r"final NED \([-\d.]+, [-\d.]+, ([-\d.]+)\)", final).group(1))
+    assert "armed True" in final and abs(down + 3.0) < 0.1, final
+
+
+@pytest.mark.parametrize("argv, hint", [
+    (["--plant-airframe", "{missing}"], "--plant-airframe"),
+    (["--plant-airframe", "{bad}"], "--plant-airframe"),
+    (["--airframe", "{light}"], "--airframe"),                 # per-rotor factors: a plant's
+    (["--plant-airframe", "{light}", "--plant-addr", "127.0.0.1:9911"], "--plant-airframe"),
+])
+def test_bad_plant_airframe_is_a_usage_error_before_anything_starts(monkeypatch, tmp_path, light,
+                                                                    argv, hint):
+    monkeypatch.setattr(sitl_run.plant_process, "start", _never)
+    monkeypatch.setattr(sitl_run, "_start_shm_plant", _never)
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[airframe]\nmass_kgs = 0.3\n")
+    argv = [a.format(missing=tmp_path / "nope.toml", bad=bad, light=light) for a in argv]
+    r = CliRunner().invoke(main, ["--no-param-store", "--duration", "1", *argv])
+    assert r.exit_code == 2, r.output
+    assert hint in r.output
+
+
+def test_in_process_runner_flies_the_plant_airframe(light):
+    r = CliRunner().invoke(main, ["--in-process", "--duration", "8", "--plant-airframe",
+                                  str(light)])
+    assert r.exit_code == 0, r.output
+    assert f"plant airframe {light}" in r.output
+    takeoff = next(line for line in r.output.splitlines() if "take off to 2 m" in line)
+    assert "(error 0.0" in takeoff, takeoff
