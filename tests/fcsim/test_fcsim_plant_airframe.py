@@ -73,3 +73,30 @@ def test_in_process_runner_flies_the_plant_airframe(light):
     assert f"plant airframe {light}" in r.output
     takeoff = next(line for line in r.output.splitlines() if "take off to 2 m" in line)
     assert "(error 0.0" in takeoff, takeoff
+
+
+def test_learnt_hover_thrust_is_saved_on_disarm_and_loaded_at_the_next_start(tmp_path):
+    """MOT_HOVER_LEARN 2 (the default): a plant 30 % heavier than the model learns a hover
+    thrust about 30 % above the prior, saved in the parameter store when the landing
+    disarms; the next fc-sim starts with it."""
+    heavy = tmp_path / "heavy.toml"
+    heavy.write_text("[airframe]\nmass_kg = 0.6318\n")
+    store = tmp_path / "store.parm"
+    scen = tmp_path / "s.json"
+    scen.write_text(json.dumps([{"t": 0.1, "cmd": "mode", "mode": "GUIDED"},
+                                {"t": 0.2, "cmd": "arm"}, {"t": 0.3, "cmd": "takeoff", "alt": 3.0},
+                                {"t": 40.0, "cmd": "land"}]))
+    r = CliRunner().invoke(main, ["--param-store", str(store), "--speedup", "0", "--duration",
+                                  "52", "--plant-airframe", str(heavy), "--scenario", str(scen)])
+    assert r.exit_code == 0, r.output
+    assert "armed False" in r.output
+    from fc.params import HOVER_DEFAULT
+    saved = dict(line.split() for line in store.read_text().splitlines() if line[:1] != "#")
+    learnt = float(saved["MOT_THST_HOVER"])
+    # 35 s of hover with a 10 s time constant: within 3 % of the way to 1.3 x the prior
+    assert 1.26 * HOVER_DEFAULT < learnt < 1.31 * HOVER_DEFAULT, learnt / HOVER_DEFAULT
+    from fc.params import ParamStore
+    from fcsim.param_storage import ParamStorage
+    again = ParamStore()
+    ParamStorage(store).load_into(again)
+    assert again.get("MOT_THST_HOVER") == learnt
