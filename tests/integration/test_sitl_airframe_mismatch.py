@@ -8,14 +8,11 @@ disarms by itself. Judged on what a ground station sees: LOCAL_POSITION_NED (the
 plant's sensors are exact here), EXTENDED_SYS_STATE, SERVO_OUTPUT_RAW, MISSION_ITEM_REACHED.
 """
 import math
-import subprocess
-import sys
 import time
 
 import pytest
 
 from conftest import client, free_udp_port, mavutil, ne_to_latlon_e7, upload_mission
-from netports import free_udp_ports
 
 MAV = mavutil.mavlink
 HOME = (-35.363261, 149.165230, 584.0)
@@ -144,25 +141,19 @@ def test_script_flies_plant_airframe_extremes(sitl_factory, tmp_path, name, scal
 
 
 def test_issue_reproduction_separate_plant_process(sitl_factory, tmp_path):
-    """The issue's commands: ``sitl-plant --bind ... --airframe light.toml`` and
-    ``fc-sim --plant-addr ...`` (mass and inertias x 0.7), flown by the same script."""
-    plant_port, gcs_port = free_udp_ports(2)
+    """The issue's commands: ``sitl-plant --bind ... --airframe light.toml`` (on an
+    ephemeral 127.0.0.1 port) and ``fc-sim --plant-addr ...`` (mass and inertias x 0.7),
+    flown by the same script."""
+    from sitl import process as plant_process
+    gcs_port = free_udp_port()
     f = airframe_file(tmp_path, "light", mass=0.7, inertia=0.7)
-    plant = subprocess.Popen([sys.executable, "-m", "sitl.server", "--bind",
-                              f"127.0.0.1:{plant_port}", "--airframe", str(f)],
-                             stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    plant, (host, port) = plant_process.start("--airframe", str(f))
     try:
-        assert "listening" in plant.stdout.readline()
-        sitl_factory("--speedup", "0", "--no-param-store", "--plant-addr",
-                     f"127.0.0.1:{plant_port}", "--gcs", f"udpout:127.0.0.1:{gcs_port}")
+        sitl_factory("--speedup", "0", "--no-param-store", "--plant-addr", f"{host}:{port}",
+                     "--gcs", f"udpout:127.0.0.1:{gcs_port}")
         m = client(gcs_port)
         m.wait_heartbeat(timeout=20)
         check(fly_script(m))
     finally:
         plant.terminate()
-        try:
-            plant.wait(10)
-        except subprocess.TimeoutExpired:
-            plant.kill()
-            plant.wait()
-        plant.stdout.close()
+        plant_process.stop(plant)
