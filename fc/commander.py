@@ -632,12 +632,17 @@ class Commander:
                 and hover_learning_allowed(fb.climb_ref_m_s, s.vel_ned_m_s[2], roll, pitch,
                                            fb.thrust_frac):
             self.hover.learn(cfg.hover_learn, fb.thrust_frac)
-        rr, pr = fb.roll_ref_rad, fb.pitch_ref_rad
-        if not self._land.update(self._tick_dt_s, s.vel_ned_m_s, s.gyro_b_rad_s,
-                                 fb.at_lower_limit, self._descent_demanded(s, fb),
-                                 math.hypot(rr, pr), math.hypot(roll - rr, pitch - pr)):
+        land = self._land
+        land.track(self._tick_dt_s, s.vel_ned_m_s)
+        if not fb.at_lower_limit:              # in flight: the rest is never evaluated
+            land.clear()
             return
-        self._land.reset()
+        rr, pr = fb.roll_ref_rad, fb.pitch_ref_rad
+        if not land.check(self._tick_dt_s, s.vel_ned_m_s, s.gyro_b_rad_s,
+                          self._descent_demanded(s, fb), math.hypot(rr, pr),
+                          math.hypot(roll - rr, pitch - pr)):
+            return
+        land.reset()
         self.landed = LandedState.ON_GROUND
         self._armed_idle_since_s = self._now
         if self.mode == FlightMode.LAND or (self.mode == FlightMode.RTL and self._rtl_phase == "land") \

@@ -71,6 +71,7 @@ def _entry_point(kernel, args: tuple):
 
 
 _isfinite = math.isfinite
+_tuple_new = tuple.__new__   # ControlFeedback from a tuple, without NamedTuple's __new__ (per tick)
 
 
 class FlightController:
@@ -98,7 +99,7 @@ class FlightController:
         if self._jit is not None:
             self._state = self._jit.new_state()
             jit = self._jit
-            self._fb_idx = [jit.S_ALT + 1, jit.S_ROLL, jit.S_PITCH]  # reference rate, angles
+            self._fb_idx = (jit.S_ALT + 1, jit.S_ROLL, jit.S_PITCH)  # reference rate, angles
             self._jit_params = self._jit.pack_params(self._base_gains, model, self.mixer,
                                                      self.dt_s)
             self._mem_src = _MEM_NONE
@@ -285,15 +286,16 @@ class FlightController:
         mem = self._memory
         if self._jit is not None:
             if self._mem_src == _MEM_ARRAYS:
-                climb, roll, pitch = self._state[self._fb_idx].tolist()
-                return ControlFeedback(frac, cmd.limits.thrust_low, climb, roll, pitch)
+                item, (a, r, p) = self._state.item, self._fb_idx
+                return _tuple_new(ControlFeedback,
+                                  (frac, cmd.limits.thrust_low, item(a), item(r), item(p)))
             if self._mem_src != _MEM_OBJECT:   # (the Python backend's memory is that object)
                 mem = None
         if mem is None:
-            return ControlFeedback(frac, cmd.limits.thrust_low)
+            return _tuple_new(ControlFeedback, (frac, cmd.limits.thrust_low, 0.0, 0.0, 0.0))
         f = mem.filters
-        return ControlFeedback(frac, cmd.limits.thrust_low, f.alt.rate, f.roll.value,
-                               f.pitch.value)
+        return _tuple_new(ControlFeedback, (frac, cmd.limits.thrust_low, f.alt.rate,
+                                            f.roll.value, f.pitch.value))
 
     def _fly_jit(self, sample: SensorSample, demand: FlyPosition | FlyAttitude,
                  limits, publish=None) -> MotorCommand:

@@ -55,45 +55,69 @@ def landed_criteria(at_lower_limit: bool, descent_demanded: bool, target_tilt_ra
 class LandDetector:
     """The detector's memory: the 1 Hz low-passed velocity and how long the criteria held.
 
-    ``update`` is called every tick while armed and not on the ground; ``reset`` when
-    the vehicle is on the ground (or disarmed) again.
+    Every tick while armed and not on the ground: ``track`` (the velocity filter), then,
+    only when the motors are at their lower limit, ``check`` (the other criteria: in
+    flight they are never evaluated), else ``clear``. ``reset`` when the vehicle is on
+    the ground (or disarmed) again.
     """
 
-    __slots__ = ("vel_f", "held_s")
+    __slots__ = ("vf_n", "vf_e", "vf_d", "held_s", "_fresh")
 
     def __init__(self) -> None:
-        self.vel_f: tuple[float, float, float] | None = None
-        self.held_s = 0.0
+        self.reset()
 
     def reset(self) -> None:
-        self.vel_f = None
+        self.vf_n = self.vf_e = self.vf_d = 0.0
+        self._fresh = True          # no velocity seen yet: the filter starts on the first
         self.held_s = 0.0
+
+    @property
+    def vel_f(self) -> tuple[float, float, float]:
+        return self.vf_n, self.vf_e, self.vf_d
 
     @property
     def maybe(self) -> bool:
         """ArduCopter's land_complete_maybe: the criteria held for LAND_DETECTOR_MAYBE_S."""
         return self.held_s >= LAND_DETECTOR_MAYBE_S
 
-    def update(self, dt_s: float, vel_ned_m_s, gyro_b_rad_s, at_lower_limit: bool,
-               descent_demanded: bool, target_tilt_rad: float, tilt_error_rad: float) -> bool:
-        """Advance one tick of dt_s; True once the criteria held for LAND_DETECTOR_TRIGGER_S."""
+    def track(self, dt_s: float, vel_ned_m_s) -> None:
+        """Advance the velocity low-pass one tick of dt_s."""
         vn, ve, vd = vel_ned_m_s
-        f = self.vel_f
-        if f is None:               # first tick in the air: no acceleration known yet
-            f = (vn, ve, vd)
-        else:
-            k = dt_s / (LAND_ACCEL_TAU_S + dt_s)
-            f = (f[0] + k * (vn - f[0]), f[1] + k * (ve - f[1]), f[2] + k * (vd - f[2]))
-        self.vel_f = f
-        if not (at_lower_limit and descent_demanded):   # the cheap test first (in flight)
-            self.held_s = 0.0
-            return False
-        accel = math.sqrt((vn - f[0]) ** 2 + (ve - f[1]) ** 2 + (vd - f[2]) ** 2) \
-            / LAND_ACCEL_TAU_S
+        if self._fresh:             # first tick in the air: no acceleration known yet
+            self.vf_n, self.vf_e, self.vf_d = vn, ve, vd
+            self._fresh = False
+            return
+        k = dt_s / (LAND_ACCEL_TAU_S + dt_s)
+        self.vf_n += k * (vn - self.vf_n)
+        self.vf_e += k * (ve - self.vf_e)
+        self.vf_d += k * (vd - self.vf_d)
+
+    def clear(self) -> None:
+        """A tick where the criteria do not hold (the cheap test failed)."""
+        self.held_s = 0.0
+
+    def check(self, dt_s: float, vel_ned_m_s, gyro_b_rad_s, descent_demanded: bool,
+              target_tilt_rad: float, tilt_error_rad: float) -> bool:
+        """A tick with the motors at their lower limit (after ``track``): True once every
+        criterion held for LAND_DETECTOR_TRIGGER_S."""
+        vn, ve, vd = vel_ned_m_s
+        accel = math.sqrt((vn - self.vf_n) ** 2 + (ve - self.vf_e) ** 2
+                          + (vd - self.vf_d) ** 2) / LAND_ACCEL_TAU_S
         p, q, r = gyro_b_rad_s
-        if landed_criteria(True, True, target_tilt_rad, tilt_error_rad, accel, vd,
+        if landed_criteria(True, descent_demanded, target_tilt_rad, tilt_error_rad, accel, vd,
                            math.sqrt(p * p + q * q + r * r)):
             self.held_s += dt_s
         else:
             self.held_s = 0.0
         return self.held_s >= LAND_DETECTOR_TRIGGER_S - 1e-9
+
+    def update(self, dt_s: float, vel_ned_m_s, gyro_b_rad_s, at_lower_limit: bool,
+               descent_demanded: bool, target_tilt_rad: float, tilt_error_rad: float) -> bool:
+        """``track``, then ``check`` or ``clear``: one whole tick (for tests and callers
+        that have every input at hand)."""
+        self.track(dt_s, vel_ned_m_s)
+        if not at_lower_limit:
+            self.clear()
+            return False
+        return self.check(dt_s, vel_ned_m_s, gyro_b_rad_s, descent_demanded, target_tilt_rad,
+                          tilt_error_rad)
