@@ -28,7 +28,10 @@ from fc.commands import (ACCEPTED, Arm, AttitudeTarget, ChangeSpeed, ClearMissio
 from fc.failsafe import FailsafeState, check_battery, check_fence, check_gcs, fence_ok_to_arm
 from fc.hover import HoverLearner, hover_learning_allowed, non_takeoff_throttle, pilot_throttle
 from fc.land_detector import LandDetector
-from fc.mission_items import Mission
+from fc.demands import (NO_FEEDBACK, ControlFeedback, Demand, FlyAttitude, FlyPosition,  # noqa: F401
+                        MotorsIdle, MotorsOff)
+from fc.mission import Descend, MissionExecutor
+from fc.mission_items import Mission, MissionCmd, mission_cmd_name
 from fc.params import ParamStore
 from fc.status import LandedState, Severity, StatusText, fast_frozen_init
 from vehicle.frames import wrap_pi
@@ -52,55 +55,6 @@ FENCE_CHECK_HZ = 25.0
 GCS_CHECK_HZ = 3.0
 
 
-# --- what the commander asks of the control laws each tick --------------------------
-@dataclass(frozen=True, slots=True)
-class MotorsOff:
-    """Disarmed: rotors stopped."""
-
-
-@dataclass(frozen=True, slots=True)
-class MotorsIdle:
-    """Armed on the ground, waiting: rotors at MOT_SPIN_ARM, laws reset."""
-
-
-@dataclass(frozen=True, slots=True)
-class FlyPosition:
-    """Fly the position loop; speed_m_s limits horizontal speed, descent_m_s (if set) the descent."""
-
-    setpoint: PositionSetpoint
-    speed_m_s: float
-    descent_m_s: float | None = None
-
-
-@dataclass(frozen=True, slots=True)
-class FlyAttitude:
-    """Lean angles and heading (rad); altitude held at alt_m (up, m) or thrust_frac given
-    (STABILIZE: the throttle as a fraction of the mixer's maximum thrust, ``fc.hover``)."""
-
-    roll_rad: float
-    pitch_rad: float
-    yaw_rad: float
-    alt_m: float | None
-    thrust_frac: float | None = None
-
-
-Demand = MotorsOff | MotorsIdle | FlyPosition | FlyAttitude
-
-
-class ControlFeedback(NamedTuple):
-    """What the laws and the mixer did on the previous tick (FlightController -> Commander):
-    all the land detector and the hover learner know of the vehicle's thrust."""
-
-    thrust_frac: float = 0.0       # thrust commanded, fraction of the mixer's maximum thrust
-    at_lower_limit: bool = False   # the mixer's lower thrust limit was hit (MixerLimits.thrust_low)
-    climb_ref_m_s: float = 0.0     # rate of the altitude reference (command filter), up, m/s
-    roll_ref_rad: float = 0.0      # the attitude references the laws were given
-    pitch_ref_rad: float = 0.0
-
-
-NO_FEEDBACK = ControlFeedback()
-fast_frozen_init(FlyPosition)   # one or two per tick
-fast_frozen_init(FlyAttitude)
 _MOTORS_OFF, _MOTORS_IDLE = MotorsOff(), MotorsIdle()   # fieldless: one instance each
 
 _FLY_METHOD = {mode: "_fly_" + mode.name for mode in FlightMode}  # the per-tick mode handler
@@ -141,17 +95,6 @@ class _Cfg:
 
 def _rejected(result: Result, reason: str) -> CommandResult:
     return CommandResult(result, reason)
-
-
-_Descend = None   # fc.mission.Descend, bound at first use (fc.mission imports this module)
-
-
-def _descend_class():
-    global _Descend
-    if _Descend is None:
-        from fc.mission import Descend
-        _Descend = Descend
-    return _Descend
 
 
 class Commander:
@@ -244,6 +187,13 @@ class Commander:
     @property
     def mission_finished(self) -> bool:
         return self._executor is not None and self._executor.finished
+
+    @property
+    def mission_state(self) -> int:
+        """MISSION_CURRENT.mission_state as ArduCopter reports it: 1 no mission, 2 not
+        started / stopped, 3 active (running), 5 complete."""
+        ex = self._executor
+        return 1 if ex is None else ex.state
 
     @property
     def target_pos_ned_m(self) -> Vec3 | None:
@@ -430,7 +380,6 @@ class Commander:
         return ACCEPTED
 
     def _on_LoadMission(self, cmd: LoadMission) -> CommandResult:
-        from fc.mission import MissionExecutor  # fc.mission builds on this module's demands
         mission = cmd.mission
         if not isinstance(mission, Mission):
             return _rejected(Result.DENIED, "not a mission")
@@ -480,12 +429,15 @@ class Commander:
         if mode == FlightMode.LAND and self.landed == LandedState.IN_AIR:
             self.landed = LandedState.LANDING
         self._auto_descending = False
-        if mode == FlightMode.AUTO and self._executor is not None:
-            ex = self._executor
-            if ex.finished or ex.current_seq == 0:
-                ex.start(1)
+        ex = self._executor
+        if ex is not None:
+            if mode == FlightMode.AUTO:
+                if ex.finished or ex.current_seq == 0:
+                    ex.start(1)
+                else:
+                    ex.resume()  # stopped in LOITER/GUIDED: continue the item, jumps kept
             else:
-                ex.resume()  # paused in LOITER/GUIDED: continue the current item, jumps kept
+                ex.stop()        # leaving AUTO: AP_Mission::stop
         self.say(f"Mode {mode.name}")
 
     def _stopping_point(self, s: SensorSample) -> Vec3:
@@ -512,6 +464,16 @@ class Commander:
         self._target_pos = None
         self._land.reset()
         self.say(text)
+        ex = self._executor
+        if ex is not None:   # ArduCopter's disarm resets the mission (no current command)...
+            ex.reset()
+            if self.mode == FlightMode.AUTO and ex.running and not ex.finished:
+                # ...and AUTO, still running while disarmed (a mission that ended with LAND),
+                # starts it over at its first command: "Mission: 1 Takeoff"
+                first = ex.first_nav()
+                if first is not None:
+                    ex.current_seq = first.seq
+                    self.say(f"Mission: {first.seq} {mission_cmd_name(first.command)}")
         self.hover.store(self._cfg().hover_learn, save=True)
 
     def plant_lost(self) -> None:
@@ -647,8 +609,11 @@ class Commander:
         self._armed_idle_since_s = self._now
         if self.mode == FlightMode.LAND or (self.mode == FlightMode.RTL and self._rtl_phase == "land") \
                 or (self.mode == FlightMode.AUTO and self._auto_descending):
-            if self.mode == FlightMode.AUTO and self._executor is not None:
-                self._fly_AUTO(s)  # let the mission see the touchdown (item reached)
+            ex = self._executor
+            if self.mode == FlightMode.AUTO and ex is not None and \
+                    ex.current_command != MissionCmd.NAV_LAND:
+                self._fly_AUTO(s)  # an RTL item sees the touchdown: reached, mission complete
+            # (a LAND item is never reported: ArduCopter's verify_land disarms instead)
             self._disarm("Land complete: disarming")
         else:
             self.say("Landed")
@@ -783,7 +748,7 @@ class Commander:
         if step.yaw_rad is not None:
             self._target_yaw = step.yaw_rad
         d = step.demand
-        if d is not None and type(d) is not FlyPosition and isinstance(d, _descend_class()):
+        if d is not None and type(d) is not FlyPosition and isinstance(d, Descend):
             self._auto_descending = True
             if self.landed == LandedState.IN_AIR:
                 self.landed = LandedState.LANDING

@@ -59,8 +59,15 @@ NAV commands (ArduCopter mode_auto, simplified where noted)
   the commander's RTL thresholds), hold RTL_LOIT_TIME, ``Descend`` at home; done
   when ``landed_on_ground``.
 * A NAV command completes -> its seq is in ``reached`` (MISSION_ITEM_REACHED) and
-  "Reached command #N" is in ``texts`` (ArduCopter's text). Only NAV commands are
-  reported as reached (ArduCopter also reports completed DO items).
+  "Reached command #N" is in ``texts`` for WAYPOINT and LOITER_TIME only (ArduCopter's
+  text). A DO/CONDITION command is reported reached when it is verified (DO_CHANGE_SPEED
+  at once, CONDITION_DELAY/YAW when their condition holds), as ArduCopter's
+  ``ModeAuto::verify_command`` does; DO_JUMP is not (AP_Mission handles it). Every
+  command started says "Mission: N <name>" (AP_Mission's names), a jump taken
+  "Mission: N Jump i/n".
+* State (``state``, MISSION_CURRENT.mission_state): running while in AUTO (``start``,
+  ``resume``), stopped when AUTO is left (``stop``), complete after the last item.
+  ``reset`` (on disarm, as ArduCopter) drops the current command: MISSION_CURRENT seq 0.
 
 DO/CONDITION commands
 ---------------------
@@ -79,27 +86,14 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 from fc.command_filter import sqrt_controller
-from fc.mission_items import Mission, MissionCmd, MissionItem
+from fc.demands import FlyPosition
+from fc.mission_items import Mission, MissionCmd, MissionItem, mission_cmd_name
 from fc.params import ParamStore
 from fc.status import fast_frozen_init
 from vehicle.frames import wrap_pi
 from vehicle.types import PositionSetpoint, SensorSample, Vec3, ZERO3
-
-if TYPE_CHECKING:
-    from fc.commander import FlyPosition
-
-_FlyPosition = None   # fc.commander.FlyPosition, bound at first use (fc.commander imports us)
-
-
-def _fly_position_class():
-    global _FlyPosition
-    if _FlyPosition is None:
-        from fc.commander import FlyPosition
-        _FlyPosition = FlyPosition
-    return _FlyPosition
 
 DEFAULT_WP_RADIUS_M = 2.0
 TAKEOFF_DONE_M = 0.1
@@ -114,13 +108,6 @@ YAW_DONE_RAD = math.radians(2.0)
 MAX_SPEED_M_S = 20.0
 MAX_ITEMS_PER_STEP = 32  # completed NAV commands / DO commands handled in one tick at most
 
-_NAMES = {
-    MissionCmd.NAV_WAYPOINT: "WP", MissionCmd.NAV_LOITER_UNLIM: "LoitUnlim",
-    MissionCmd.NAV_LOITER_TIME: "LoitTime", MissionCmd.NAV_RETURN_TO_LAUNCH: "RTL",
-    MissionCmd.NAV_LAND: "Land", MissionCmd.NAV_TAKEOFF: "Takeoff",
-    MissionCmd.CONDITION_DELAY: "Delay", MissionCmd.CONDITION_YAW: "CondYaw",
-    MissionCmd.DO_JUMP: "Jump", MissionCmd.DO_CHANGE_SPEED: "ChangeSpeed",
-}
 _WP_LIKE = (MissionCmd.NAV_WAYPOINT, MissionCmd.NAV_LOITER_TIME, MissionCmd.NAV_LOITER_UNLIM)
 
 
@@ -207,6 +194,7 @@ class MissionExecutor:
         self.params = params
         self.current_seq = 0
         self.finished = False
+        self.running = False          # AP_Mission's RUNNING (in AUTO); False: STOPPED
         self._items = mission.items
         self._started = False
         self._search_from = 0        # index where the next NAV search starts
@@ -237,20 +225,54 @@ class MissionExecutor:
         return self._track_params
 
     # ------------------------------------------------------------------ control
+    @property
+    def state(self) -> int:
+        """AP_Mission's state as MISSION_CURRENT.mission_state numbers: 5 COMPLETE after the
+        last item, 3 ACTIVE while running (AUTO), 2 NOT_STARTED while stopped."""
+        return 5 if self.finished else (3 if self.running else 2)
+
     def start(self, seq: int = 1) -> None:
         """(Re)start at ``seq`` (invalid: 1). Jump counters and DO_CHANGE_SPEED reset."""
         if not 1 <= seq <= len(self._items):
             seq = 1
         self._jump_runs = {}
         self._speed = None
+        self.running = True
         self._restart_at(seq - 1)
 
     def resume(self) -> None:
-        """Restart the current NAV command (jump counters kept)."""
+        """Restart the current NAV command (jump counters kept); from the first item when the
+        mission is complete or has no current command (AP_Mission::resume)."""
         if self.finished or self.current_seq == 0:
             self.start(1)
         else:
+            self.running = True
             self._restart_at(self.current_seq - 1)
+
+    def stop(self) -> None:
+        """Leaving AUTO (AP_Mission::stop): a running mission is STOPPED, its place kept."""
+        self.running = False
+
+    def reset(self) -> None:
+        """Disarm (AP_Mission::reset): no current command (MISSION_CURRENT seq 0), jump
+        counters cleared; the state (running, stopped, complete) is kept."""
+        self.current_seq = 0
+        self._jump_runs = {}
+        self._started = True          # the next step searches from the first item
+        self._search_from = 0
+        self._nav = None
+        self._clear_do()
+        self._leg_end = None
+
+    @property
+    def current_command(self) -> int | None:
+        """The MAV_CMD of the NAV command being flown (None: none)."""
+        return None if self._nav is None else int(self._nav.item.command)
+
+    def first_nav(self) -> MissionItem | None:
+        """The NAV command a start from the first item would fly first."""
+        i = self._peek_nav(0)
+        return None if i is None else self._items[i]
 
     def set_current(self, seq: int) -> bool:
         """MISSION_SET_CURRENT: continue at seq (0: the first item). False if seq invalid."""
@@ -305,13 +327,14 @@ class MissionExecutor:
                 break
             if self._nav.phase != "skip":
                 reached.append(self._nav.item.seq)
-                self._texts.append(f"Reached command #{self._nav.item.seq}")
+                if self._nav.item.command in (MissionCmd.NAV_WAYPOINT, MissionCmd.NAV_LOITER_TIME):
+                    self._texts.append(f"Reached command #{self._nav.item.seq}")
             self._leg_end = self._nav_end(self._nav)
             self._search_from = self._nav.idx + 1
             self._nav = None
 
         if not self.finished:
-            self._update_do(sample)
+            self._update_do(sample, reached)
         self._update_yaw(sample)
 
         speed = self._eff_speed(speed_m_s)
@@ -330,7 +353,6 @@ class MissionExecutor:
         self.finished = True
         self._nav = None
         self._do = None
-        self._texts.append("Mission complete")
 
     # ------------------------------------------------------------------ command list
     def _next_cmd(self, idx: int, count_jumps: bool) -> int | None:
@@ -356,8 +378,10 @@ class MissionExecutor:
                 seen.add(idx)
             runs = self._jump_runs.get(idx, 0)
             if repeat < 0 or runs < int(repeat):
-                if count_jumps and repeat >= 0:
+                if count_jumps:
                     self._jump_runs[idx] = runs + 1
+                    self._texts.append(f"Mission: {item.seq} Jump {runs + 1}/"
+                                       + ("unlimited" if repeat < 0 else f"{int(repeat)}"))
                 idx = int(target) - 1
             else:
                 idx += 1
@@ -408,7 +432,7 @@ class MissionExecutor:
 
     def _start_nav(self, nav: _Nav, s: SensorSample, home: Vec3) -> None:
         item, pos, cmd = nav.item, s.pos_ned_m, nav.item.command
-        self._texts.append(f"Mission: {item.seq} {_NAMES.get(cmd, str(int(cmd)))}")
+        self._texts.append(f"Mission: {item.seq} {mission_cmd_name(cmd)}")
         self._yaw_fixed = False
         self._slew = None
         nav.t0 = self._now
@@ -553,7 +577,7 @@ class MissionExecutor:
         return math.sqrt(accel * radius_m) / math.tan(0.5 * theta)
 
     def _fly(self, pos: Vec3, vel: Vec3, speed: float, descent: float | None = None):
-        return _fly_position_class()(PositionSetpoint(pos, vel, yaw_rad=self._yaw), speed, descent)
+        return FlyPosition(PositionSetpoint(pos, vel, yaw_rad=self._yaw), speed, descent)
 
     def _demand(self, nav: _Nav, s: SensorSample, speed: float):
         ph = nav.phase
@@ -621,11 +645,14 @@ class MissionExecutor:
         return carrot, (u0 * ff_mag, u1 * ff_mag, u2 * ff_mag)
 
     # ------------------------------------------------------------------ DO / CONDITION
-    def _update_do(self, s: SensorSample) -> None:
+    def _update_do(self, s: SensorSample, reached: list[int]) -> None:
+        """Start and verify the DO/CONDITION commands before the current NAV command; each
+        verified one is reported reached (ArduCopter's ModeAuto::verify_command)."""
         for _ in range(MAX_ITEMS_PER_STEP):
             if self._do is not None:
                 if not self._verify_do(self._do, s):
                     return
+                reached.append(self._do.item.seq)
                 self._do = None
             if self._do_all_done or self._do_last is None:
                 return
@@ -640,15 +667,11 @@ class MissionExecutor:
         self._do_last = idx
         self._do = d = _Do(idx, item, self._now)
         cmd = item.command
+        self._texts.append(f"Mission: {item.seq} {mission_cmd_name(cmd)}")
         if cmd == MissionCmd.DO_CHANGE_SPEED:
             kind, v = item.param(1, 1.0), item.param(2, -1.0)
-            if kind in (2.0, 3.0):
-                self._texts.append(f"Mission: change speed type {kind:g} ignored")
-            elif math.isfinite(v) and 0.0 < v <= MAX_SPEED_M_S:
+            if kind not in (2.0, 3.0) and math.isfinite(v) and 0.0 < v <= MAX_SPEED_M_S:
                 self._speed = max(0.1, v)
-                self._texts.append(f"Mission: speed {self._speed:.1f} m/s")
-            elif not (math.isfinite(v) and v <= 0.0):
-                self._texts.append(f"Mission: speed {v:g} refused")
         elif cmd == MissionCmd.CONDITION_DELAY:
             d.value = max(0.0, item.param(1, 0.0))
             if not math.isfinite(d.value):

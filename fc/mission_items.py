@@ -28,6 +28,21 @@ class MissionCmd(enum.IntEnum):
     DO_CHANGE_SPEED = 178
 
 
+# AP_Mission::Mission_Command::type(): the names of "Mission: N <name>"
+_NAMES = {
+    MissionCmd.NAV_WAYPOINT: "WP", MissionCmd.NAV_LOITER_UNLIM: "LoitUnlim",
+    MissionCmd.NAV_LOITER_TIME: "LoitTime", MissionCmd.NAV_RETURN_TO_LAUNCH: "RTL",
+    MissionCmd.NAV_LAND: "Land", MissionCmd.NAV_TAKEOFF: "Takeoff",
+    MissionCmd.CONDITION_DELAY: "CondDelay", MissionCmd.CONDITION_YAW: "CondYaw",
+    MissionCmd.DO_JUMP: "Jump", MissionCmd.DO_CHANGE_SPEED: "ChangeSpeed",
+}
+
+
+def mission_cmd_name(command: int) -> str:
+    """ArduPilot's short name of a mission command ("WP", "Takeoff", ...)."""
+    return _NAMES.get(command, str(int(command)))
+
+
 NAV_CMDS = frozenset({MissionCmd.NAV_WAYPOINT, MissionCmd.NAV_LOITER_UNLIM,
                       MissionCmd.NAV_LOITER_TIME, MissionCmd.NAV_RETURN_TO_LAUNCH,
                       MissionCmd.NAV_LAND, MissionCmd.NAV_TAKEOFF})

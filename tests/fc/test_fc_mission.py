@@ -119,7 +119,7 @@ def test_square_reaches_each_waypoint_in_order():
     veh = Vehicle(p)
     log = run(ex, veh, 60.0, until=lambda s: ex.finished)
     assert reached(log) == [1, 2, 3, 4]
-    assert ex.finished and "Mission complete" in texts(log)
+    assert ex.finished and "Mission: 4 WP" in texts(log)
     assert "Reached command #3" in texts(log)
     for seq, corner in enumerate(corners, start=1):
         t, pos, *_ = next(e for e in log if seq in e[3].reached)
@@ -259,7 +259,9 @@ def test_do_change_speed_changes_following_legs():
                                  (C.NAV_WAYPOINT, (0.0, 40.0, -10.0))), p)
     veh = Vehicle(p)
     log = run(ex, veh, 120.0, until=lambda s: ex.finished)
-    assert reached(log) == [1, 3, 5]
+    # DO commands are reported reached too, when verified (ArduCopter's verify_command)
+    assert reached(log) == [1, 2, 3, 4, 5]
+    assert "Mission: 2 ChangeSpeed" in texts(log)
     t1 = first_time(log, lambda t, pos, v, s: 1 in s.reached)
     leg1 = [speed_xy(v) for t, _, v, s in log if t < t1]
     later = [(speed_xy(v), s.speed_m_s) for t, _, v, s in log if t > t1 + 0.1]
@@ -277,7 +279,7 @@ def test_do_commands_before_first_nav_run_at_start():
                                  (C.NAV_WAYPOINT, (30.0, 0.0, -10.0))), p)
     veh = Vehicle(p)
     log = run(ex, veh, 60.0, until=lambda s: ex.finished)
-    assert ex.current_seq == 2 and reached(log) == [2]
+    assert ex.current_seq == 2 and reached(log) == [1, 2]
     assert max(speed_xy(v) for _, _, v, _ in log) <= 3.0 + 1e-9
     assert log[0][3].speed_m_s == 3.0
 
@@ -290,8 +292,10 @@ def test_condition_delay_gates_the_following_do_commands():
                                  (C.NAV_WAYPOINT, (10.0, 60.0, -10.0))), p)
     veh = Vehicle(p)
     log = run(ex, veh, 120.0, until=lambda s: ex.finished)
-    assert reached(log) == [1, 4]
+    assert reached(log) == [1, 2, 3, 4]
     t1 = first_time(log, lambda t, pos, v, s: 1 in s.reached)
+    t_delay = first_time(log, lambda t, pos, v, s: 2 in s.reached)   # when the delay is over
+    assert 3.0 - 1e-9 <= t_delay - t1 <= 3.0 + 2 * DT
     t_speed = first_time(log, lambda t, pos, v, s: s.speed_m_s == 1.5)
     assert 3.0 - 1e-9 <= t_speed - t1 <= 3.0 + 2 * DT
     # the vehicle flies on during the delay (AP_Mission: conditions gate DO items, not NAV)
@@ -439,7 +443,7 @@ def test_set_current_resumes_at_an_item():
     # a non-NAV item: start there (its DO command runs) with the next NAV item as current
     assert ex.set_current(3) and ex.current_seq == 4 and not ex.finished
     log = run(ex, veh, veh.t + 60.0, until=lambda s: ex.finished)
-    assert reached(log) == [4, 5] and log[0][3].speed_m_s == 3.0
+    assert reached(log) == [3, 4, 5] and log[0][3].speed_m_s == 3.0
 
 
 def test_start_at_seq():
@@ -447,7 +451,7 @@ def test_start_at_seq():
     ex = MissionExecutor(square(), p)
     ex.start(2)
     log = run(ex, Vehicle(p), 60.0, until=lambda s: ex.finished)
-    assert reached(log) == [2, 4, 5]
+    assert reached(log) == [2, 3, 4, 5]
 
 
 # ----------------------------------------------------------------------------- robustness
@@ -464,7 +468,7 @@ def test_bad_items_never_crash():
                   (C.NAV_LOITER_TIME, None, NAN))
     ex = MissionExecutor(bad, p)
     log = run(ex, Vehicle(p), 20.0, until=lambda s: ex.finished)
-    assert reached(log)[0] == 7
+    assert [s for s in reached(log) if s in (1, 7, 9)][0] == 7   # the first NAV reached
     assert all(s.speed_m_s == 5.0 for *_, s in log)
     empty = MissionExecutor(Mission(), p)
     st_ = empty.step(Vehicle(p).sample(), HOME, 5.0, False)

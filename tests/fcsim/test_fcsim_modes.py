@@ -136,7 +136,9 @@ def test_auto_pause_in_loiter_and_resume_continues_from_the_current_item():
     FlightLoop(fc, port, [scen, Recorder()], speedup=0, on_tick=on_tick).run(60.0)
     assert all(r.ok for _, _, r in scen.results), scen.results
     seqs = [s for _, s in reached]
-    assert seqs == [1, 2, 3, 4, 5], reached  # nothing repeated or skipped across the pause
+    # nothing repeated or skipped across the pause; the final LAND is not reported (it
+    # disarms instead, as ArduCopter's verify_land)
+    assert seqs == [1, 2, 3, 4], reached
     paused = [at(states, t).pos_ned_m for t in (9.0, 11.9)]
     assert math.dist(*paused) < 0.3  # LOITER held (braked to its stopping point) while paused
     assert not fc.commander.armed and fc.commander.landed == LandedState.ON_GROUND
