@@ -403,7 +403,7 @@ class FlightController:
             mission_current=c.mission_current,
             battery_remaining_pct=self._battery_remaining(s),
             fence_enabled=bool(self.params.get("FENCE_ENABLE")),
-            mission_finished=c.mission_finished,
+            mission_finished=c.mission_finished, mission_state=c.mission_state,
             failsafe=",".join(name for name, on in (("gcs", c.failsafe.gcs_lost),
                                                      ("battery", c.failsafe.batt_low),
                                                      ("fence", c.failsafe.fence_breached)) if on))

@@ -95,6 +95,7 @@ class FlightStatus:
     failsafe: str = ""                 # active failsafes, e.g. "gcs,battery" ("" none)
     fence_enabled: bool = False
     mission_finished: bool = False     # the last mission item was completed
+    mission_state: int | None = None   # MISSION_CURRENT.mission_state (None: derive it)
 
 
 def fast_frozen_init(cls):

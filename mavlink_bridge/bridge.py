@@ -97,8 +97,9 @@ class MavlinkBridge:
     version: flight software version reported in AUTOPILOT_VERSION.
     omega_range_rad_s: rotor speeds reported as PWM 1000 and 2000.
     warn_interval_s: minimum simulation time between two identical refusal STATUSTEXTs.
-    mission_timeout_s: wall-clock seconds before a pending MISSION_REQUEST_INT is re-sent
-        (mavlink.io default 1.5 s); mission_retries: re-sends before an upload is abandoned.
+    mission_retry_s: wall-clock seconds before a pending MISSION_REQUEST is re-sent
+        (ArduCopter: 1 s); mission_timeout_s: seconds without an accepted item before an
+        upload is abandoned (ArduCopter: 8 s).
     mission_clock: the wall clock for those timeouts (tests may inject one).
     signing_key: 32-byte MAVLink 2 signing key (``signing.load_key_file``), or None: then
         outgoing frames are signed and incoming ones must be (see ``signing``).
@@ -118,8 +119,8 @@ class MavlinkBridge:
                  on_param_set: Callable[[str, float], None] | None = None,
                  version: tuple[int, int, int] = (0, 1, 0),
                  omega_range_rad_s: tuple[float, float] = (0.0, 400.0),
-                 warn_interval_s: float = 1.0, mission_timeout_s: float = 1.5,
-                 mission_retries: int = 5,
+                 warn_interval_s: float = 1.0, mission_retry_s: float = 1.0,
+                 mission_timeout_s: float = 8.0,
                  mission_clock: Callable[[], float] = time.monotonic,
                  signing_key: bytes | None = None, tlog=None,
                  poll_interval_s: float = POLL_INTERVAL_S) -> None:
@@ -141,7 +142,6 @@ class MavlinkBridge:
         self._chunk_id = 0
         self._last_home: tuple[float, float, float] | None = None
         self._now_s = 0.0
-        self._last_mission_current: int | None = None
         self._links: list[_Link] = []
         self._warn_window: tuple[float, int] = (-math.inf, 0)
         self._log_last: dict[str, float] = {}
@@ -153,10 +153,11 @@ class MavlinkBridge:
         # send_telemetry (2 after handled messages: a snapshot built while they were being
         # handled, this tick, predates their effect; the next tick's is fresh)
         self._recheck = 1
+        self._reached_pending: int | None = None   # MISSION_ITEM_REACHED to send next
         self.verifier = sg.Verifier(signing_key) if signing_key is not None else None
         self.missions = MissionServer(self._mav, send=self._send, send_all=self._send_all,
                                       call=self._call, warn=self._warn, home_lla=self.home_lla,
-                                      timeout_s=mission_timeout_s, retries=mission_retries,
+                                      retry_s=mission_retry_s, timeout_s=mission_timeout_s,
                                       clock=mission_clock, stats=self.stats)
         try:
             for i, ep in enumerate(endpoints):
@@ -341,6 +342,9 @@ class MavlinkBridge:
         if status is None and self._status_source is None:
             raise ValueError("send_telemetry needs a status, or a status source (set_status_source)")
         self._now_s = now_s
+        if self._reached_pending is not None:   # ArduCopter's one pending report per link
+            self._send_all(self._mav.mission_item_reached_encode(self._reached_pending))
+            self._reached_pending = None
         cache: dict[int, object] | None = None
         for link in self._links:
             due = link.streams.due(now_s)
@@ -368,17 +372,14 @@ class MavlinkBridge:
         if home != self._last_home:
             self._last_home = home
             self._send_all(self._encode(ml.MAVLINK_MSG_ID_HOME_POSITION, status))
-        current = getattr(status, "mission_current", None)
-        if current is not None and current != self._last_mission_current:
-            # mavlink.io: MISSION_CURRENT is broadcast whenever the current item changes
-            if self._last_mission_current is not None:
-                self._send_all(self._encode(ml.MAVLINK_MSG_ID_MISSION_CURRENT, status))
-            self._last_mission_current = current
 
     def send_mission_item_reached(self, seq: int) -> None:
-        """MISSION_ITEM_REACHED(seq) on every link; call once per reached item."""
+        """MISSION_ITEM_REACHED(seq) on every link at the next ``send_telemetry``. As in
+        ArduCopter (one ``mission_item_reached_index`` per channel, read when the message
+        goes out), a report made before the previous one was sent replaces it: a TAKEOFF
+        completed together with the DO_CHANGE_SPEED after it is reported as the latter."""
         self._recheck = max(self._recheck, 1)
-        self._send_all(self._mav.mission_item_reached_encode(int(seq) & 0xFFFF))
+        self._reached_pending = int(seq) & 0xFFFF
 
     def send_statustext(self, st: StatusText) -> None:
         """Announce a text on every link (chunked with MAVLink 2 id/chunk_seq above 50 bytes)."""

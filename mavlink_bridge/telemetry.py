@@ -320,11 +320,11 @@ def mission_state(status: FlightStatus, total: int) -> int:
     """MISSION_CURRENT.mission_state: the status's own ``mission_state`` if it has one, else
     NO_MISSION without items, COMPLETE after the last item, ACTIVE in AUTO, NOT_STARTED at
     the first item, PAUSED otherwise."""
+    if total <= 0:
+        return ml.MISSION_STATE_NO_MISSION
     st = getattr(status, "mission_state", None)
     if st is not None:
         return int(st)
-    if total <= 0:
-        return ml.MISSION_STATE_NO_MISSION
     if getattr(status, "mission_finished", False):
         return ml.MISSION_STATE_COMPLETE
     if status.mode == FlightMode.AUTO:

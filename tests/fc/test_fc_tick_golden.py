@@ -36,7 +36,7 @@ from vehicle.airframe import THESIS_AIRFRAME
 from vehicle.types import PositionSetpoint
 
 GOLDEN = {
-    "fc_modes": "d4e4a17b6419bcc18c294f16fc92cbbdb2bf327961dd37c51b5fcd39f9513ed1",
+    "fc_modes": "b1ad9d10df4a84a9eeba19d4efaf7626bdd12dc700ea318d923ffd5d49f95e5c",
     "fc_attitude_modes": "e0027d6604cea28399f101d49e80e0ba6baeb7d030a356df41be0817f081c74f",
     "closed_loop_position": "f7273b7592e1c751554a9f6425ab11735df403a1a10a49532d52ec863bd5b294",
     "thesis_alt_1_thesis_ideal": "bd01a3472e89af0d3ce8b185c5dc8f9e945851615ac7c92079266bedc7df5433",

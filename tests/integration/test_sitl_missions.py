@@ -93,13 +93,13 @@ def test_interrupted_upload_times_out_keeps_old_mission_and_retry_works(sitl_fac
     m.mav.mission_count_send(m.target_system, m.target_component, 6, MAV.MAV_MISSION_TYPE_MISSION)
     answered = 0
     while answered < 2:
-        req = wait_for(m, lambda r: True, "MISSION_REQUEST_INT", 5)
+        req = wait_for(m, lambda r: True, "MISSION_REQUEST", 5)   # ArduCopter asks with it
         home = (MAV.MAV_FRAME_GLOBAL, MAV.MAV_CMD_NAV_WAYPOINT, 0, 0, 0, 0, 0, 0, 0)
         frame, cmd, p1, p2, p3, p4, x, y, z = [home, TAKEOFF][req.seq]
         m.mav.mission_item_int_send(m.target_system, m.target_component, req.seq, frame, cmd, 0,
                                     1, p1, p2, p3, p4, x, y, z, MAV.MAV_MISSION_TYPE_MISSION)
         answered += 1
-    repeats = wait_for(m, lambda r: r.seq == 2, "MISSION_REQUEST_INT", 10)  # re-requested
+    repeats = wait_for(m, lambda r: r.seq == 2, "MISSION_REQUEST", 10)  # re-requested
     assert repeats.seq == 2
     wait_for(m, lambda a: a.type != MAV.MAV_MISSION_ACCEPTED, "MISSION_ACK", 30)  # gave up
     # the previous mission is intact
