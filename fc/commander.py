@@ -23,9 +23,10 @@ from typing import Callable, NamedTuple
 
 from fc.commands import (ACCEPTED, Arm, AttitudeTarget, ChangeSpeed, ClearMission, Command,
                          CommandResult, ConditionYaw, Disarm, FlightMode, GuidedTarget, Land,
-                         LoadMission, ManualControl, Result, ReturnToLaunch, SetCurrentItem,
-                         SetHome, SetMode, StartMission, Takeoff)
-from fc.failsafe import FailsafeState, check_battery, check_fence, check_gcs, fence_ok_to_arm
+                         LoadMission, ManualControl, ResetBattery, Result, ReturnToLaunch,
+                         SetCurrentItem, SetHome, SetMode, StartMission, Takeoff)
+from fc.failsafe import (FailsafeState, Situation, battery_below, check_battery, check_fence,
+                         check_gcs, fence_breach_names, fence_text)
 from fc.hover import HoverLearner, hover_learning_allowed, non_takeoff_throttle, pilot_throttle
 from fc.land_detector import LandDetector
 from fc.demands import (NO_FEEDBACK, ControlFeedback, Demand, FlyAttitude, FlyPosition,  # noqa: F401
@@ -89,7 +90,7 @@ class _Cfg:
                     p.get("PILOT_SPEED_DN") / 100.0 or up,
                     math.radians(p.get("ANGLE_MAX") / 100.0), math.radians(p.get("ACRO_Y_RATE")),
                     p.get("LOIT_SPEED") / 100.0,
-                    p.get("BATT_ARM_VOLT") or p.get("BATT_LOW_VOLT"),
+                    p.get("BATT_ARM_VOLT"),
                     int(p.get("MOT_HOVER_LEARN")), p.get("MOT_THST_HOVER"))
 
 
@@ -204,7 +205,8 @@ class Commander:
         return self._target_yaw
 
     def prearm_check(self, sample: SensorSample | None = None) -> tuple[bool, str]:
-        """ArduCopter-style pre-arm checks; returns (ok, first failing reason)."""
+        """ArduCopter-style pre-arm checks; returns (ok, first failing reason). The reasons
+        are ArduCopter's texts where it has the check (AP_Arming_Copter, AP_Arming)."""
         s = sample or self._sample
         if not self.plant_link_ok or s is None:
             return False, "no sensor data (plant link down)"
@@ -212,19 +214,27 @@ class Commander:
         if not _finite(*values):
             return False, "state estimate not finite"
         if max(abs(s.euler_rad[0]), abs(s.euler_rad[1])) > MAX_PREARM_TILT_RAD:
-            return False, "leaning"
+            return False, "Leaning"
         if self.landed != LandedState.ON_GROUND:
             return False, "not landed"
         if self.mode not in ARMABLE_MODES:
-            return False, f"mode {self.mode.name} not armable"
+            return False, "Mode not armable"
         if self.mode in MANUAL_THROTTLE_MODES and self._manual is not None and self._manual.z > 0.05:
-            return False, "throttle too high"
+            return False, "Throttle too high"
+        fs = self.failsafe
+        if fs.batt_low or fs.batt_crit:
+            return False, "Battery failsafe"
         arm_v = self._cfg().arm_volt
         if math.isfinite(s.battery_v) and arm_v > 0 and s.battery_v < arm_v:
-            return False, f"battery {s.battery_v:.2f} V below {arm_v:.2f} V"
-        if not fence_ok_to_arm(s.pos_ned_m, self.home_ned_m, self.params):
-            return False, "vehicle outside the fence"
-        if self.failsafe.gcs_lost:
+            return False, "Battery 1 below minimum arming voltage"
+        if battery_below(s, self.params, "low"):
+            return False, "Battery 1 low voltage failsafe"
+        if battery_below(s, self.params, "critical"):
+            return False, "Battery 1 critical voltage failsafe"
+        names = fence_breach_names(s.pos_ned_m, self.home_ned_m, self.params)
+        if names:
+            return False, "Vehicle breaching " + fence_text(names, "").rstrip()
+        if fs.gcs_lost:
             return False, "GCS failsafe on"
         return True, ""
 
@@ -241,7 +251,7 @@ class Commander:
             return ACCEPTED
         ok, reason = self.prearm_check()
         if not ok and not cmd.force:
-            self.say(f"PreArm: {reason}", Severity.CRITICAL)
+            self.say(f"Arm: {reason}", Severity.CRITICAL)   # ArduCopter's prefix on an attempt
             return _rejected(Result.FAILED, reason)
         self.armed = True
         self._armed_idle_since_s = self._now
@@ -286,6 +296,10 @@ class Commander:
         self._target_vel = ZERO3
         self.landed = LandedState.TAKEOFF
         self.say(f"Takeoff to {cmd.alt_m:.1f} m")
+        return ACCEPTED
+
+    def _on_ResetBattery(self, _cmd: ResetBattery) -> CommandResult:
+        self.reset_battery_failsafe()
         return ACCEPTED
 
     def _on_Land(self, _cmd: Land) -> CommandResult:
@@ -438,7 +452,6 @@ class Commander:
                     ex.resume()  # stopped in LOITER/GUIDED: continue the item, jumps kept
             else:
                 ex.stop()        # leaving AUTO: AP_Mission::stop
-        self.say(f"Mode {mode.name}")
 
     def _stopping_point(self, s: SensorSample) -> Vec3:
         """Where the vehicle stops braking at WPNAV_ACCEL/2 (ArduCopter's stopping point)."""
@@ -498,6 +511,7 @@ class Commander:
     def _step(self, sample: SensorSample, fb: ControlFeedback) -> Demand:
         if not self.armed:
             self._hold_here()
+            self._check_failsafes(sample)   # GCS and fence are checked disarmed too
             return _MOTORS_OFF
         self._update_landed(sample, fb)
         self._check_failsafes(sample)
@@ -551,29 +565,44 @@ class Commander:
             return                                  # nothing due this tick
         fs = self.failsafe
         gcs = batt = fence = None
+        sit = self._situation()
         if g_slot != slots[0]:
             slots[0] = g_slot
-            fs, gcs = check_gcs(fs, self.gcs_age_s, self.params, self.mode, self.armed)
+            fs, gcs = check_gcs(fs, self.gcs_age_s, self.params, sit)
         if b_slot != slots[1]:
             slots[1] = b_slot
-            fs, batt = check_battery(fs, s, self.params, self.armed)
+            fs, batt = check_battery(fs, s, self.params, sit)
         if f_slot != slots[2]:
             slots[2] = f_slot
-            fs, fence = check_fence(fs, s.pos_ned_m, self.home_ned_m, self.params, self.armed)
+            fs, fence = check_fence(fs, s.pos_ned_m, self.home_ned_m, self.params, sit)
         self.failsafe = fs
         if gcs is None and batt is None and fence is None:
             return
         for action in (gcs, batt, fence):
             if action is None:
                 continue
-            self.say(action.text, action.severity)
-            if action.mode is None or not self.armed:
-                continue
-            if self.landed == LandedState.ON_GROUND:
-                self._disarm("Failsafe on the ground: disarming")
-            elif self.mode != action.mode and not (self.mode == FlightMode.LAND
-                                                   and action.mode == FlightMode.RTL):
-                self._enter(action.mode)  # LAND is never upgraded to RTL
+            if action.text:
+                self.say(action.text, action.severity)
+            if action.disarm and self.armed:
+                self._disarm("Disarming motors")
+            elif action.mode is not None and self.armed and self.mode != action.mode:
+                self._enter(action.mode)
+            for text in action.texts_after:
+                self.say(text, Severity.WARNING)
+
+    def _situation(self) -> Situation:
+        """What the failsafes need of the flight: mode, armed, on the ground, landing."""
+        landing = self.mode == FlightMode.LAND or (
+            self.mode == FlightMode.RTL and self._rtl_phase == "land") or (
+            self.mode == FlightMode.AUTO and self._auto_descending)
+        zero = self.mode == FlightMode.STABILIZE and self._sticks().z <= 0.0
+        return Situation(self.mode, self.armed, self.landed == LandedState.ON_GROUND, landing, zero)
+
+    def reset_battery_failsafe(self) -> None:
+        """MAV_CMD_BATTERY_RESET: the latched battery failsafe ends (AP_BattMonitor)."""
+        fs = self.failsafe
+        self.failsafe = FailsafeState(fs.gcs_lost, fence_breached=fs.fence_breached,
+                                      fence_backup=fs.fence_backup)
 
     def _update_landed(self, s: SensorSample, fb: ControlFeedback) -> None:
         """Take-off completion, the land detector (``fc.land_detector``) and the hover

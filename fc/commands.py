@@ -161,3 +161,8 @@ class StartMission:
 Command = (Arm | Disarm | SetMode | Takeoff | Land | ReturnToLaunch | GuidedTarget
            | AttitudeTarget | ManualControl | ChangeSpeed | SetHome | ConditionYaw
            | LoadMission | ClearMission | SetCurrentItem | StartMission)
+
+
+@dataclass(frozen=True, slots=True)
+class ResetBattery:
+    """MAV_CMD_BATTERY_RESET: end a latched battery failsafe (ArduCopter keeps it until then)."""

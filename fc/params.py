@@ -92,7 +92,8 @@ PARAM_SPECS: tuple[ParamSpec, ...] = (
               "hover thrust learning: 0 off, 1 learn, 2 learn and save on disarm", True),
     ParamSpec("FS_PLANT_ACTION", 1, 0, 1, "-", "plant link lost: 0 cut motors and disarm, 1 land", True),
     # --- failsafes (ArduCopter names, units, meanings; defaults: docs/safety.md) ---
-    ParamSpec("FS_GCS_ENABLE", 1, 0, 7, "-", "GCS heartbeat lost: 0 off, 1 RTL, 2 continue AUTO else RTL, 5 LAND", True),
+    ParamSpec("FS_GCS_ENABLE", 1, 0, 7, "-", "GCS heartbeat lost: 0 off, 1 RTL, 2 RTL (removed), 3 SmartRTL or RTL, 4 SmartRTL or LAND, 5 LAND, 6 DO_LAND_START or RTL, 7 BRAKE or LAND", True),
+    ParamSpec("FS_OPTIONS", 16, 0, 63, "-", "failsafe options bitmask: 2 continue AUTO on GCS loss, 8 continue landing, 16 continue pilot-controlled modes on GCS loss", True),
     ParamSpec("FS_GCS_TIMEOUT", 5.0, 2.0, 120.0, "s", "GCS heartbeat timeout (wall-clock seconds)"),
     ParamSpec("BATT_CAPACITY", 2200.0, 0.0, 1e6, "mAh", "battery capacity (0: unknown)"),
     ParamSpec("BATT_LOW_VOLT", 10.5, 0.0, 100.0, "V", "low-battery voltage (0: off)"),
@@ -100,15 +101,15 @@ PARAM_SPECS: tuple[ParamSpec, ...] = (
     ParamSpec("BATT_LOW_MAH", 0.0, 0.0, 1e6, "mAh", "low-battery remaining capacity (0: off)"),
     ParamSpec("BATT_CRT_MAH", 0.0, 0.0, 1e6, "mAh", "critical-battery remaining capacity (0: off)"),
     ParamSpec("BATT_LOW_TIMER", 10.0, 0.0, 120.0, "s", "below a threshold this long before acting"),
-    ParamSpec("BATT_FS_LOW_ACT", 2, 0, 5, "-", "low battery: 0 warn, 1 LAND, 2 RTL", True),
-    ParamSpec("BATT_FS_CRT_ACT", 1, 0, 5, "-", "critical battery: 0 warn, 1 LAND, 2 RTL", True),
-    ParamSpec("BATT_ARM_VOLT", 0.0, 0.0, 100.0, "V", "minimum voltage to arm (0: BATT_LOW_VOLT)"),
+    ParamSpec("BATT_FS_LOW_ACT", 2, 0, 7, "-", "low battery: 0 none, 1 LAND, 2 RTL, 3 SmartRTL or RTL, 4 SmartRTL or LAND, 5 terminate, 6 DO_LAND_START or RTL, 7 BRAKE or LAND", True),
+    ParamSpec("BATT_FS_CRT_ACT", 1, 0, 7, "-", "critical battery: as BATT_FS_LOW_ACT", True),
+    ParamSpec("BATT_ARM_VOLT", 0.0, 0.0, 100.0, "V", "minimum voltage to arm (0: no check)"),
     ParamSpec("FENCE_ENABLE", 1, 0, 1, "-", "geofence on (1) or off (0)", True),
     ParamSpec("FENCE_TYPE", 3, 0, 15, "-", "bitmask: 1 maximum altitude, 2 circle around home", True),
     ParamSpec("FENCE_ALT_MAX", 100.0, 10.0, 1000.0, "m", "fence maximum altitude above home"),
     ParamSpec("FENCE_RADIUS", 300.0, 30.0, 10000.0, "m", "fence circle radius around home"),
     ParamSpec("FENCE_MARGIN", 2.0, 1.0, 10.0, "m", "distance inside the fence that clears a breach"),
-    ParamSpec("FENCE_ACTION", 1, 0, 2, "-", "fence breach: 0 report only, 1 RTL, 2 LAND", True),
+    ParamSpec("FENCE_ACTION", 1, 0, 5, "-", "fence breach: 0 report only, 1 RTL or LAND, 2 LAND, 3 SmartRTL or RTL or LAND, 4 BRAKE or LAND, 5 SmartRTL or LAND", True),
 )
 
 SPEC_BY_NAME: dict[str, ParamSpec] = {s.name: s for s in PARAM_SPECS}

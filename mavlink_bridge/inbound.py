@@ -10,8 +10,8 @@ import math
 from dataclasses import dataclass
 
 from fc.commands import (Arm, AttitudeTarget, ChangeSpeed, Command, ConditionYaw, Disarm,
-                         FlightMode, GuidedTarget, Land, ManualControl, Result, ReturnToLaunch,
-                         SetHome, SetMode, StartMission, Takeoff)
+                         FlightMode, GuidedTarget, Land, ManualControl, ResetBattery, Result,
+                         ReturnToLaunch, SetHome, SetMode, StartMission, Takeoff)
 from fc.params import ParamError, ParamStore
 from fc.status import FlightStatus
 from mavlink_bridge import units as u
@@ -220,6 +220,8 @@ def decode_command(a: CommandArgs, status: FlightStatus, home_lla: u.LatLonAlt,
         if a.p2 != 0 and a.p2 < a.p1:
             return _deny("mission start: last item before first item")
         return StartMission(int(a.p1), int(a.p2))
+    if c == ml.MAV_CMD_BATTERY_RESET:
+        return ResetBattery()
     if c == ml.MAV_CMD_DO_SET_MISSION_CURRENT:
         if not (_is_int(a.p1) and 0 <= a.p1 <= u.UINT16_MAX):
             return _deny("set mission current: item must be an integer >= 0")

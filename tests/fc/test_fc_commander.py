@@ -56,8 +56,8 @@ def test_prearm_refuses_leaning_vehicle_unless_forced():
     c.step(sample(euler=(0.6, 0.0, 0.0)))
     c.handle(SetMode(FlightMode.GUIDED))
     r = c.handle(Arm())
-    assert r.result == Result.FAILED and "leaning" in r.reason and not c.armed
-    assert any(e.text.startswith("PreArm") for e in c.drain_events())
+    assert r.result == Result.FAILED and r.reason == "Leaning" and not c.armed
+    assert any(e.text == "Arm: Leaning" for e in c.drain_events())   # ArduCopter's text
     assert c.handle(Arm(force=True)).ok and c.armed
 
 
@@ -65,7 +65,7 @@ def test_throttle_high_blocks_arming_in_stabilize():
     c = ready(FlightMode.STABILIZE)
     c.handle(ManualControl(0.0, 0.0, 0.8, 0.0))
     r = c.handle(Arm())
-    assert r.result == Result.FAILED and "throttle" in r.reason
+    assert r.result == Result.FAILED and r.reason == "Throttle too high"
 
 
 @pytest.mark.parametrize("alt", [math.nan, math.inf, -1.0, 0.0, 5000.0])

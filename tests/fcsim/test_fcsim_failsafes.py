@@ -28,7 +28,8 @@ def test_altitude_fence_breach_returns_and_lands():
     fc, scen, track = fly(TAKEOFF + [(6.0, GuidedTarget(pos_ned_m=(0.0, 0.0, -20.0)))], 60.0,
                           FENCE_ALT_MAX=12.0, RTL_ALT=1500.0)
     texts = [t.text for t in scen.texts]
-    assert any("Fence breach: altitude: RTL" in t for t in texts), texts
+    assert "Max Alt fence breached" in texts, texts
+    assert FlightMode.RTL == fc.commander.mode
     assert max(-p[2] for _, p in track) < 14.0          # turned back right after the breach
     assert not fc.commander.armed and fc.commander.landed == LandedState.ON_GROUND
     assert math.hypot(*track[-1][1][:2]) < 1.0
@@ -49,7 +50,7 @@ def test_outside_fence_cannot_arm():
                         fc.commander.handle)
     FlightLoop(fc, port, [scen], speedup=0).run(0.5)
     res = scen.results[-1][2]
-    assert not res.ok and "fence" in res.reason and not fc.commander.armed
+    assert not res.ok and res.reason == "Vehicle breaching Circle fence" and not fc.commander.armed
 
 
 def _fly_with_battery(soc, commands, duration_s, **params):
@@ -64,26 +65,30 @@ def _fly_with_battery(soc, commands, duration_s, **params):
 
 
 def test_low_battery_rtl_brings_it_home():
-    # 3S at 6 % charge hovers at ~10.9 V: below a low threshold of 11.0 V, above critical 10.0
+    # 3S at 10 % charge: 11.06 V at rest (it arms), ~11.0 V in hover: below a low threshold
+    # of 11.03 V, above critical 10.0
     fc, scen, modes = _fly_with_battery(
-        0.06, TAKEOFF + [(6.0, GuidedTarget(pos_ned_m=(8.0, 0.0, -5.0)))], 60.0,
-        BATT_LOW_VOLT=11.0, BATT_CRT_VOLT=10.0, BATT_LOW_TIMER=2.0, BATT_ARM_VOLT=9.0, RTL_ALT=600)
+        0.10, TAKEOFF + [(6.0, GuidedTarget(pos_ned_m=(8.0, 0.0, -5.0)))], 60.0,
+        BATT_LOW_VOLT=11.03, BATT_CRT_VOLT=10.0, BATT_LOW_TIMER=2.0, RTL_ALT=600)
     texts = [t.text for t in scen.texts]
-    assert any(t.startswith("Battery low") and "RTL" in t for t in texts), texts
+    low = next(i for i, t in enumerate(texts) if t.startswith("Battery 1 is low "))
+    assert texts[low + 1] == "Battery Failsafe", texts
     assert FlightMode.RTL in {m for _, m in modes}
     assert not fc.commander.armed  # RTL brought it home and landed
 
 
 def test_critical_battery_lands_where_it_is():
     fc, scen, modes = _fly_with_battery(
-        0.06, TAKEOFF + [(6.0, GuidedTarget(pos_ned_m=(8.0, 0.0, -5.0)))], 30.0,
-        BATT_LOW_VOLT=12.0, BATT_CRT_VOLT=11.0, BATT_LOW_TIMER=1.0, BATT_ARM_VOLT=9.0)
+        0.10, TAKEOFF + [(6.0, GuidedTarget(pos_ned_m=(8.0, 0.0, -5.0)))], 30.0,
+        BATT_LOW_VOLT=11.04, BATT_CRT_VOLT=11.03, BATT_LOW_TIMER=1.0)
     texts = [t.text for t in scen.texts]
-    assert any(t.startswith("Battery critical") and "LAND" in t for t in texts), texts
+    assert any(t.startswith("Battery 1 is critical ") for t in texts), texts
+    assert FlightMode.LAND in {m for _, m in modes} and FlightMode.RTL not in {m for _, m in modes}
     assert not fc.commander.armed
 
 
 def test_low_battery_refuses_to_arm():
     fc, scen, _ = _fly_with_battery(0.02, [(0.1, SetMode(FlightMode.GUIDED)), (0.2, Arm())], 0.5)
     res = scen.results[-1][2]
-    assert not res.ok and "battery" in res.reason
+    assert not res.ok and res.reason == "Battery 1 low voltage failsafe"
+    assert "Arm: Battery 1 low voltage failsafe" in [t.text for t in scen.texts]

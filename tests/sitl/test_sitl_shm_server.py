@@ -220,7 +220,7 @@ def test_flight_loop_plant_killed_while_links_are_served_is_plant_link_lost():
         loop.run(None)
         guard.cancel()
     assert all(pending for _, pending in polls[:400])   # links served with a SERVO out
-    assert texts[-2:] == ["Plant link lost", "Mode LAND"]
+    assert texts[-1:] == ["Plant link lost"]   # then LAND (no "Mode" text: ArduCopter sends none)
     assert not loop.plant_ok and fc.commander.mode == FlightMode.LAND
     # killed after sending SERVO 401: lost at its STATE, or (if the plant had answered it
     # already) at the STATE of 402, sent to a dead plant
