@@ -76,6 +76,7 @@ PARAM_SPECS: tuple[ParamSpec, ...] = (
     ParamSpec("WPNAV_SPEED_DN", 150.0, 10.0, 500.0, "cm/s", "descent speed target"),
     # --- flight modes and arming (ArduCopter names, units and meanings) ---
     ParamSpec("SYSID_THISMAV", 1, 1, 255, "-", "MAVLink system id of this vehicle", True),
+    ParamSpec("SYSID_MYGCS", 255, 1, 255, "-", "system id of the ground station whose heartbeats the GCS failsafe watches", True),
     ParamSpec("RTL_ALT", 1500.0, 200.0, 300000.0, "cm", "RTL return altitude above home (0: current)"),
     ParamSpec("RTL_LOIT_TIME", 5000.0, 0.0, 60000.0, "ms", "RTL loiter time above home before landing"),
     ParamSpec("LAND_SPEED", 50.0, 30.0, 200.0, "cm/s", "final descent speed"),
@@ -112,6 +113,17 @@ PARAM_SPECS: tuple[ParamSpec, ...] = (
     ParamSpec("FENCE_ACTION", 1, 0, 5, "-", "fence breach: 0 report only, 1 RTL or LAND, 2 LAND, 3 SmartRTL or RTL or LAND, 4 BRAKE or LAND, 5 SmartRTL or LAND", True),
 )
 
+# Telemetry stream rates per MAVLink link, ArduCopter's SRn_* (4.6 and before; 4.7 calls them
+# MAV<n+1>_*, accepted as aliases by the parameter server): SRn is fc-sim's n-th --gcs
+# link. ArduCopter's defaults are all 0 (nothing streams until asked:
+# examples/arducopter_defaults.parm); fc-sim's let a ground station see the vehicle at once.
+STREAM_RATE_DEFAULTS_HZ = (("RAW_SENS", 0), ("EXT_STAT", 2), ("RC_CHAN", 4), ("RAW_CTRL", 0),
+                           ("POSITION", 10), ("EXTRA1", 10), ("EXTRA2", 4), ("EXTRA3", 1),
+                           ("PARAMS", 0), ("ADSB", 0))
+STREAM_LINKS = 7        # SR0..SR6
+PARAM_SPECS += tuple(
+    ParamSpec(f"SR{n}_{group}", hz, 0, 400, "Hz", f"link {n}: {group} stream rate", True)
+    for n in range(STREAM_LINKS) for group, hz in STREAM_RATE_DEFAULTS_HZ)
 SPEC_BY_NAME: dict[str, ParamSpec] = {s.name: s for s in PARAM_SPECS}
 
 

@@ -27,7 +27,7 @@ from dataclasses import dataclass, field, replace
 from typing import Callable
 
 from fc.commands import Command, CommandResult, Result
-from fc.params import ParamStore
+from fc.params import ParamError, ParamStore
 from fc.status import FlightStatus, Severity, StatusText
 from mavlink_bridge import inbound
 from mavlink_bridge import signing as sg
@@ -35,7 +35,8 @@ from mavlink_bridge.dialect import FrameScanner, connect, mavlink as ml, mavutil
 from mavlink_bridge.link_budget import LinkBudget, budget_for
 from mavlink_bridge.missions import MissionServer
 from mavlink_bridge.params import ParamServer, _name as param_name
-from mavlink_bridge.streams import STREAM_GROUPS, StreamScheduler
+from mavlink_bridge.streams import (GROUP_PARAM, MAX_RATE_HZ, PARAM_GROUP, STREAM_GROUPS,
+                                    StreamScheduler, link_rates)
 from mavlink_bridge.telemetry import (ENCODERS, TelemetryContext, encode_statustext,
                                       mission_current_message)
 
@@ -162,7 +163,8 @@ class MavlinkBridge:
         try:
             for i, ep in enumerate(endpoints):
                 conn = connect(ep, sysid, compid)
-                link = _Link(ep, conn, StreamScheduler(), budget=budget_for(split_serial(ep)[1]),
+                link = _Link(ep, conn, StreamScheduler(link_rates(params, i)),
+                             budget=budget_for(split_serial(ep)[1]),
                              datagram=isinstance(conn, mavutil.mavudp), link_id=i + 1)
                 if self.verifier is not None:
                     sg.setup_outgoing(conn.mav, self.verifier.key, link.link_id,
@@ -529,7 +531,12 @@ class MavlinkBridge:
             self.stats["invalid_values"] += 1
             self._refused("HEARTBEAT", f"unknown MAV_TYPE {msg.type} from {msg.get_srcSystem()}")
             return
-        if msg.type == ml.MAV_TYPE_GCS:
+        self._gcs_seen(msg, now_s)
+
+    def _gcs_seen(self, msg, now_s: float) -> None:
+        """ArduCopter's "GCS seen": a HEARTBEAT (any type), MANUAL_CONTROL or
+        RC_CHANNELS_OVERRIDE from the system id SYSID_MYGCS (255, what ground stations use)."""
+        if msg.get_srcSystem() == int(self.params.get("SYSID_MYGCS")):
             self.last_gcs_heartbeat_s = now_s
             self.stats["gcs_heartbeats"] += 1
 
@@ -620,6 +627,7 @@ class MavlinkBridge:
         if mtype == "MANUAL_CONTROL":
             if not self._for_us(msg.target, None):
                 return
+            self._gcs_seen(msg, now_s)
             d = inbound.decode_manual_control(msg)
         else:
             if not self._for_us(msg.target_system, msg.target_component):
@@ -661,6 +669,8 @@ class MavlinkBridge:
             self._warn(f"Param refused: {name}: bad param_type")
             return
         reply = self._params.set(self._mav, msg)
+        if reply.broadcast:
+            self._stream_param_set(reply.name)
         for m in reply.messages:
             if reply.broadcast:
                 self._send_all(m)
@@ -671,16 +681,33 @@ class MavlinkBridge:
             self._warn(reply.text.text, reply.text.severity)
 
     def _on_request_data_stream(self, link, msg, now_s, status) -> None:
-        """Legacy REQUEST_DATA_STREAM: a rate in Hz for one of ArduPilot's stream groups (no ACK)."""
+        """Legacy REQUEST_DATA_STREAM: a rate in Hz for one of ArduPilot's stream groups (no
+        ACK); ALL sets every group. As ArduCopter, the link's SRn_* value changes in RAM
+        (a parameter read shows it) but is not saved."""
         if not self._for_us(msg.target_system, msg.target_component):
             return
-        if msg.req_stream_id not in STREAM_GROUPS:
+        if msg.req_stream_id not in STREAM_GROUPS or msg.start_stop not in (0, 1):
             self.stats["invalid_values"] += 1
             self._refused("REQUEST_DATA_STREAM", f"unknown stream {msg.req_stream_id}")
             return
-        rate = float(msg.req_message_rate) if msg.start_stop else 0.0
-        for msg_id in STREAM_GROUPS[msg.req_stream_id]:
-            link.streams.set_rate_hz(msg_id, rate)
+        rate = min(float(msg.req_message_rate), MAX_RATE_HZ) if msg.start_stop else 0.0
+        groups = (GROUP_PARAM if msg.req_stream_id == ml.MAV_DATA_STREAM_ALL
+                  else (msg.req_stream_id,))
+        n = min(self._links.index(link), 6)
+        for group in groups:
+            link.streams.set_group_rate(group, rate)
+            try:
+                self._params.store.set(f"SR{n}_{GROUP_PARAM[group]}", round(rate))
+            except ParamError:
+                pass
+
+    def _stream_param_set(self, name: str) -> None:
+        """An SRn_* value set over MAVLink takes effect on link n at once."""
+        link_no, _, group = name[2:].partition("_")
+        if name.startswith("SR") and link_no.isdigit() and group in PARAM_GROUP:
+            for i, link in enumerate(self._links):
+                if min(i, 6) == int(link_no):
+                    link.streams.set_group_rate(PARAM_GROUP[group], self._params.store.get(name))
 
     def _on_timesync(self, link, msg, now_s, status) -> None:
         """TIMESYNC request (tc1 == 0): answer tc1 = our time in ns, ts1 echoed."""

@@ -18,6 +18,22 @@ from mavlink_bridge.dialect import mavlink as ml
 
 PARAM_ID_LEN = 16
 BURST = 25                    # PARAM_VALUEs per link per poll while a list is streaming
+BY_NAME_INDEX = 65535         # ArduCopter's param_index in a reply to a read or set by name
+# ArduCopter 4.7 renamed some parameters; a script for either version works here: the table
+# has the released (4.6) names, and the 4.7 names are read and set as aliases, answered
+# under the name asked for (they are not listed by PARAM_REQUEST_LIST).
+ALIASES = {"MAV_SYSID": "SYSID_THISMAV", "MAV_GCS_SYSID": "SYSID_MYGCS"}
+
+
+def table_name(name: str) -> str:
+    """The table's name for a parameter name (4.7's MAV_SYSID, MAV<n+1>_* for SRn_*)."""
+    if name in ALIASES:
+        return ALIASES[name]
+    if name.startswith("MAV") and "_" in name:
+        link, _, group = name[3:].partition("_")
+        if link.isdigit() and 1 <= int(link) <= 7:
+            return f"SR{int(link) - 1}_{group}"
+    return name
 
 
 @dataclass
@@ -27,6 +43,7 @@ class ParamReply:
     messages: list = field(default_factory=list)
     text: StatusText | None = None
     broadcast: bool = False   # a changed value goes to every link
+    name: str = ""            # the table's name of the parameter set
 
 
 class ParamServer:
@@ -45,9 +62,13 @@ class ParamServer:
     def param_type(self, name: str) -> int:
         return ml.MAV_PARAM_TYPE_INT32 if self.store.spec(name).integer else ml.MAV_PARAM_TYPE_REAL32
 
-    def value_message(self, mav, name: str):
-        return mav.param_value_encode(name.encode("ascii"), float(self.store.get(name)),
-                                      self.param_type(name), self.count, self.store.index(name))
+    def value_message(self, mav, name: str, as_name: str | None = None, index: int | None = None):
+        """PARAM_VALUE of ``name``, under ``as_name`` (an alias asked for) and ``index``
+        (default: its index in the table)."""
+        return mav.param_value_encode((as_name or name).encode("ascii"),
+                                      float(self.store.get(name)), self.param_type(name),
+                                      self.count, self.store.index(name) if index is None
+                                      else index)
 
     def burst(self, mav, cursor: int, n: int = BURST) -> tuple[list, int | None]:
         """PARAM_VALUEs for indices cursor..cursor+n-1; the next cursor or None when done."""
@@ -63,10 +84,11 @@ class ParamServer:
             if msg.param_index >= len(names):
                 return ParamReply()
             return ParamReply([self.value_message(mav, names[msg.param_index])])
-        name = _name(msg.param_id)
+        asked = _name(msg.param_id)
+        name = table_name(asked)
         if name not in names:
             return ParamReply()
-        return ParamReply([self.value_message(mav, name)])
+        return ParamReply([self.value_message(mav, name, asked, BY_NAME_INDEX)])
 
     def _snap_to_bounds(self, name: str, value: float) -> float:
         """A bound sent as float32 (e.g. 1e-5 -> 9.99999975e-06) is taken as the bound itself."""
@@ -84,20 +106,22 @@ class ParamServer:
         set did not take) and a STATUSTEXT gives the reason. Unknown name: only the
         STATUSTEXT.
         """
-        name = _name(msg.param_id)
+        asked = _name(msg.param_id)
+        name = table_name(asked)
         if name not in self.store.names:
-            return ParamReply(text=StatusText(Severity.WARNING, f"Param {name} unknown"))
+            return ParamReply(text=StatusText(Severity.WARNING, f"Param {asked} unknown"))
         value = self._snap_to_bounds(name, float(msg.param_value))
         try:
             if not math.isfinite(value):
                 raise ParamError(f"{name}: {value} is not finite")
             stored = self.store.set(name, value)
         except ParamError as exc:
-            return ParamReply([self.value_message(mav, name)],
-                              StatusText(Severity.WARNING, f"Param refused: {exc}"))
+            return ParamReply([self.value_message(mav, name, asked, BY_NAME_INDEX)],
+                              StatusText(Severity.WARNING, f"Param refused: {exc}"), name=name)
         if self.on_param_set is not None:
             self.on_param_set(name, stored)
-        return ParamReply([self.value_message(mav, name)], broadcast=True)
+        return ParamReply([self.value_message(mav, name, asked, BY_NAME_INDEX)], broadcast=True,
+                          name=name)
 
 
 def _f32(x: float) -> float:

@@ -7,35 +7,16 @@ from __future__ import annotations
 
 import math
 
+from fc.params import ParamStore
 from mavlink_bridge.dialect import mavlink as ml
 
-# Default rates (Hz) of what is sent without being asked. HOME_POSITION is not
-# streamed by ArduCopter (it is sent when home changes and on request); it is
-# streamable here on request through SET_MESSAGE_INTERVAL, default off.
-DEFAULT_RATES_HZ: dict[int, float] = {
-    ml.MAVLINK_MSG_ID_HEARTBEAT: 1.0,
-    ml.MAVLINK_MSG_ID_SYS_STATUS: 1.0,
-    ml.MAVLINK_MSG_ID_ATTITUDE: 10.0,
-    ml.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 10.0,
-    ml.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 10.0,
-    ml.MAVLINK_MSG_ID_GPS_RAW_INT: 5.0,
-    ml.MAVLINK_MSG_ID_VFR_HUD: 4.0,
-    ml.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 1.0,
-    ml.MAVLINK_MSG_ID_BATTERY_STATUS: 1.0,
-    ml.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW: 4.0,
-    ml.MAVLINK_MSG_ID_SYSTEM_TIME: 1.0,
-    ml.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED: 4.0,
-    ml.MAVLINK_MSG_ID_HOME_POSITION: 0.0,
-    ml.MAVLINK_MSG_ID_RAW_IMU: 0.0,
-    ml.MAVLINK_MSG_ID_DEBUG_VECT: 1.0,   # the loop's timing (telemetry.encode_loop_timing)
-    ml.MAVLINK_MSG_ID_MISSION_CURRENT: 1.0,
-}
-
-# REQUEST_DATA_STREAM groups: ArduCopter's GCS_Mavlink.cpp STREAM_*_msgs lists,
-# restricted to the messages this bridge can produce. EXTENDED_SYS_STATE and
-# POSITION_TARGET_LOCAL_NED sit with the status group (ArduCopter puts
-# POSITION_TARGET_GLOBAL_INT there); MISSION_CURRENT is there as in ArduCopter
-# (MSG_CURRENT_WAYPOINT). HEARTBEAT belongs to no group.
+# REQUEST_DATA_STREAM groups: ArduCopter's stream tables (GCS_MAVLink_Parameters.cpp in
+# 4.7, ArduCopter/GCS_Mavlink.cpp before), restricted to the messages this bridge can
+# produce. POSITION_TARGET_LOCAL_NED stands for ArduCopter's POSITION_TARGET_GLOBAL_INT and
+# EXTENDED_SYS_STATE sits with the status group; DEBUG_VECT (the loop's timing, this
+# project's own) with EXTRA3, so a link whose streams are all 0 sends nothing but HEARTBEAT,
+# as a factory ArduCopter. HEARTBEAT belongs to no group (1 Hz, always); HOME_POSITION is
+# sent when home changes and on request, as ArduCopter does.
 STREAM_GROUPS: dict[int, tuple[int, ...]] = {
     ml.MAV_DATA_STREAM_RAW_SENSORS: (ml.MAVLINK_MSG_ID_RAW_IMU,),
     ml.MAV_DATA_STREAM_EXTENDED_STATUS: (ml.MAVLINK_MSG_ID_SYS_STATUS,
@@ -44,17 +25,49 @@ STREAM_GROUPS: dict[int, tuple[int, ...]] = {
                                          ml.MAVLINK_MSG_ID_EXTENDED_SYS_STATE,
                                          ml.MAVLINK_MSG_ID_MISSION_CURRENT),
     ml.MAV_DATA_STREAM_RC_CHANNELS: (ml.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW,),
+    ml.MAV_DATA_STREAM_RAW_CONTROLLER: (),
     ml.MAV_DATA_STREAM_POSITION: (ml.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
                                   ml.MAVLINK_MSG_ID_LOCAL_POSITION_NED),
     ml.MAV_DATA_STREAM_EXTRA1: (ml.MAVLINK_MSG_ID_ATTITUDE,),
     ml.MAV_DATA_STREAM_EXTRA2: (ml.MAVLINK_MSG_ID_VFR_HUD,),
     ml.MAV_DATA_STREAM_EXTRA3: (ml.MAVLINK_MSG_ID_SYSTEM_TIME,
-                                ml.MAVLINK_MSG_ID_BATTERY_STATUS),
+                                ml.MAVLINK_MSG_ID_BATTERY_STATUS,
+                                ml.MAVLINK_MSG_ID_DEBUG_VECT),
 }
 STREAM_GROUPS[ml.MAV_DATA_STREAM_ALL] = tuple(
     m for group in list(STREAM_GROUPS.values()) for m in group)
+# the SRn_<name> parameter of each group (ArduCopter's names)
+GROUP_PARAM = {ml.MAV_DATA_STREAM_RAW_SENSORS: "RAW_SENS",
+               ml.MAV_DATA_STREAM_EXTENDED_STATUS: "EXT_STAT",
+               ml.MAV_DATA_STREAM_RC_CHANNELS: "RC_CHAN",
+               ml.MAV_DATA_STREAM_RAW_CONTROLLER: "RAW_CTRL",
+               ml.MAV_DATA_STREAM_POSITION: "POSITION", ml.MAV_DATA_STREAM_EXTRA1: "EXTRA1",
+               ml.MAV_DATA_STREAM_EXTRA2: "EXTRA2", ml.MAV_DATA_STREAM_EXTRA3: "EXTRA3"}
+PARAM_GROUP = {name: group for group, name in GROUP_PARAM.items()}
+UNGROUPED_RATES_HZ = {ml.MAVLINK_MSG_ID_HEARTBEAT: 1.0, ml.MAVLINK_MSG_ID_HOME_POSITION: 0.0}
+
+
+def rates_for_groups(group_rates_hz: dict[int, float]) -> dict[int, float]:
+    """Each message's rate (Hz) for the stream-group rates given (SRn_* values)."""
+    out = dict(UNGROUPED_RATES_HZ)
+    for group, name in GROUP_PARAM.items():
+        for msg_id in STREAM_GROUPS[group]:
+            out[msg_id] = float(group_rates_hz.get(group, 0.0))
+    return out
+
+
+def link_rates(params, link_index: int) -> dict[int, float]:
+    """The message rates of the link_index-th link from its SRn_* parameters (SR6 for the
+    seventh and later links)."""
+    n = min(link_index, 6)
+    return rates_for_groups({group: params.get(f"SR{n}_{name}")
+                             for group, name in GROUP_PARAM.items()})
+
 
 MAX_RATE_HZ = 400.0           # faster requests are clamped (one message per 2.5 ms)
+
+
+DEFAULT_RATES_HZ: dict[int, float] = link_rates(ParamStore(), 0)   # SR0_* at their defaults
 
 
 class StreamScheduler:
@@ -109,11 +122,19 @@ class StreamScheduler:
         return True
 
     def set_rate_hz(self, msg_id: int, rate_hz: float) -> None:
-        """REQUEST_DATA_STREAM semantics: rate in Hz, 0 = stop."""
+        """One message's rate in Hz, 0 = stop; it also becomes the rate SET_MESSAGE_INTERVAL 0
+        returns to (ArduCopter: the stream rate now in RAM)."""
         if self.available(msg_id):
+            self._defaults[msg_id] = rate_hz
             self._interval_s[msg_id] = self._hz_to_interval(rate_hz)
             self._next_s[msg_id] = None
             self._next_min_s = -math.inf
+
+    def set_group_rate(self, group: int, rate_hz: float) -> None:
+        """REQUEST_DATA_STREAM / an SRn_* set: every message of the group at rate_hz (it
+        overrides earlier SET_MESSAGE_INTERVALs of those messages, as ArduCopter's)."""
+        for msg_id in STREAM_GROUPS.get(group, ()):
+            self.set_rate_hz(msg_id, rate_hz)
 
     def interval_us(self, msg_id: int) -> int:
         """MESSAGE_INTERVAL semantics: -1 disabled, 0 not available, else the interval in µs."""

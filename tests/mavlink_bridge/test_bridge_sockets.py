@@ -123,9 +123,20 @@ def test_param_download_and_refused_set(link):
     m = client.recv_match(type="PARAM_VALUE", blocking=True, timeout=3,
                           condition="PARAM_VALUE.param_value==4500")
     assert m is not None and h.param_sets == [("ANGLE_MAX", 4500.0)]
-    client.param_fetch_one("WPNAV_SPEED")
+    client.param_fetch_one("WPNAV_SPEED")       # by name: index 65535, as ArduCopter answers
+    m = client.recv_match(type="PARAM_VALUE", blocking=True, timeout=3)
+    assert m.param_id == "WPNAV_SPEED" and m.param_index == 65535
+    client.param_fetch_one(names.index("WPNAV_SPEED"))     # by index: the index
     m = client.recv_match(type="PARAM_VALUE", blocking=True, timeout=3)
     assert m.param_id == "WPNAV_SPEED" and m.param_index == names.index("WPNAV_SPEED")
+    # ArduCopter 4.7's names of the same parameters (aliases, answered under the name asked)
+    client.param_fetch_one("MAV_SYSID")
+    m = client.recv_match(type="PARAM_VALUE", blocking=True, timeout=3)
+    assert m.param_id == "MAV_SYSID" and m.param_value == 1.0
+    client.param_set_send("MAV1_POSITION", 3.0)
+    m = client.recv_match(type="PARAM_VALUE", blocking=True, timeout=3,
+                          condition="PARAM_VALUE.param_id=='MAV1_POSITION'")
+    assert m.param_value == 3.0 and h.param_sets[-1] == ("SR0_POSITION", 3.0)
 
 
 def attitude_rate_hz(client, wall_s: float = 1.5) -> float:
