@@ -19,26 +19,27 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Callable, NamedTuple
+from typing import Callable
 
 from fc.commands import (ACCEPTED, Arm, AttitudeTarget, ChangeSpeed, ClearMission, Command,
                          CommandResult, ConditionYaw, Disarm, FlightMode, GuidedTarget, Land,
                          LoadMission, ManualControl, ResetBattery, Result, ReturnToLaunch,
                          SetCurrentItem, SetHome, SetMode, StartMission, Takeoff)
 from fc.failsafe import (FailsafeState, Situation, battery_below, check_battery, check_fence,
-                         check_gcs, fence_breach_names, fence_text)
+                         check_gcs, fence_breach_names, fence_manual_recovery, fence_text)
 from fc.hover import HoverLearner, hover_learning_allowed, non_takeoff_throttle, pilot_throttle
 from fc.land_detector import LandDetector
 from fc.demands import (NO_FEEDBACK, ControlFeedback, Demand, FlyAttitude, FlyPosition,  # noqa: F401
                         MotorsIdle, MotorsOff)
 from fc.mission import Descend, MissionExecutor
-from fc.mission_items import Mission, MissionCmd, mission_cmd_name
+from fc.mission_items import Mission, MissionCmd
 from fc.params import ParamStore
-from fc.status import LandedState, Severity, StatusText, fast_frozen_init
+from fc.status import LandedState, Severity, StatusText
 from vehicle.frames import wrap_pi
 from vehicle.types import PositionSetpoint, SensorSample, Vec3, ZERO3
 
 ARMABLE_MODES = {FlightMode.STABILIZE, FlightMode.ALT_HOLD, FlightMode.GUIDED, FlightMode.LOITER}
+DISARMED = "Disarming motors"   # ArduCopter SITL's text for every disarm (AP_Arming_Copter)
 MANUAL_THROTTLE_MODES = {FlightMode.STABILIZE, FlightMode.ALT_HOLD}
 MAX_PREARM_TILT_RAD = math.radians(25.0)
 TAKEOFF_DONE_M = 0.1
@@ -94,8 +95,13 @@ class _Cfg:
                     int(p.get("MOT_HOVER_LEARN")), p.get("MOT_THST_HOVER"))
 
 
-def _rejected(result: Result, reason: str) -> CommandResult:
-    return CommandResult(result, reason)
+def _rejected(result: Result, reason: str, say: bool = False) -> CommandResult:
+    return CommandResult(result, reason, say)
+
+
+def _bad_input(reason: str) -> CommandResult:
+    """A value ArduCopter would take but this vehicle refuses: DENIED, said as a STATUSTEXT."""
+    return CommandResult(Result.DENIED, reason, True)
 
 
 class Commander:
@@ -104,6 +110,7 @@ class Commander:
     def __init__(self, params: ParamStore, home_ned_m: Vec3 = ZERO3) -> None:
         self.params = params
         self.armed = False
+        self.auto_armed = False   # ArduCopter's ap.auto_armed: throttle raised or a take-off asked
         self.mode = FlightMode.STABILIZE
         self.landed = LandedState.ON_GROUND
         self.home_ned_m = home_ned_m
@@ -205,22 +212,21 @@ class Commander:
         return self._target_yaw
 
     def prearm_check(self, sample: SensorSample | None = None) -> tuple[bool, str]:
-        """ArduCopter-style pre-arm checks; returns (ok, first failing reason). The reasons
-        are ArduCopter's texts where it has the check (AP_Arming_Copter, AP_Arming)."""
+        """ArduCopter-style pre-arm checks, the ones it runs all the time and reports in
+        SYS_STATUS's PREARM_CHECK bit (AP_Arming::pre_arm_checks); returns (ok, first failing
+        reason). The reasons are ArduCopter's texts where it has the check. The checks it
+        makes only on an attempt to arm (mode, throttle, lean: AP_Arming_Copter::arm_checks)
+        are in ``arm_check``."""
         s = sample or self._sample
         if not self.plant_link_ok or s is None:
             return False, "no sensor data (plant link down)"
         values = (*s.pos_ned_m, *s.vel_ned_m_s, *s.euler_rad, *s.gyro_b_rad_s)
         if not _finite(*values):
             return False, "state estimate not finite"
-        if max(abs(s.euler_rad[0]), abs(s.euler_rad[1])) > MAX_PREARM_TILT_RAD:
-            return False, "Leaning"
         if self.landed != LandedState.ON_GROUND:
             return False, "not landed"
-        if self.mode not in ARMABLE_MODES:
-            return False, "Mode not armable"
-        if self.mode in MANUAL_THROTTLE_MODES and self._manual is not None and self._manual.z > 0.05:
-            return False, "Throttle too high"
+        if self.mode == FlightMode.AUTO and not self.mission.present:
+            return False, "Mode requires mission"          # AP_Arming::mission_checks
         fs = self.failsafe
         if fs.batt_low or fs.batt_crit:
             return False, "Battery failsafe"
@@ -238,6 +244,21 @@ class Commander:
             return False, "GCS failsafe on"
         return True, ""
 
+    def arm_check(self, sample: SensorSample | None = None) -> tuple[bool, str]:
+        """The pre-arm checks, then those ArduCopter makes only on an attempt to arm
+        (AP_Arming_Copter::arm_checks: the mode, the lean angle, the throttle)."""
+        ok, reason = self.prearm_check(sample)
+        if not ok:
+            return ok, reason
+        s = sample or self._sample
+        if self.mode not in ARMABLE_MODES:
+            return False, f"{self.mode.name} mode not armable"
+        if max(abs(s.euler_rad[0]), abs(s.euler_rad[1])) > MAX_PREARM_TILT_RAD:
+            return False, "Leaning"
+        if self.mode in MANUAL_THROTTLE_MODES and self._manual is not None and self._manual.z > 0.05:
+            return False, "Throttle too high"
+        return True, ""
+
     # ------------------------------------------------------------------ commands
     def handle(self, cmd: Command) -> CommandResult:
         """Apply one command from a ground station. A refused command changes nothing."""
@@ -249,41 +270,60 @@ class Commander:
     def _on_Arm(self, cmd: Arm) -> CommandResult:
         if self.armed:
             return ACCEPTED
-        ok, reason = self.prearm_check()
+        ok, reason = self.arm_check()
         if not ok and not cmd.force:
             self.say(f"Arm: {reason}", Severity.CRITICAL)   # ArduCopter's prefix on an attempt
             return _rejected(Result.FAILED, reason)
         self.armed = True
+        self.auto_armed = False
         self._armed_idle_since_s = self._now
         self._hold_here()
-        self.say("Arming motors" + (" (forced)" if cmd.force and not ok else ""))
+        self.say("Arming motors")               # ArduCopter SITL's text
         return ACCEPTED
 
     def _on_Disarm(self, cmd: Disarm) -> CommandResult:
         if not self.armed:
             return ACCEPTED
         if self.landed != LandedState.ON_GROUND and not cmd.force:
-            self.say("Disarm refused: in flight (use force)", Severity.WARNING)
-            return _rejected(Result.DENIED, "in flight")
-        self._disarm("Disarming motors")
+            return _rejected(Result.FAILED, "in flight (force needed)")   # ArduCopter: silent
+        self._disarm()
         return ACCEPTED
 
     def _on_SetMode(self, cmd: SetMode) -> CommandResult:
+        """Copter::set_mode: disarmed, every mode is taken (the arming checks refuse later);
+        armed, AUTO needs a mission and, on the ground, one that starts with a take-off."""
         try:
             mode = FlightMode(cmd.mode)
-        except ValueError:
-            return _rejected(Result.UNSUPPORTED, f"unknown mode {cmd.mode}")
-        if mode == FlightMode.AUTO and not any(i.is_nav for i in self.mission.items):
-            self.say("Flight mode change failed: no mission", Severity.WARNING)
-            return _rejected(Result.FAILED, "no mission loaded")
-        if mode in (FlightMode.RTL, FlightMode.LAND) and not self.armed:
-            return _rejected(Result.FAILED, f"{mode.name} needs an armed vehicle")
+        except ValueError:                       # ArduCopter built without that mode
+            self.say(f"No such mode {cmd.mode}", Severity.WARNING)
+            return _rejected(Result.FAILED, f"no such mode {cmd.mode}")
+        if mode == self.mode:
+            return ACCEPTED
+        if self.armed and mode == FlightMode.AUTO:
+            if not self.mission.present:
+                return self._mode_failed(mode, "init failed")
+            if self.landed == LandedState.ON_GROUND and not self._starts_with_takeoff():
+                self.say("Auto: Missing Takeoff Cmd", Severity.CRITICAL)
+                return self._mode_failed(mode, "init failed")
         self._enter(mode)
         return ACCEPTED
 
+    def _mode_failed(self, mode: FlightMode, why: str) -> CommandResult:
+        self.say(f"Mode change to {mode.name} failed: {why}", Severity.WARNING)
+        return _rejected(Result.FAILED, f"{mode.name}: {why}")
+
+    def _starts_with_takeoff(self) -> bool:
+        """AP_Mission::starts_with_takeoff_cmd: the next NAV command (from the current one,
+        or the first) is a NAV_TAKEOFF."""
+        ex = self._executor
+        if ex is None:
+            return False
+        item = ex.next_nav_item()
+        return item is not None and item.command == MissionCmd.NAV_TAKEOFF
+
     def _on_Takeoff(self, cmd: Takeoff) -> CommandResult:
         if not _finite(cmd.alt_m) or not 0.1 <= cmd.alt_m <= 1000.0:
-            return _rejected(Result.DENIED, f"takeoff altitude {cmd.alt_m} out of range")
+            return _bad_input(f"takeoff altitude {cmd.alt_m} out of range")
         if self.mode != FlightMode.GUIDED:
             return _rejected(Result.FAILED, "takeoff needs GUIDED")
         if not self.armed:
@@ -295,7 +335,7 @@ class Commander:
         self._target_pos = (n, e, self.home_ned_m[2] - cmd.alt_m)
         self._target_vel = ZERO3
         self.landed = LandedState.TAKEOFF
-        self.say(f"Takeoff to {cmd.alt_m:.1f} m")
+        self.auto_armed = True                  # Mode::do_user_takeoff
         return ACCEPTED
 
     def _on_ResetBattery(self, _cmd: ResetBattery) -> CommandResult:
@@ -313,11 +353,11 @@ class Commander:
         values = [x for v in parts for x in v]
         values += [v for v in (cmd.yaw_rad, cmd.yaw_rate_rad_s) if v is not None]
         if not _finite(*values):
-            return _rejected(Result.DENIED, "non-finite setpoint")
+            return _bad_input("non-finite setpoint")
         if cmd.pos_ned_m is not None and max(abs(x) for x in cmd.pos_ned_m) > 1e5:
-            return _rejected(Result.DENIED, "position setpoint out of range")
+            return _bad_input("position setpoint out of range")
         if cmd.vel_ned_m_s is not None and max(abs(x) for x in cmd.vel_ned_m_s) > 50.0:
-            return _rejected(Result.DENIED, "velocity setpoint out of range")
+            return _bad_input("velocity setpoint out of range")
         if self.mode != FlightMode.GUIDED:
             return _rejected(Result.TEMPORARILY_REJECTED, "not in GUIDED")
         if not self.armed or self.landed in (LandedState.ON_GROUND,):
@@ -345,7 +385,7 @@ class Commander:
         if cmd.yaw_rad is not None:
             values.append(cmd.yaw_rad)
         if not _finite(*values) or not 0.0 <= cmd.thrust_frac <= 1.0:
-            return _rejected(Result.DENIED, "attitude target not finite or thrust outside 0..1")
+            return _bad_input("attitude target not finite or thrust outside 0..1")
         if self.mode != FlightMode.GUIDED:
             return _rejected(Result.TEMPORARILY_REJECTED, "not in GUIDED")
         if not self.armed or self.landed == LandedState.ON_GROUND:
@@ -360,14 +400,14 @@ class Commander:
     def _on_ManualControl(self, cmd: ManualControl) -> CommandResult:
         if not _finite(cmd.x, cmd.y, cmd.z, cmd.r) or max(abs(cmd.x), abs(cmd.y), abs(cmd.r)) > 1.0 \
                 or not 0.0 <= cmd.z <= 1.0:
-            return _rejected(Result.DENIED, "stick values out of range")
+            return _bad_input("stick values out of range")
         self._manual = cmd
         self._manual_s = self._now
         return ACCEPTED
 
     def _on_ChangeSpeed(self, cmd: ChangeSpeed) -> CommandResult:
         if not _finite(cmd.speed_m_s) or cmd.speed_m_s > 20.0:
-            return _rejected(Result.DENIED, f"speed {cmd.speed_m_s} out of range")
+            return _bad_input(f"speed {cmd.speed_m_s} out of range")
         if cmd.speed_m_s < 0.0:
             return ACCEPTED  # -1: no change (MAVLink)
         if cmd.kind in (0, 1):
@@ -376,14 +416,13 @@ class Commander:
 
     def _on_SetHome(self, cmd: SetHome) -> CommandResult:
         if not _finite(*cmd.home_ned_m) or max(abs(x) for x in cmd.home_ned_m) > 1e5:
-            return _rejected(Result.DENIED, "home not finite or too far")
+            return _bad_input("home not finite or too far")
         self.home_ned_m = cmd.home_ned_m
-        self.say("Home set")
         return ACCEPTED
 
     def _on_ConditionYaw(self, cmd: ConditionYaw) -> CommandResult:
         if not _finite(cmd.angle_rad, cmd.rate_rad_s) or abs(cmd.angle_rad) > 2 * math.pi + 1e-9:
-            return _rejected(Result.DENIED, "yaw angle out of range")
+            return _bad_input("yaw angle out of range")
         if self.mode not in (FlightMode.GUIDED, FlightMode.AUTO):
             return _rejected(Result.TEMPORARILY_REJECTED, "CONDITION_YAW needs GUIDED or AUTO")
         if cmd.relative:
@@ -404,7 +443,6 @@ class Commander:
             self._executor.start(keep if mission.by_seq(keep) else 1)
         elif self.mode == FlightMode.AUTO:
             self._enter(FlightMode.LOITER)
-        self.say(f"Mission: {len(mission)} items")
         return ACCEPTED
 
     def _on_ClearMission(self, _cmd: ClearMission) -> CommandResult:
@@ -420,15 +458,18 @@ class Commander:
         return ACCEPTED
 
     def _on_StartMission(self, cmd: StartMission) -> CommandResult:
-        if self._executor is None:
-            return _rejected(Result.FAILED, "no mission loaded")
-        if not self.armed:
-            return _rejected(Result.FAILED, "not armed")
-        if cmd.first_seq and not self._executor.set_current(cmd.first_seq):
-            return _rejected(Result.DENIED, f"no mission item {cmd.first_seq}")
-        if self.mode == FlightMode.AUTO:
-            return ACCEPTED
-        return self._on_SetMode(SetMode(FlightMode.AUTO))
+        """MAV_CMD_MISSION_START (GCS_MAVLINK_Copter): AUTO, and the throttle counts as raised
+        (auto_armed), so an armed vehicle on the ground takes off into its mission."""
+        if cmd.first_seq or cmd.last_seq:
+            return _rejected(Result.DENIED, "first/last item not supported")
+        res = self._on_SetMode(SetMode(FlightMode.AUTO))
+        if not res.ok:
+            return res
+        self.auto_armed = True
+        ex = self._executor
+        if ex is not None and not ex.running:
+            self._start_or_resume(ex)
+        return ACCEPTED
 
     # ------------------------------------------------------------------ modes
     def _enter(self, mode: FlightMode) -> None:
@@ -446,12 +487,26 @@ class Commander:
         ex = self._executor
         if ex is not None:
             if mode == FlightMode.AUTO:
-                if ex.finished or ex.current_seq == 0:
-                    ex.start(1)
-                else:
-                    ex.resume()  # stopped in LOITER/GUIDED: continue the item, jumps kept
+                self._start_or_resume(ex)
             else:
                 ex.stop()        # leaving AUTO: AP_Mission::stop
+        self.failsafe, text = fence_manual_recovery(self.failsafe, self.params, self._now)
+        if text:
+            self.say(text)
+
+    def _start_or_resume(self, ex: MissionExecutor) -> None:
+        """AP_Mission::start_or_resume (MIS_RESTART 0: resume). Disarmed, ArduCopter's AUTO
+        still starts the mission's first command (its "Mission: N <name>")."""
+        if ex.finished or ex.current_seq == 0:
+            ex.start(1)
+        else:
+            ex.resume()  # stopped in LOITER/GUIDED: continue the item, jumps kept
+        if not self.armed:
+            self._announce(ex)
+
+    def _announce(self, ex: MissionExecutor) -> None:
+        for text in ex.announce_start():
+            self.say(text)
 
     def _stopping_point(self, s: SensorSample) -> Vec3:
         """Where the vehicle stops braking at WPNAV_ACCEL/2 (ArduCopter's stopping point)."""
@@ -471,22 +526,20 @@ class Commander:
         self._vel_until_s = -math.inf
         self._yaw_rate = 0.0
 
-    def _disarm(self, text: str) -> None:
+    def _disarm(self) -> None:
         self.armed = False
+        self.auto_armed = False
         self.landed = LandedState.ON_GROUND
         self._target_pos = None
         self._land.reset()
-        self.say(text)
+        self.say(DISARMED)
         ex = self._executor
         if ex is not None:   # ArduCopter's disarm resets the mission (no current command)...
             ex.reset()
             if self.mode == FlightMode.AUTO and ex.running and not ex.finished:
                 # ...and AUTO, still running while disarmed (a mission that ended with LAND),
                 # starts it over at its first command: "Mission: 1 Takeoff"
-                first = ex.first_nav()
-                if first is not None:
-                    ex.current_seq = first.seq
-                    self.say(f"Mission: {first.seq} {mission_cmd_name(first.command)}")
+                self._announce(ex)
         self.hover.store(self._cfg().hover_learn, save=True)
 
     def plant_lost(self) -> None:
@@ -494,7 +547,7 @@ class Commander:
         self.plant_link_ok = False
         self.say("Plant link lost", Severity.CRITICAL)
         if self.armed and self.params.get("FS_PLANT_ACTION") < 0.5:
-            self._disarm("Failsafe: motors cut")
+            self._disarm()
         elif self.armed:
             self._enter(FlightMode.LAND)
 
@@ -513,6 +566,9 @@ class Commander:
             self._hold_here()
             self._check_failsafes(sample)   # GCS and fence are checked disarmed too
             return _MOTORS_OFF
+        if not self.auto_armed and self._manual is not None and self._manual.z > 0.0 \
+                and self._now - self._manual_s <= MANUAL_STALE_S:
+            self.auto_armed = True             # Copter::update_auto_armed: throttle raised
         self._update_landed(sample, fb)
         self._check_failsafes(sample)
         if not self.armed:
@@ -520,7 +576,7 @@ class Commander:
         if self.landed == LandedState.ON_GROUND:
             delay = self._cfg().disarm_delay_s
             if delay > 0 and self._now - self._armed_idle_since_s > delay:
-                self._disarm("Auto-disarm: landed")
+                self._disarm()                  # DISARM_DELAY
                 return _MOTORS_OFF
             if self.mode in MANUAL_THROTTLE_MODES or self.mode == FlightMode.LOITER:
                 z = self._sticks().z
@@ -534,6 +590,8 @@ class Commander:
                 self._alt_hold_m = -sample.pos_ned_m[2]
             elif self.mode == FlightMode.AUTO:
                 demand = self._fly_AUTO(sample)
+                if not self.auto_armed:
+                    return _MOTORS_IDLE  # ArduCopter: no take-off before the throttle is raised
                 sp = getattr(demand, "setpoint", None)
                 if sp is None or sp.pos_ned_m is None or sp.pos_ned_m[2] > sample.pos_ned_m[2] - 0.3:
                     return _MOTORS_IDLE  # the mission does not ask to climb (yet)
@@ -584,7 +642,7 @@ class Commander:
             if action.text:
                 self.say(action.text, action.severity)
             if action.disarm and self.armed:
-                self._disarm("Disarming motors")
+                self._disarm()
             elif action.mode is not None and self.armed and self.mode != action.mode:
                 self._enter(action.mode)
             for text in action.texts_after:
@@ -596,7 +654,8 @@ class Commander:
             self.mode == FlightMode.RTL and self._rtl_phase == "land") or (
             self.mode == FlightMode.AUTO and self._auto_descending)
         zero = self.mode == FlightMode.STABILIZE and self._sticks().z <= 0.0
-        return Situation(self.mode, self.armed, self.landed == LandedState.ON_GROUND, landing, zero)
+        return Situation(self.mode, self.armed, self.landed == LandedState.ON_GROUND, landing, zero,
+                         self._now)
 
     def reset_battery_failsafe(self) -> None:
         """MAV_CMD_BATTERY_RESET: the latched battery failsafe ends (AP_BattMonitor)."""
@@ -643,9 +702,7 @@ class Commander:
                     ex.current_command != MissionCmd.NAV_LAND:
                 self._fly_AUTO(s)  # an RTL item sees the touchdown: reached, mission complete
             # (a LAND item is never reported: ArduCopter's verify_land disarms instead)
-            self._disarm("Land complete: disarming")
-        else:
-            self.say("Landed")
+            self._disarm()
 
     def _descent_demanded(self, s: SensorSample, fb: ControlFeedback) -> bool:
         """ArduCopter's "throttle mix at minimum" condition of the land detector: the laws
@@ -838,7 +895,6 @@ class Commander:
     def _rtl_next(self, phase: str) -> None:
         self._rtl_phase = phase
         self._rtl_phase_since_s = self._now
-        self.say(f"RTL: {phase}")
 
     def _dt(self, _s: SensorSample) -> float:
         return self._tick_dt_s

@@ -38,8 +38,14 @@ class Result(enum.IntEnum):
 
 @dataclass(frozen=True, slots=True)
 class CommandResult:
+    """A command's answer. ``reason`` is logged by fc-sim; it goes to the ground station as a
+    STATUSTEXT only when ``say`` is set: input this vehicle refuses although ArduCopter would
+    take it (a non-finite or out-of-range value). Refusals ArduCopter makes silently (take-off
+    when flying, a setpoint outside GUIDED) stay silent on MAVLink too."""
+
     result: Result
     reason: str = ""
+    say: bool = False
 
     @property
     def ok(self) -> bool:

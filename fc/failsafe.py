@@ -46,6 +46,7 @@ _GCS_ACTION = {0: ACT_NONE, 1: ACT_RTL, 2: ACT_RTL, 3: ACT_SMARTRTL, 4: ACT_SMAR
 OPT_CONTINUE_AUTO_GCS, OPT_CONTINUE_LANDING, OPT_CONTINUE_PILOT_GCS = 2, 8, 16   # FS_OPTIONS
 AUTOPILOT_MODES = frozenset({FlightMode.AUTO, FlightMode.GUIDED, FlightMode.LAND,
                              FlightMode.RTL})      # ArduCopter's Mode::is_autopilot()
+FENCE_RECOVERY_S = 10.0     # AC_FENCE_MANUAL_RECOVERY_TIME_MIN
 FENCE_BACKUP_M = 20.0           # AC_FENCE_ALT_MAX_BACKUP_DISTANCE / the circle's
 FENCE_GIVE_UP_M = 100.0         # AC_FENCE_GIVE_UP_DISTANCE
 
@@ -71,6 +72,7 @@ class FailsafeState:
     batt_crit_since_s: float | None = None
     fence_breached: bool = False
     fence_backup: float = math.inf      # breach distance at which the backup fence trips
+    fence_recovery_until_s: float = -math.inf   # manual recovery: new breaches ignored until
 
     @property
     def any(self) -> bool:
@@ -86,6 +88,7 @@ class Situation:
     on_ground: bool          # ArduCopter's land_complete
     landing: bool            # LAND, RTL's or AUTO's final descent (Mode::is_landing)
     throttle_zero: bool = False   # STABILIZE with the stick at zero
+    time_s: float = 0.0           # simulation time of the check
 
 
 def _should_disarm(sit: Situation) -> bool:
@@ -240,8 +243,8 @@ def check_fence(state: FailsafeState, pos_ned_m: Vec3, home_ned_m: Vec3, params:
     if state.fence_breached and beyond < state.fence_backup:
         return state, None                          # an old breach
     new = replace(state, fence_breached=True, fence_backup=beyond + FENCE_BACKUP_M)
-    if not sit.armed:
-        return new, None                            # recorded only
+    if not sit.armed or sit.time_s < state.fence_recovery_until_s:
+        return new, None                            # recorded only (disarmed, or recovering)
     text = "" if sit.on_ground else fence_text(names, "breached")
     act = int(params.get("FENCE_ACTION"))
     if act == 0:
@@ -252,6 +255,17 @@ def check_fence(state: FailsafeState, pos_ned_m: Vec3, home_ned_m: Vec3, params:
     if beyond > FENCE_GIVE_UP_M or act in (2, 5):
         return new, FailsafeAction(FlightMode.LAND, text, NOTICE)
     return new, FailsafeAction(FlightMode.BRAKE if act == 4 else FlightMode.RTL, text, NOTICE)
+
+
+def fence_manual_recovery(state: FailsafeState, params: ParamStore,
+                          now_s: float) -> tuple[FailsafeState, str | None]:
+    """A mode change while a fence is breached (AC_Fence::manual_recovery_start, called by
+    every successful Copter::set_mode unless FENCE_ACTION is 0, the fence's own RTL too):
+    new breaches are ignored for FENCE_RECOVERY_S. Returns the new state and the text."""
+    if not state.fence_breached or int(params.get("FENCE_ACTION")) == 0:
+        return state, None
+    return (replace(state, fence_recovery_until_s=now_s + FENCE_RECOVERY_S),
+            "Manual recovery started")
 
 
 def fence_breach_names(pos_ned_m: Vec3, home_ned_m: Vec3, params: ParamStore) -> str:

@@ -89,7 +89,7 @@ from dataclasses import dataclass
 
 from fc.command_filter import sqrt_controller
 from fc.demands import FlyPosition
-from fc.mission_items import Mission, MissionCmd, MissionItem, mission_cmd_name
+from fc.mission_items import PAYLOAD_CMDS, Mission, MissionCmd, MissionItem, mission_cmd_name
 from fc.params import ParamStore
 from fc.status import fast_frozen_init
 from vehicle.frames import wrap_pi
@@ -274,6 +274,37 @@ class MissionExecutor:
         i = self._peek_nav(0)
         return None if i is None else self._items[i]
 
+    @property
+    def nav_phase(self) -> str | None:
+        """The phase of the NAV command being flown (RTL: climb, return, loiter, land;
+        LAND: approach, descend; waypoints: fly, hold), None between commands."""
+        return None if self._nav is None else self._nav.phase
+
+    def next_nav_item(self) -> MissionItem | None:
+        """The NAV command AUTO would fly next: the current one (MIS_RESTART 0 resumes it),
+        or the first when the mission is complete or has no current command."""
+        idx = 0 if self.finished or self.current_seq == 0 else self.current_seq - 1
+        i = self._peek_nav(idx)
+        return None if i is None else self._items[i]
+
+    def announce_start(self) -> list[str]:
+        """What a (re)started mission says when its first commands start while the vehicle
+        is disarmed (ArduCopter's AUTO runs AP_Mission disarmed too): "Mission: N <name>"
+        of the first DO/CONDITION command before the NAV command, then of the NAV command,
+        which becomes current. Nothing is flown; the next ``step`` starts them for real."""
+        nav = self._peek_nav(self._search_from)
+        if nav is None:
+            return []
+        texts = []
+        first = self._next_cmd(self._search_from, count_jumps=False)
+        if first is not None and first != nav:
+            texts.append(f"Mission: {self._items[first].seq} "
+                         f"{mission_cmd_name(self._items[first].command)}")
+        item = self._items[nav]
+        self.current_seq = item.seq
+        texts.append(f"Mission: {item.seq} {mission_cmd_name(item.command)}")
+        return texts
+
     def set_current(self, seq: int) -> bool:
         """MISSION_SET_CURRENT: continue at seq (0: the first item). False if seq invalid."""
         if isinstance(seq, bool) or not isinstance(seq, int) or not 0 <= seq <= len(self._items):
@@ -413,11 +444,12 @@ class MissionExecutor:
                 self._start_nav(nav, sample, home)
                 self._nav = nav
                 self._do_all_done = first_do is None
-                if first_do is not None:  # AP starts it during the search; after the NAV
-                    self._start_do(first_do, sample)  # here, so CONDITION_YAW outlives it
-                return True
+                if first_do is not None:  # AP starts it during the search (its text came
+                    self._start_do(first_do, sample, announce=False)  # first); its effect
+                return True               # after the NAV here, so CONDITION_YAW outlives it
             if first_do is None:
                 first_do = i
+                self._texts.append(f"Mission: {item.seq} {mission_cmd_name(item.command)}")
             idx = i + 1
         return False
 
@@ -528,7 +560,6 @@ class MissionExecutor:
             if ph == "approach" and _dist_xy(pos, nav.target) <= LAND_REACHED_M and \
                     speed_xy <= LAND_REACHED_SPEED_M_S:
                 nav.phase, nav.t0 = "descend", self._now
-                self._texts.append("Land: descending")
                 return False
             return nav.phase == "descend" and landed and self._now > nav.t0
         if cmd == MissionCmd.NAV_RETURN_TO_LAUNCH:
@@ -537,15 +568,12 @@ class MissionExecutor:
                 nav.target = (home[0], home[1], nav.target[2])
                 nav.phase, nav.t0 = "return", self._now
                 self._face_leg(nav.origin, nav.target)
-                self._texts.append("RTL: return")
             elif ph == "return" and _dist_xy(pos, nav.target) < RTL_HOME_M and \
                     speed_xy < RTL_HOME_SPEED_M_S:
                 nav.phase, nav.t0 = "loiter", self._now
-                self._texts.append("RTL: loiter")
             elif ph == "loiter" and \
                     self._now - nav.t0 >= self.params.get("RTL_LOIT_TIME") / 1000.0:
                 nav.phase, nav.t0 = "land", self._now
-                self._texts.append("RTL: land")
             elif ph == "land":
                 return landed and self._now > nav.t0
             return False
@@ -662,12 +690,13 @@ class MissionExecutor:
                 return
             self._start_do(i, s)
 
-    def _start_do(self, idx: int, s: SensorSample) -> None:
+    def _start_do(self, idx: int, s: SensorSample, announce: bool = True) -> None:
         item = self._items[idx]
         self._do_last = idx
         self._do = d = _Do(idx, item, self._now)
         cmd = item.command
-        self._texts.append(f"Mission: {item.seq} {mission_cmd_name(cmd)}")
+        if announce:
+            self._texts.append(f"Mission: {item.seq} {mission_cmd_name(cmd)}")
         if cmd == MissionCmd.DO_CHANGE_SPEED:
             kind, v = item.param(1, 1.0), item.param(2, -1.0)
             if kind not in (2.0, 3.0) and math.isfinite(v) and 0.0 < v <= MAX_SPEED_M_S:
@@ -678,7 +707,7 @@ class MissionExecutor:
                 d.value = 0.0
         elif cmd == MissionCmd.CONDITION_YAW:
             self._start_condition_yaw(item)
-        else:
+        elif cmd not in PAYLOAD_CMDS:    # payload commands: done at once, nothing to move
             self._texts.append(f"Mission: item #{item.seq} skipped (unsupported)")
 
     def _start_condition_yaw(self, item: MissionItem) -> None:

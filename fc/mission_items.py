@@ -26,7 +26,22 @@ class MissionCmd(enum.IntEnum):
     CONDITION_YAW = 115
     DO_JUMP = 177
     DO_CHANGE_SPEED = 178
+    # payload commands: stored and "done" at once (this vehicle has no servo, relay, camera,
+    # mount or gripper; an ArduCopter without one does nothing visible either)
+    DO_SET_RELAY = 181
+    DO_REPEAT_RELAY = 182
+    DO_SET_SERVO = 183
+    DO_REPEAT_SERVO = 184
+    DO_DIGICAM_CONTROL = 203
+    DO_MOUNT_CONTROL = 205
+    DO_SET_CAM_TRIGG_DIST = 206
+    DO_GRIPPER = 211
 
+
+PAYLOAD_CMDS = frozenset({MissionCmd.DO_SET_RELAY, MissionCmd.DO_REPEAT_RELAY,
+                          MissionCmd.DO_SET_SERVO, MissionCmd.DO_REPEAT_SERVO,
+                          MissionCmd.DO_DIGICAM_CONTROL, MissionCmd.DO_MOUNT_CONTROL,
+                          MissionCmd.DO_SET_CAM_TRIGG_DIST, MissionCmd.DO_GRIPPER})
 
 # AP_Mission::Mission_Command::type(): the names of "Mission: N <name>"
 _NAMES = {
@@ -35,6 +50,10 @@ _NAMES = {
     MissionCmd.NAV_LAND: "Land", MissionCmd.NAV_TAKEOFF: "Takeoff",
     MissionCmd.CONDITION_DELAY: "CondDelay", MissionCmd.CONDITION_YAW: "CondYaw",
     MissionCmd.DO_JUMP: "Jump", MissionCmd.DO_CHANGE_SPEED: "ChangeSpeed",
+    MissionCmd.DO_SET_RELAY: "SetRelay", MissionCmd.DO_REPEAT_RELAY: "RepeatRelay",
+    MissionCmd.DO_SET_SERVO: "SetServo", MissionCmd.DO_REPEAT_SERVO: "RepeatServo",
+    MissionCmd.DO_DIGICAM_CONTROL: "DigiCamCtrl", MissionCmd.DO_MOUNT_CONTROL: "MountControl",
+    MissionCmd.DO_SET_CAM_TRIGG_DIST: "SetCamTrigDst", MissionCmd.DO_GRIPPER: "Gripper",
 }
 
 
@@ -82,6 +101,11 @@ class Mission:
 
     def __len__(self) -> int:
         return len(self.items)
+
+    @property
+    def present(self) -> bool:
+        """AP_Mission::present: a command besides home."""
+        return len(self.items) > 0
 
     def by_seq(self, seq: int) -> MissionItem | None:
         i = seq - 1

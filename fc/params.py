@@ -32,13 +32,30 @@ _ALT, _ANG = AltitudeGains(), AngleGains()   # the laws' default gains: ABS_C1..
 
 @dataclass(frozen=True, slots=True)
 class ParamSpec:
+    """One parameter. ``int_bits`` 8/16/32: an integer parameter of ArduCopter's type
+    (AP_Int8/16/32, MAV_PARAM_TYPE_INT8/16/32 on the wire); 0: a float (REAL32)."""
+
     name: str
     default: float
     minimum: float
     maximum: float
     unit: str
     description: str
-    integer: bool = False
+    int_bits: int = 0
+    read_only: bool = False     # set by the vehicle only (MIS_TOTAL)
+
+    @property
+    def integer(self) -> bool:
+        return self.int_bits != 0
+
+
+I8, I16, I32 = 8, 16, 32
+
+
+def to_integer(value: float) -> float:
+    """AP_Param::set_float for an integer type: 0.01 towards the sign is added, then the
+    value is truncated (1.6 -> 1, -1.6 -> -1, 2.9999 -> 3)."""
+    return float(int(value + math.copysign(0.01, value)))
 
 
 PARAM_SPECS: tuple[ParamSpec, ...] = (
@@ -55,9 +72,9 @@ PARAM_SPECS: tuple[ParamSpec, ...] = (
     ParamSpec("ABS_LAM2", 1.0, 1e-6, 1e3, "-", "yaw inverse adaptation gain λ2 (thesis value)"),
     ParamSpec("ABS_LAM3", 1.0, 1e-6, 1e3, "-", "roll inverse adaptation gain λ3 (thesis value)"),
     ParamSpec("ABS_LAM4", 1.0, 1e-6, 1e3, "-", "pitch inverse adaptation gain λ4 (thesis value)"),
-    ParamSpec("ABS_ALT_LAW", 1, 0, 1, "-", "altitude update law: 0 thesis (ε̂, ε̂2), 1 tuning function", True),
+    ParamSpec("ABS_ALT_LAW", 1, 0, 1, "-", "altitude update law: 0 thesis (ε̂, ε̂2), 1 tuning function", I8),
     ParamSpec("ABS_ALT_NORM", 1.0, 0.0, 100.0, "1/m^2", "tuning-law regressor normalisation ν"),
-    ParamSpec("ABS_ADAPT", 1, 0, 1, "-", "adaptation on (1) or off (0)", True),
+    ParamSpec("ABS_ADAPT", 1, 0, 1, "-", "adaptation on (1) or off (0)", I8),
     ParamSpec("ABS_EPS_MAX", 20.0, 0.0, 1e3, "1/s", "projection bound on |ε̂|, |ε̂2|"),
     ParamSpec("ABS_ANG_EST_MAX", 50.0, 0.0, 1e4, "1/s^2", "projection bound on |ρ̂2|, |η̂2|, |μ̂2|"),
     ParamSpec("ABS_ATT_WN", 25.0, 1.0, 200.0, "rad/s", "attitude command-filter natural frequency"),
@@ -69,48 +86,49 @@ PARAM_SPECS: tuple[ParamSpec, ...] = (
     ParamSpec("PSC_VELXY_I", 0.5, 0.0, 20.0, "1/s^2", "horizontal velocity I gain"),
     ParamSpec("PSC_VELXY_IMAX", 300.0, 0.0, 1000.0, "cm/s/s", "horizontal velocity integrator limit"),
     ParamSpec("PSC_POSZ_P", 1.0, 0.0, 10.0, "1/s", "altitude P gain used for climb-rate limiting"),
-    ParamSpec("ANGLE_MAX", 3000.0, 1000.0, 8000.0, "cdeg", "maximum lean angle"),
+    ParamSpec("ANGLE_MAX", 3000.0, 1000.0, 8000.0, "cdeg", "maximum lean angle", I16),
     ParamSpec("WPNAV_SPEED", 500.0, 10.0, 2000.0, "cm/s", "horizontal speed target"),
     ParamSpec("WPNAV_ACCEL", 250.0, 50.0, 500.0, "cm/s/s", "horizontal acceleration limit"),
     ParamSpec("WPNAV_SPEED_UP", 250.0, 10.0, 1000.0, "cm/s", "climb speed target"),
     ParamSpec("WPNAV_SPEED_DN", 150.0, 10.0, 500.0, "cm/s", "descent speed target"),
     # --- flight modes and arming (ArduCopter names, units and meanings) ---
-    ParamSpec("SYSID_THISMAV", 1, 1, 255, "-", "MAVLink system id of this vehicle", True),
-    ParamSpec("SYSID_MYGCS", 255, 1, 255, "-", "system id of the ground station whose heartbeats the GCS failsafe watches", True),
-    ParamSpec("RTL_ALT", 1500.0, 200.0, 300000.0, "cm", "RTL return altitude above home (0: current)"),
-    ParamSpec("RTL_LOIT_TIME", 5000.0, 0.0, 60000.0, "ms", "RTL loiter time above home before landing"),
-    ParamSpec("LAND_SPEED", 50.0, 30.0, 200.0, "cm/s", "final descent speed"),
-    ParamSpec("PILOT_SPEED_UP", 250.0, 50.0, 500.0, "cm/s", "pilot maximum climb rate"),
-    ParamSpec("PILOT_SPEED_DN", 150.0, 0.0, 500.0, "cm/s", "pilot maximum descent rate (0: PILOT_SPEED_UP)"),
+    ParamSpec("SYSID_THISMAV", 1, 1, 255, "-", "MAVLink system id of this vehicle", I16),
+    ParamSpec("SYSID_MYGCS", 255, 1, 255, "-", "system id of the ground station whose heartbeats the GCS failsafe watches", I16),
+    ParamSpec("RTL_ALT", 1500.0, 200.0, 300000.0, "cm", "RTL return altitude above home (0: current)", I32),
+    ParamSpec("RTL_LOIT_TIME", 5000.0, 0.0, 60000.0, "ms", "RTL loiter time above home before landing", I32),
+    ParamSpec("LAND_SPEED", 50.0, 30.0, 200.0, "cm/s", "final descent speed", I16),
+    ParamSpec("PILOT_SPEED_UP", 250.0, 50.0, 500.0, "cm/s", "pilot maximum climb rate", I16),
+    ParamSpec("PILOT_SPEED_DN", 150.0, 0.0, 500.0, "cm/s", "pilot maximum descent rate (0: PILOT_SPEED_UP)", I16),
     ParamSpec("LOIT_SPEED", 1250.0, 20.0, 3500.0, "cm/s", "LOITER maximum horizontal speed"),
     ParamSpec("ACRO_Y_RATE", 90.0, 1.0, 500.0, "deg/s", "pilot yaw rate at full stick"),
-    ParamSpec("DISARM_DELAY", 10.0, 0.0, 127.0, "s", "auto-disarm on the ground after this (0: never)", True),
+    ParamSpec("DISARM_DELAY", 10.0, 0.0, 127.0, "s", "auto-disarm on the ground after this (0: never)", I8),
     ParamSpec("GUID_TIMEOUT", 3.0, 0.1, 5.0, "s", "GUIDED velocity/attitude target timeout"),
     ParamSpec("MOT_SPIN_ARM", 0.10, 0.0, 0.2, "-", "armed idle rotor speed, fraction of the speed range"),
     ParamSpec("MOT_THST_HOVER", HOVER_DEFAULT, 0.125, 0.6875, "-",
               "thrust to hover, fraction of the maximum thrust (learnt with MOT_HOVER_LEARN)"),
     ParamSpec("MOT_HOVER_LEARN", 2, 0, 2, "-",
-              "hover thrust learning: 0 off, 1 learn, 2 learn and save on disarm", True),
-    ParamSpec("FS_PLANT_ACTION", 1, 0, 1, "-", "plant link lost: 0 cut motors and disarm, 1 land", True),
+              "hover thrust learning: 0 off, 1 learn, 2 learn and save on disarm", I8),
+    ParamSpec("FS_PLANT_ACTION", 1, 0, 1, "-", "plant link lost: 0 cut motors and disarm, 1 land", I8),
     # --- failsafes (ArduCopter names, units, meanings; defaults: docs/safety.md) ---
-    ParamSpec("FS_GCS_ENABLE", 1, 0, 7, "-", "GCS heartbeat lost: 0 off, 1 RTL, 2 RTL (removed), 3 SmartRTL or RTL, 4 SmartRTL or LAND, 5 LAND, 6 DO_LAND_START or RTL, 7 BRAKE or LAND", True),
-    ParamSpec("FS_OPTIONS", 16, 0, 63, "-", "failsafe options bitmask: 2 continue AUTO on GCS loss, 8 continue landing, 16 continue pilot-controlled modes on GCS loss", True),
+    ParamSpec("FS_GCS_ENABLE", 1, 0, 7, "-", "GCS heartbeat lost: 0 off, 1 RTL, 2 RTL (removed), 3 SmartRTL or RTL, 4 SmartRTL or LAND, 5 LAND, 6 DO_LAND_START or RTL, 7 BRAKE or LAND", I8),
+    ParamSpec("FS_OPTIONS", 16, 0, 63, "-", "failsafe options bitmask: 2 continue AUTO on GCS loss, 8 continue landing, 16 continue pilot-controlled modes on GCS loss", I32),
     ParamSpec("FS_GCS_TIMEOUT", 5.0, 2.0, 120.0, "s", "GCS heartbeat timeout (wall-clock seconds)"),
-    ParamSpec("BATT_CAPACITY", 2200.0, 0.0, 1e6, "mAh", "battery capacity (0: unknown)"),
+    ParamSpec("BATT_CAPACITY", 2200.0, 0.0, 1e6, "mAh", "battery capacity (0: unknown)", I32),
     ParamSpec("BATT_LOW_VOLT", 10.5, 0.0, 100.0, "V", "low-battery voltage (0: off)"),
     ParamSpec("BATT_CRT_VOLT", 10.0, 0.0, 100.0, "V", "critical-battery voltage (0: off)"),
     ParamSpec("BATT_LOW_MAH", 0.0, 0.0, 1e6, "mAh", "low-battery remaining capacity (0: off)"),
     ParamSpec("BATT_CRT_MAH", 0.0, 0.0, 1e6, "mAh", "critical-battery remaining capacity (0: off)"),
-    ParamSpec("BATT_LOW_TIMER", 10.0, 0.0, 120.0, "s", "below a threshold this long before acting"),
-    ParamSpec("BATT_FS_LOW_ACT", 2, 0, 7, "-", "low battery: 0 none, 1 LAND, 2 RTL, 3 SmartRTL or RTL, 4 SmartRTL or LAND, 5 terminate, 6 DO_LAND_START or RTL, 7 BRAKE or LAND", True),
-    ParamSpec("BATT_FS_CRT_ACT", 1, 0, 7, "-", "critical battery: as BATT_FS_LOW_ACT", True),
+    ParamSpec("BATT_LOW_TIMER", 10.0, 0.0, 120.0, "s", "below a threshold this long before acting", I8),
+    ParamSpec("BATT_FS_LOW_ACT", 2, 0, 7, "-", "low battery: 0 none, 1 LAND, 2 RTL, 3 SmartRTL or RTL, 4 SmartRTL or LAND, 5 terminate, 6 DO_LAND_START or RTL, 7 BRAKE or LAND", I8),
+    ParamSpec("BATT_FS_CRT_ACT", 1, 0, 7, "-", "critical battery: as BATT_FS_LOW_ACT", I8),
     ParamSpec("BATT_ARM_VOLT", 0.0, 0.0, 100.0, "V", "minimum voltage to arm (0: no check)"),
-    ParamSpec("FENCE_ENABLE", 1, 0, 1, "-", "geofence on (1) or off (0)", True),
-    ParamSpec("FENCE_TYPE", 3, 0, 15, "-", "bitmask: 1 maximum altitude, 2 circle around home", True),
+    ParamSpec("FENCE_ENABLE", 1, 0, 1, "-", "geofence on (1) or off (0)", I8),
+    ParamSpec("FENCE_TYPE", 3, 0, 15, "-", "bitmask: 1 maximum altitude, 2 circle around home", I8),
     ParamSpec("FENCE_ALT_MAX", 100.0, 10.0, 1000.0, "m", "fence maximum altitude above home"),
     ParamSpec("FENCE_RADIUS", 300.0, 30.0, 10000.0, "m", "fence circle radius around home"),
     ParamSpec("FENCE_MARGIN", 2.0, 1.0, 10.0, "m", "distance inside the fence that clears a breach"),
-    ParamSpec("FENCE_ACTION", 1, 0, 5, "-", "fence breach: 0 report only, 1 RTL or LAND, 2 LAND, 3 SmartRTL or RTL or LAND, 4 BRAKE or LAND, 5 SmartRTL or LAND", True),
+    ParamSpec("MIS_TOTAL", 1, 0, 32766, "-", "number of mission items, home included (set by uploads; read-only here)", I16, True),
+    ParamSpec("FENCE_ACTION", 1, 0, 5, "-", "fence breach: 0 report only, 1 RTL or LAND, 2 LAND, 3 SmartRTL or RTL or LAND, 4 BRAKE or LAND, 5 SmartRTL or LAND", I8),
 )
 
 # Telemetry stream rates per MAVLink link, ArduCopter's SRn_* (4.6 and before; 4.7 calls them
@@ -122,7 +140,7 @@ STREAM_RATE_DEFAULTS_HZ = (("RAW_SENS", 0), ("EXT_STAT", 2), ("RC_CHAN", 4), ("R
                            ("PARAMS", 0), ("ADSB", 0))
 STREAM_LINKS = 7        # SR0..SR6
 PARAM_SPECS += tuple(
-    ParamSpec(f"SR{n}_{group}", hz, 0, 400, "Hz", f"link {n}: {group} stream rate", True)
+    ParamSpec(f"SR{n}_{group}", hz, 0, 400, "Hz", f"link {n}: {group} stream rate", I16)
     for n in range(STREAM_LINKS) for group, hz in STREAM_RATE_DEFAULTS_HZ)
 SPEC_BY_NAME: dict[str, ParamSpec] = {s.name: s for s in PARAM_SPECS}
 
@@ -190,10 +208,11 @@ class ParamStore:
             raise ParamError(f"{name}: {value!r} is not a number") from None
         if not math.isfinite(value):
             raise ParamError(f"{name}: {value} is not finite")
+        if spec.integer:
+            value = to_integer(value)
         if not spec.minimum <= value <= spec.maximum:
-            raise ParamError(f"{name}: {value} outside [{spec.minimum}, {spec.maximum}] {spec.unit}")
-        if spec.integer and value != round(value):
-            raise ParamError(f"{name}: {value} must be an integer")
+            raise ParamError(f"{name}: {value:g} outside [{spec.minimum:g}, {spec.maximum:g}] "
+                             f"{spec.unit}")
         self._values[name] = value
         self.version += 1
         return value

@@ -114,6 +114,8 @@ class FlightResult:
     cross_track_rms_m: float = math.nan
     landing_dist_m: float = math.nan
     disarm_text: str = ""
+    disarm_mode: str = ""      # the flight mode when the vehicle disarmed
+    disarm_alt_m: float = math.nan   # true altitude then
     flight_s: float = math.nan
     landed_in_air: list[tuple[float, float]] = field(default_factory=list)  # (t, true alt)
     idle_in_air: list[tuple[float, float]] = field(default_factory=list)    # (t, true alt)
@@ -122,7 +124,18 @@ class FlightResult:
     @property
     def ok(self) -> bool:
         return (not self.failed and not self.landed_in_air and not self.idle_in_air
-                and self.disarm_text.startswith("Land complete"))
+                and self.landed_by_land)
+
+    @property
+    def landed_by_land(self) -> bool:
+        """The flight ended as it should: disarmed by LAND's touchdown, on the ground."""
+        return (self.disarm_text == "Disarming motors" and self.disarm_mode == "LAND"
+                and self.disarm_alt_m < AIRBORNE_M)
+
+    @property
+    def ending(self) -> str:
+        return self.failed or (f"disarmed in {self.disarm_mode} at {self.disarm_alt_m:.2f} m"
+                               if self.disarm_mode else "not disarmed")
 
 
 class MatrixPilot:
@@ -218,10 +231,15 @@ def fly_matrix_flight(name: str, plant_airframe: Airframe,
             into.append((t, alt))
         bad[kind] = now_bad
 
+    armed = [False]
+
     def on_tick(t, state, _cmd):
         alt = -state.pos_ned_m[2]
         track.append((t, state.pos_ned_m[0], state.pos_ned_m[1], alt))
         c = fc.commander
+        if armed[0] and not c.armed:
+            r.disarm_mode, r.disarm_alt_m = c.mode.name, alt
+        armed[0] = c.armed
         airborne = alt > AIRBORNE_M
         episode("landed", airborne and c.landed == LandedState.ON_GROUND, r.landed_in_air, t, alt)
         episode("idle", airborne and isinstance(fc.last_demand, idle)
@@ -287,5 +305,5 @@ def markdown_table(results: list[FlightResult]) -> str:
             f"| {r.name} | {r.takeoff_settle_s:.2f} | {r.hover_alt_err_max_m:.3f} / "
             f"{r.hover_alt_err_rms_m:.3f} | {corners} ({len(r.corner_dist_m)}/4) | "
             f"{r.cross_track_rms_m:.3f} | {r.landing_dist_m:.2f} | {len(r.landed_in_air)} | "
-            f"{len(r.idle_in_air)} | {r.failed or r.disarm_text} |")
+            f"{len(r.idle_in_air)} | {r.ending} |")
     return "\n".join(rows) + "\n"

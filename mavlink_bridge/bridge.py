@@ -37,8 +37,8 @@ from mavlink_bridge.missions import MissionServer
 from mavlink_bridge.params import ParamServer, _name as param_name
 from mavlink_bridge.streams import (GROUP_PARAM, MAX_RATE_HZ, PARAM_GROUP, STREAM_GROUPS,
                                     StreamScheduler, link_rates)
-from mavlink_bridge.telemetry import (ENCODERS, TelemetryContext, encode_statustext,
-                                      mission_current_message)
+from mavlink_bridge.telemetry import (ENCODERS, STATUSTEXT_LEN, TelemetryContext,
+                                      encode_statustext, mission_current_message)
 
 log = logging.getLogger(__name__)
 
@@ -140,8 +140,8 @@ class MavlinkBridge:
         self._params = ParamServer(params, on_param_set)
         self._warn_interval_s = warn_interval_s
         self._last_warn_s: dict[str, float] = {}
-        self._chunk_id = 0
         self._last_home: tuple[float, float, float] | None = None
+        self._last_mode: int | None = None      # a mode change sends a HEARTBEAT at once
         self._now_s = 0.0
         self._links: list[_Link] = []
         self._warn_window: tuple[float, int] = (-math.inf, 0)
@@ -159,7 +159,7 @@ class MavlinkBridge:
         self.missions = MissionServer(self._mav, send=self._send, send_all=self._send_all,
                                       call=self._call, warn=self._warn, home_lla=self.home_lla,
                                       retry_s=mission_retry_s, timeout_s=mission_timeout_s,
-                                      clock=mission_clock, stats=self.stats)
+                                      clock=mission_clock, stats=self.stats, params=params)
         try:
             for i, ep in enumerate(endpoints):
                 conn = connect(ep, sysid, compid)
@@ -339,7 +339,9 @@ class MavlinkBridge:
         call and the next: a snapshot built while the message was being handled may
         predate its effect), STATUSTEXT and MISSION_ITEM_REACHED (every change of either
         comes with one of these), and with every due stream. So HOME_POSITION follows a
-        DO_SET_HOME within one tick, as ArduCopter sends it at once.
+        DO_SET_HOME within one tick, as ArduCopter sends it at once, and a mode change
+        (which comes with a handled command or a failsafe's text) sends a HEARTBEAT at once,
+        as ArduCopter's set_mode does.
         """
         if status is None and self._status_source is None:
             raise ValueError("send_telemetry needs a status, or a status source (set_status_source)")
@@ -364,12 +366,20 @@ class MavlinkBridge:
                     cache[msg_id] = self._encode(msg_id, status)
                 if cache[msg_id] is not None:
                     self._send(link, cache[msg_id])
+        if status is not None and status.armed:   # home set by arming: MIS_TOTAL counts it
+            self.missions.note_status(status)
         if status is None:
             if not self._recheck:
                 return
             status = self._status(status)
         if self._recheck:
             self._recheck -= 1
+        mode = int(status.mode)
+        if mode != self._last_mode:            # Copter::set_mode: send_message(MSG_HEARTBEAT)
+            if self._last_mode is not None and (cache is None or
+                                                ml.MAVLINK_MSG_ID_HEARTBEAT not in cache):
+                self._send_all(self._encode(ml.MAVLINK_MSG_ID_HEARTBEAT, status))
+            self._last_mode = mode
         home = tuple(status.home_ned_m)
         if home != self._last_home:
             self._last_home = home
@@ -384,11 +394,11 @@ class MavlinkBridge:
         self._reached_pending = int(seq) & 0xFFFF
 
     def send_statustext(self, st: StatusText) -> None:
-        """Announce a text on every link (chunked with MAVLink 2 id/chunk_seq above 50 bytes)."""
+        """Announce a text on every link (cut to 50 bytes as ArduPilot does; logged whole)."""
         self._recheck = max(self._recheck, 1)
-        self._chunk_id = self._chunk_id % 65535 + 1
-        for m in encode_statustext(self._mav, st.severity, st.text, self._chunk_id):
-            self._send_all(m)
+        if len(st.text.encode("utf-8", errors="replace")) > STATUSTEXT_LEN:
+            log.info("STATUSTEXT cut to %d bytes: %s", STATUSTEXT_LEN, st.text)
+        self._send_all(encode_statustext(self._mav, st.severity, st.text))
 
     def close(self) -> None:
         for link in self._links:
@@ -450,6 +460,14 @@ class MavlinkBridge:
         """Count and log one refusal (the answer on the wire is the caller's)."""
         self.stats["refused"] += 1
         self._log("refused:" + kind + reason, level, "refused %s: %s", kind, reason)
+
+    def _answer_refusal(self, kind: str, res) -> None:
+        """A refusal by the vehicle: a STATUSTEXT when the result says so (input ArduCopter
+        would take), else only fc-sim's log, as ArduCopter refuses it silently."""
+        if res.say and res.reason:
+            self._warn(res.reason)
+        else:
+            self._refused(kind, res.reason or "refused")
 
     def _warn(self, text: str, severity: Severity = Severity.WARNING) -> None:
         """Rate-limited (per text, and MAX_WARNINGS_PER_S in all, in simulation time) STATUSTEXT."""
@@ -579,8 +597,8 @@ class MavlinkBridge:
             result = res.result
             if res.ok:
                 self._send_all(mission_current_message(self._mav, status, d.seq, self.missions.count))
-            elif res.reason:
-                self._warn(res.reason)
+            else:
+                self._answer_refusal("MISSION_SET_CURRENT", res)
         elif isinstance(d, inbound.RequestMessage):
             if d.msg_id not in ENCODERS:
                 result = Result.DENIED           # valid command, message id we cannot send
@@ -590,8 +608,8 @@ class MavlinkBridge:
         else:
             res = self._call(d)
             result = res.result
-            if not res.ok and res.reason:
-                self._warn(res.reason)
+            if not res.ok:
+                self._answer_refusal(f"command {args.command}", res)
         return result, after
 
     def _on_mission(self, link, msg, now_s, status) -> None:
@@ -618,8 +636,8 @@ class MavlinkBridge:
         else:
             res = self._call(d)
             result = res.result
-            if not res.ok and res.reason:
-                self._warn(res.reason)
+            if not res.ok:
+                self._answer_refusal("SET_MODE", res)
         self._ack(link, msg, ml.MAVLINK_MSG_ID_SET_MODE, result)
 
     def _on_setpoint(self, link, msg, now_s, status) -> None:
@@ -645,7 +663,7 @@ class MavlinkBridge:
             return
         res = self._call(d)
         if not res.ok:
-            self._warn(res.reason or f"{mtype} refused")
+            self._answer_refusal(mtype, res)
 
     def _on_param_request_list(self, link, msg, now_s, status) -> None:
         if self._for_us(msg.target_system, msg.target_component):

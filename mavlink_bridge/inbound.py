@@ -101,13 +101,14 @@ def addressed_to_us(target_system: int, target_component: int | None, sysid: int
 
 
 MAV_FRAMES = frozenset(k for k, v in ml.enums["MAV_FRAME"].items() if not v.name.endswith("_ENUM_END"))
-MODES = frozenset(int(m) for m in FlightMode)
 
 
 def _mode(custom_mode: int) -> SetMode | Refused:
-    """Only ArduCopter mode numbers this vehicle has reach the handler."""
-    if custom_mode not in MODES:
-        return Refused(Result.UNSUPPORTED, f"unknown mode {custom_mode}")
+    """ArduCopter's mode numbers are a uint8 (Mode::Number): those reach the handler, which
+    answers a mode this vehicle does not fly as an ArduCopter built without it does
+    ("No such mode N", FAILED); larger numbers are refused here."""
+    if not 0 <= custom_mode <= 255:
+        return _deny(f"set mode: custom mode {custom_mode} is not an ArduCopter mode")
     return SetMode(int(custom_mode))
 
 

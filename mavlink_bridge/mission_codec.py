@@ -49,10 +49,17 @@ _LAT_MAX_E7 = F32(90.0 * 1e7)
 _LON_MAX_E7 = F32(180.0 * 1e7)
 MAX_ALT_M = 83000.0
 
-# which commands carry a location (AP_Mission::stored_in_location, of the ones flown here)
-LOCATION_CMDS = frozenset({ml.MAV_CMD_NAV_WAYPOINT, ml.MAV_CMD_NAV_LOITER_UNLIM,
-                           ml.MAV_CMD_NAV_LOITER_TIME, ml.MAV_CMD_NAV_LAND,
-                           ml.MAV_CMD_NAV_TAKEOFF})
+def _cmds(*names: str) -> frozenset[int]:
+    return frozenset(getattr(ml, "MAV_CMD_" + n) for n in names if hasattr(ml, "MAV_CMD_" + n))
+
+
+# AP_Mission::stored_in_location: the commands kept with a location (lat, lon, alt, frame)
+LOCATION_CMDS = _cmds(
+    "NAV_WAYPOINT", "NAV_LOITER_UNLIM", "NAV_LOITER_TURNS", "NAV_LOITER_TIME", "NAV_LAND",
+    "NAV_TAKEOFF", "NAV_CONTINUE_AND_CHANGE_ALT", "NAV_LOITER_TO_ALT", "NAV_SPLINE_WAYPOINT",
+    "NAV_GUIDED_ENABLE", "DO_SET_HOME", "DO_RETURN_PATH_START", "DO_LAND_START",
+    "DO_GO_AROUND", "DO_SET_ROI_LOCATION", "DO_SET_ROI", "NAV_VTOL_TAKEOFF", "NAV_VTOL_LAND",
+    "NAV_PAYLOAD_PLACE")
 NAN_P4_CMDS = frozenset({ml.MAV_CMD_NAV_WAYPOINT, ml.MAV_CMD_NAV_LOITER_UNLIM,
                          ml.MAV_CMD_NAV_LAND, ml.MAV_CMD_NAV_TAKEOFF})
 
@@ -73,8 +80,20 @@ def _c_int(x: float, bits: int, signed: bool) -> int:
     return v - (1 << bits) if signed and v >= 1 << (bits - 1) else v
 
 
+def _u8(x: float) -> float:
+    return float(_c_int(x, 8, False))
+
+
+def _i8(x: float) -> float:
+    return float(_c_int(x, 8, True))
+
+
 def _u16(x: float) -> float:
     return float(_c_int(x, 16, False))
+
+
+def _i16(x: float) -> float:
+    return float(_c_int(x, 16, True))
 
 
 def _f32(x: float) -> float:
@@ -85,24 +104,65 @@ def _sign(x: float, negative: bool) -> float:
     return -1.0 if negative else 1.0
 
 
+def _loiter_turns(p1, p2, p3, p4):
+    """NAV_LOITER_TURNS: turns (<1 as 1/256ths) and the radius (>255 m in tens) share p1."""
+    turns = p1 * 256.0 if 0.0 < p1 < 1.0 else p1
+    turns = float(_c_int(min(255.0, turns), 8, False)) / (256.0 if 0.0 < p1 < 1.0 else 1.0)
+    r = abs(p3)
+    radius = float(_c_int(r, 8, False)) if r <= 255.0 else \
+        float(_c_int(min(255.0, r * 0.1), 8, False)) * 10.0
+    return (turns, 0.0, _sign(p3, p3 < 0.0) * radius, 1.0 if p4 > 0.0 else 0.0)
+
+
+_ZERO4 = lambda p1, p2, p3, p4: (0.0, 0.0, 0.0, 0.0)     # noqa: E731
+_P1_U16 = lambda p1, p2, p3, p4: (_u16(p1), 0.0, 0.0, 0.0)   # noqa: E731
 # per command: the four parameters a download returns, from the four uploaded
+# (AP_Mission::mavlink_int_to_mission_cmd, then mission_cmd_to_mavlink_int; the Copter build)
 _PARAMS = {
-    ml.MAV_CMD_NAV_WAYPOINT: lambda p1, p2, p3, p4: (_u16(p1), 0.0, 0.0, 0.0),
+    ml.MAV_CMD_NAV_WAYPOINT: _P1_U16,                                   # hold s
     ml.MAV_CMD_NAV_LOITER_UNLIM: lambda p1, p2, p3, p4: (
-        0.0, 0.0, _sign(p3, p3 < 0.0) * _u16(abs(p3)), 0.0),
+        0.0, 0.0, _sign(p3, p3 < 0.0) * _u16(abs(p3)), 0.0),           # radius, ccw
+    ml.MAV_CMD_NAV_LOITER_TURNS: _loiter_turns,
     ml.MAV_CMD_NAV_LOITER_TIME: lambda p1, p2, p3, p4: (
         _u16(p1), 0.0, _sign(p3, p3 < 0.0), 1.0 if p4 > 0.0 else 0.0),
-    ml.MAV_CMD_NAV_RETURN_TO_LAUNCH: lambda p1, p2, p3, p4: (0.0, 0.0, 0.0, 0.0),
+    ml.MAV_CMD_NAV_RETURN_TO_LAUNCH: _ZERO4,
     ml.MAV_CMD_NAV_LAND: lambda p1, p2, p3, p4: (_u16(p1), 0.0, 0.0, _sign(p4, p4 < 0.0)),
-    ml.MAV_CMD_NAV_TAKEOFF: lambda p1, p2, p3, p4: (_u16(p1), 0.0, 0.0, 0.0),
+    ml.MAV_CMD_NAV_TAKEOFF: _P1_U16,
+    ml.MAV_CMD_NAV_CONTINUE_AND_CHANGE_ALT: _P1_U16,
+    ml.MAV_CMD_NAV_LOITER_TO_ALT: lambda p1, p2, p3, p4: (
+        0.0, _sign(p2, p2 < 0.0) * _u16(abs(p2)), 0.0, 1.0 if p4 > 0.0 else 0.0),
+    ml.MAV_CMD_NAV_SPLINE_WAYPOINT: _P1_U16,
+    ml.MAV_CMD_NAV_GUIDED_ENABLE: _P1_U16,
+    ml.MAV_CMD_NAV_DELAY: lambda p1, p2, p3, p4: (_f32(p1), _i8(p2), _i8(p3), _i8(p4)),
     ml.MAV_CMD_CONDITION_DELAY: lambda p1, p2, p3, p4: (_f32(p1), 0.0, 0.0, 0.0),
-    ml.MAV_CMD_CONDITION_YAW: lambda p1, p2, p3, p4: (
-        _f32(p1), _f32(p2), float(_c_int(p3, 8, True)), float(_c_int(p4, 8, False))),
-    ml.MAV_CMD_DO_JUMP: lambda p1, p2, p3, p4: (_u16(p1), float(_c_int(p2, 16, True)), 0.0, 0.0),
-    ml.MAV_CMD_DO_CHANGE_SPEED: lambda p1, p2, p3, p4: (
-        float(_c_int(p1, 8, False)), _f32(p2), _f32(p3), 0.0),
+    ml.MAV_CMD_CONDITION_DISTANCE: lambda p1, p2, p3, p4: (_f32(p1), 0.0, 0.0, 0.0),
+    ml.MAV_CMD_CONDITION_YAW: lambda p1, p2, p3, p4: (_f32(p1), _f32(p2), _i8(p3), _u8(p4)),
+    ml.MAV_CMD_DO_JUMP: lambda p1, p2, p3, p4: (_u16(p1), _i16(p2), 0.0, 0.0),
+    ml.MAV_CMD_DO_CHANGE_SPEED: lambda p1, p2, p3, p4: (_u8(p1), _f32(p2), _f32(p3), 0.0),
+    ml.MAV_CMD_DO_SET_HOME: _P1_U16,
+    ml.MAV_CMD_DO_LAND_START: _ZERO4,
+    ml.MAV_CMD_DO_SET_ROI_LOCATION: _P1_U16,
+    ml.MAV_CMD_DO_SET_ROI: _P1_U16,
+    ml.MAV_CMD_DO_SET_RELAY: lambda p1, p2, p3, p4: (_u8(p1), _u8(p2), 0.0, 0.0),
+    ml.MAV_CMD_DO_REPEAT_RELAY: lambda p1, p2, p3, p4: (_u8(p1), _i16(p2), _f32(p3), 0.0),
+    ml.MAV_CMD_DO_SET_SERVO: lambda p1, p2, p3, p4: (_u8(p1), _u16(p2), 0.0, 0.0),
+    ml.MAV_CMD_DO_REPEAT_SERVO: lambda p1, p2, p3, p4: (_u8(p1), _u16(p2), _i16(p3), _f32(p4)),
+    ml.MAV_CMD_DO_DIGICAM_CONTROL: lambda p1, p2, p3, p4: (_u8(p1), _u8(p2), _i8(p3), _u8(p4)),
+    ml.MAV_CMD_DO_MOUNT_CONTROL: lambda p1, p2, p3, p4: (_f32(p1), _f32(p2), _f32(p3), 0.0),
+    ml.MAV_CMD_DO_SET_CAM_TRIGG_DIST: lambda p1, p2, p3, p4: (_f32(p1), 0.0, _u8(p3), 0.0),
+    ml.MAV_CMD_DO_GRIPPER: lambda p1, p2, p3, p4: (_u8(p1), _u8(p2), 0.0, 0.0),
 }
 STORABLE_CMDS = frozenset(_PARAMS)
+
+
+def _xyz(command: int, x: int, y: int, z: float) -> tuple[int, int, float]:
+    """x, y, z a download gives back for a command without a location: DIGICAM_CONTROL
+    keeps two uint8 in x and y, MOUNT_CONTROL returns z = MAV_MOUNT_MODE_MAVLINK_TARGETING."""
+    if command == ml.MAV_CMD_DO_DIGICAM_CONTROL:
+        return _c_int(x, 8, False), _c_int(y, 8, False), 0.0
+    if command == ml.MAV_CMD_DO_MOUNT_CONTROL:
+        return 0, 0, float(ml.MAV_MOUNT_MODE_MAVLINK_TARGETING)
+    return 0, 0, 0.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -110,6 +170,7 @@ class ItemError:
     result: int                   # MAV_MISSION_RESULT
     reason: str
     fatal: bool = True            # False: the upload goes on (the item is asked for again)
+    say: bool = False             # a refusal of this project's, not ArduCopter's: said as text
 
 
 @dataclass(frozen=True, slots=True)
@@ -124,6 +185,7 @@ class StoredItem:
     lon_e7: int = 0
     alt_cm: int = 0
     alt_kind: int = ABSOLUTE
+    xyz: tuple[int, int, float] = (0, 0, 0.0)   # without a location: x, y, z downloaded
 
     @property
     def has_location(self) -> bool:
@@ -148,18 +210,20 @@ class StoredItem:
 
     def encode_int(self, mav, target_system: int, target_component: int, current: int):
         p1, p2, p3, p4 = self.params
+        x, y, z = (self.lat_e7, self.lon_e7, self.z_m) if self.has_location else self.xyz
         return mav.mission_item_int_encode(target_system, target_component, self.seq,
                                            self.frame, self.command, current, 1, p1, p2, p3, p4,
-                                           self.lat_e7, self.lon_e7, self.z_m,
-                                           ml.MAV_MISSION_TYPE_MISSION)
+                                           x, y, z, ml.MAV_MISSION_TYPE_MISSION)
 
     def encode_float(self, mav, target_system: int, target_component: int, current: int):
         """The legacy MISSION_ITEM: lat/lon as float32(degE7) * 1e-7f."""
         p1, p2, p3, p4 = self.params
+        if self.has_location:
+            x, y, z = float(F32(self.lat_e7) * _M_E7), float(F32(self.lon_e7) * _M_E7), self.z_m
+        else:
+            x, y, z = float(self.xyz[0]), float(self.xyz[1]), self.xyz[2]
         return mav.mission_item_encode(target_system, target_component, self.seq, self.frame,
-                                       self.command, current, 1, p1, p2, p3, p4,
-                                       float(F32(self.lat_e7) * _M_E7),
-                                       float(F32(self.lon_e7) * _M_E7), self.z_m,
+                                       self.command, current, 1, p1, p2, p3, p4, x, y, z,
                                        ml.MAV_MISSION_TYPE_MISSION)
 
 
@@ -188,8 +252,9 @@ def float_location_e7(x: float, y: float) -> tuple[int, int] | ItemError:
 
 def store_item(seq: int, frame: int, command: int, params: tuple[float, float, float, float],
                x_e7: int, y_e7: int, z: float) -> StoredItem | ItemError:
-    """AP_Mission::mavlink_int_to_mission_cmd for the commands flown here: the item as it
-    will be stored, or the MAV_MISSION_RESULT that refuses it (module docstring).
+    """AP_Mission::mavlink_int_to_mission_cmd for the commands of ``_PARAMS`` (more than this
+    vehicle flies: ground tools compare plans with it): the item as it will be stored, or the
+    MAV_MISSION_RESULT that refuses it (module docstring); other commands UNSUPPORTED.
     x_e7, y_e7: lat/lon in degE7 (a float item's already converted by float_location_e7)."""
     err = _sanity(command, params)
     if err is not None:
@@ -201,7 +266,7 @@ def store_item(seq: int, frame: int, command: int, params: tuple[float, float, f
         return ItemError(R.MAV_MISSION_UNSUPPORTED, f"command {command} not supported")
     stored = pack(*params)
     if command not in LOCATION_CMDS:
-        return StoredItem(seq, command, stored)
+        return StoredItem(seq, command, stored, xyz=_xyz(command, x_e7, y_e7, z))
     if not abs(F32(x_e7)) <= _LAT_MAX_E7:
         return ItemError(R.MAV_MISSION_INVALID_PARAM5_X, "latitude outside +-90 deg")
     if not abs(F32(y_e7)) <= _LON_MAX_E7:

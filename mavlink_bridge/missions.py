@@ -30,6 +30,7 @@ The server never touches a socket: the bridge gives it ``send(link, msg)``, ``se
 """
 from __future__ import annotations
 
+import logging
 import math
 import time
 from dataclasses import dataclass, field
@@ -41,9 +42,12 @@ from fc.mission_items import Mission, MissionCmd, MissionItem
 from fc.status import FlightStatus, Severity
 from mavlink_bridge import units as u
 from mavlink_bridge.dialect import mavlink as ml
-from mavlink_bridge.mission_codec import (ABSOLUTE, ItemError, StoredItem, download_current,
-                                          float_location_e7, home_stored, store_item)
+from mavlink_bridge.mission_codec import (ABSOLUTE, LOCATION_CMDS, ItemError, StoredItem,
+                                          download_current, float_location_e7, home_stored,
+                                          store_item)
 from mavlink_bridge.telemetry import mission_current_message
+
+log = logging.getLogger(__name__)
 
 MAX_ITEMS = 650                   # MISSION_COUNT above this (home included) -> NO_SPACE
 MAX_RANGE_M = 100_000.0           # positions farther from the origin are refused
@@ -71,8 +75,12 @@ def mission_result(res: CommandResult) -> int:
     return _RESULT_OF_COMMAND.get(res.result, R.MAV_MISSION_ERROR)
 
 
-def _bad(result: int, reason: str) -> ItemError:
-    return ItemError(result, reason)
+def _bad(result: int, reason: str, say: bool = True) -> ItemError:
+    """A refusal of this project's (ArduCopter would store the item): said as a STATUSTEXT."""
+    return ItemError(result, reason, say=say)
+
+
+FLOWN_CMDS = frozenset(int(c) for c in MissionCmd)
 
 
 def _is_int(x: float) -> bool:
@@ -95,7 +103,7 @@ def _check_params(command: int, params: tuple[float, float, float, float],
             return _bad(R.MAV_MISSION_INVALID_PARAM2, "yaw rate must be in [0, 360] deg/s")
     elif c == MissionCmd.DO_JUMP:
         if not (_is_int(p1) and 1 <= p1 <= count - 1):   # ArduCopter's own check: ERROR
-            return _bad(R.MAV_MISSION_ERROR, f"jump target must be in 1..{count - 1}")
+            return _bad(R.MAV_MISSION_ERROR, f"jump target must be in 1..{count - 1}", say=False)
         if not (_is_int(p2) and p2 >= -1):
             return _bad(R.MAV_MISSION_INVALID_PARAM2, "jump repeat count must be >= -1")
     elif c == MissionCmd.DO_CHANGE_SPEED:
@@ -142,17 +150,19 @@ def decode_item(msg, count: int, status: FlightStatus,
     params = (msg.param1, msg.param2, msg.param3, msg.param4)
     if msg.get_type() == "MISSION_ITEM_INT":
         x, y = msg.x, msg.y
-    elif msg.command in (MissionCmd.NAV_WAYPOINT, MissionCmd.NAV_LOITER_UNLIM,
-                         MissionCmd.NAV_LOITER_TIME, MissionCmd.NAV_LAND, MissionCmd.NAV_TAKEOFF):
+    elif msg.command in LOCATION_CMDS:
         xy = float_location_e7(msg.x, msg.y)
         if isinstance(xy, ItemError):
             return xy
         x, y = xy
-    else:
-        x = y = 0
+    else:                     # no location: the float fields as the int item's (a C cast)
+        x, y = (int(v) if math.isfinite(v) and abs(v) < 2**31 else 0 for v in (msg.x, msg.y))
     st = store_item(msg.seq, msg.frame, msg.command, params, x, y, msg.z)
     if isinstance(st, ItemError):
         return st
+    if msg.seq != 0 and msg.command not in FLOWN_CMDS:    # ArduCopter stores it, fc-sim
+        return _bad(R.MAV_MISSION_UNSUPPORTED,              # cannot fly it
+                    f"cmd {msg.command} not flown by fc-sim")
     err = _check_params(msg.command, params, count)
     if err is not None:
         return err
@@ -188,7 +198,8 @@ class MissionServer:
                  send_all: Callable[[object], None], call: Callable[[Command], CommandResult],
                  warn: Callable[..., None], home_lla: u.LatLonAlt, retry_s: float = RETRY_S,
                  timeout_s: float = UPLOAD_TIMEOUT_S, clock: Callable[[], float] = time.monotonic,
-                 stats: dict[str, int] | None = None, max_items: int = MAX_ITEMS) -> None:
+                 stats: dict[str, int] | None = None, max_items: int = MAX_ITEMS,
+                 params=None) -> None:
         self._mav, self._send, self._send_all = mav, send, send_all
         self._call, self._warn = call, warn
         self.home_lla = home_lla
@@ -198,6 +209,8 @@ class MissionServer:
         self.max_items = max_items
         self._stored: tuple[StoredItem, ...] = ()   # seq 1..N as ArduCopter keeps them
         self._home_counted = True      # MIS_TOTAL counts home (0 after a clear until armed)
+        self._params = params          # a ParamStore: MIS_TOTAL kept equal to the download count
+        self._publish_total(1)
         self._upload: _Upload | None = None
         self._request_warned = False   # "got MISSION_REQUEST" said since the last upload
         self._dispatch = {"MISSION_COUNT": self._on_count, "MISSION_ITEM": self._on_item,
@@ -274,6 +287,7 @@ class MissionServer:
         if res.ok:
             self._stored = ()
             self._home_counted = False
+            self._publish_total(0)
         return res
 
     # ------------------------------------------------------------ upload
@@ -333,7 +347,10 @@ class MissionServer:
         got = decode_item(msg, up.count, status, self.home_lla)
         if isinstance(got, ItemError):
             self._ack(link, msg, got.result)
-            self._warn(f"Mission item {msg.seq} refused: {got.reason}")
+            if got.say:
+                self._warn(f"Item {msg.seq}: {got.reason}")
+            else:
+                log.info("mission item %d refused: %s", msg.seq, got.reason)
             if got.fatal:
                 self._upload = None
                 self._bump("missions_refused")
@@ -372,6 +389,7 @@ class MissionServer:
             res = self._call(LoadMission(Mission(tuple(up.items))))
             if res.ok:
                 self._stored, self._home_counted = tuple(up.stored), True
+                self._publish_total(len(self._stored) + 1)
         else:
             res = self._clear()
         result = mission_result(res)
@@ -389,9 +407,20 @@ class MissionServer:
     def _total(self, status: FlightStatus) -> int:
         """MISSION_COUNT of a download (MIS_TOTAL): the items and home. After a clear an empty
         store counts nothing until home is set again (arming), as ArduCopter's."""
-        if status.armed:
+        if status.armed and not self._home_counted:
             self._home_counted = True
+            self._publish_total(self.count + 1)
         return self.count + 1 if (self.count or self._home_counted) else 0
+
+    def _publish_total(self, total: int) -> None:
+        """MIS_TOTAL (AP_Mission's count parameter) follows the stored mission."""
+        if self._params is not None and "MIS_TOTAL" in self._params.names:
+            self._params.set("MIS_TOTAL", total)
+
+    def note_status(self, status: FlightStatus) -> None:
+        """Called with each new status: arming counts home again (``_total``)."""
+        if status.armed and not self._home_counted:
+            self._total(status)
 
     def _on_request_list(self, link, msg, status) -> None:
         mt = getattr(msg, "mission_type", MISSION)
@@ -439,7 +468,7 @@ class MissionServer:
         if mt in (FENCE, RALLY):
             self._ack(link, msg, R.MAV_MISSION_ACCEPTED, mt)   # nothing stored: nothing to clear
             return
-        if mt not in (MISSION, ALL):
+        if mt != MISSION:                         # ALL too: ArduCopter 4.7 answers UNSUPPORTED
             self._ack(link, msg, R.MAV_MISSION_UNSUPPORTED, mt)
             return
         if self._upload is not None:

@@ -2,8 +2,10 @@
 
 PARAM_REQUEST_LIST -> every parameter as PARAM_VALUE (sent in bursts by the
 bridge), PARAM_REQUEST_READ by name or index, PARAM_SET -> validate, store, echo.
-Values travel as float32 whatever the type; param_type is REAL32, or INT32 for
-integer parameters (as ArduPilot does, the value is still the float).
+Values travel as float32 whatever the type; param_type is ArduCopter's for the parameter
+(REAL32, or INT8/INT16/INT32 for its AP_Int8/16/32: ``ParamSpec.int_bits``; the value is
+still the float). An integer parameter set to a fraction is truncated as ArduCopter does
+(``fc.params.to_integer``).
 """
 from __future__ import annotations
 
@@ -17,6 +19,8 @@ from fc.status import Severity, StatusText
 from mavlink_bridge.dialect import mavlink as ml
 
 PARAM_ID_LEN = 16
+_WIRE_TYPE = {0: ml.MAV_PARAM_TYPE_REAL32, 8: ml.MAV_PARAM_TYPE_INT8,
+              16: ml.MAV_PARAM_TYPE_INT16, 32: ml.MAV_PARAM_TYPE_INT32}
 BURST = 25                    # PARAM_VALUEs per link per poll while a list is streaming
 BY_NAME_INDEX = 65535         # ArduCopter's param_index in a reply to a read or set by name
 # ArduCopter 4.7 renamed some parameters; a script for either version works here: the table
@@ -60,7 +64,7 @@ class ParamServer:
         return len(self.store.names)
 
     def param_type(self, name: str) -> int:
-        return ml.MAV_PARAM_TYPE_INT32 if self.store.spec(name).integer else ml.MAV_PARAM_TYPE_REAL32
+        return _WIRE_TYPE[self.store.spec(name).int_bits]
 
     def value_message(self, mav, name: str, as_name: str | None = None, index: int | None = None):
         """PARAM_VALUE of ``name``, under ``as_name`` (an alias asked for) and ``index``
@@ -112,6 +116,8 @@ class ParamServer:
             return ParamReply(text=StatusText(Severity.WARNING, f"Param {asked} unknown"))
         value = self._snap_to_bounds(name, float(msg.param_value))
         try:
+            if self.store.spec(name).read_only:
+                raise ParamError(f"{name} is set by the vehicle")
             if not math.isfinite(value):
                 raise ParamError(f"{name}: {value} is not finite")
             stored = self.store.set(name, value)

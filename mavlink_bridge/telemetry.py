@@ -373,25 +373,11 @@ ENCODERS: dict[int, Encoder] = {
 }
 
 
-def encode_statustext(mav, severity: Severity, text: str, chunk_id: int) -> list:
-    """STATUSTEXT messages for one text: one message if ≤ 50 bytes, else MAVLink 2 chunks.
-
-    Chunks share ``id`` = chunk_id (1..65535) and count ``chunk_seq`` from 0; the
-    text ends at the first chunk shorter than 50 bytes (an empty chunk is added when
-    the length is a multiple of 50). Chunks never split a UTF-8 character.
-    """
+def encode_statustext(mav, severity: Severity, text: str):
+    """One STATUSTEXT: the text cut to 50 bytes (never inside a UTF-8 character), as
+    ArduPilot's GCS::send_text formats into a 50-byte buffer; it never sends the MAVLink 2
+    chunks (id/chunk_seq 0). The whole text is in fc-sim's log."""
     data = text.encode("utf-8", errors="replace")
-    if len(data) <= STATUSTEXT_LEN:
-        return [mav.statustext_encode(int(severity), data, 0, 0)]
-    chunks: list[bytes] = []
-    cur = b""
-    for ch in text:
-        b = ch.encode("utf-8", errors="replace")
-        if len(cur) + len(b) > STATUSTEXT_LEN:
-            chunks.append(cur)
-            cur = b""
-        cur += b
-    chunks.append(cur)
-    if len(chunks[-1]) == STATUSTEXT_LEN:
-        chunks.append(b"")
-    return [mav.statustext_encode(int(severity), c, chunk_id, i) for i, c in enumerate(chunks[:256])]
+    if len(data) > STATUSTEXT_LEN:
+        data = data[:STATUSTEXT_LEN].decode("utf-8", errors="ignore").encode("utf-8")
+    return mav.statustext_encode(int(severity), data, 0, 0)

@@ -40,7 +40,7 @@ def main(only: tuple[str, ...], backend: str, out: Path) -> None:
     results, t0 = [], time.perf_counter()
     for name in names:
         r = fly_matrix_flight(name, matrix_airframe(name), backend=backend)
-        click.echo(f"{name:<20} {'ok' if r.ok else 'FAILED'}  {r.failed or r.disarm_text}",
+        click.echo(f"{name:<20} {'ok' if r.ok else 'FAILED'}  {r.ending}",
                    err=True)
         results.append(r)
     wall = time.perf_counter() - t0

@@ -558,6 +558,7 @@ def bench_real_time(b: Bench, sim_s: float) -> None:
 def bench_scripted_flight(b: Bench) -> None:
     import mission as msn
     import mission_files as mf
+    import mission_stored as ms
     from pymavlink import mavutil
     ml = mavutil.mavlink
 
@@ -655,11 +656,9 @@ def bench_scripted_flight(b: Bench) -> None:
         if res != ml.MAV_MISSION_ACCEPTED:
             raise RuntimeError(f"mission upload: {msn.result_name(res)}")
         back = msn.download(link)
-
-        def essence(it):
-            return (it.frame, it.command, it.x, it.y, round(it.z, 3))
-        if [essence(i) for i in back[1:]] != [essence(i) for i in items[1:]]:
-            raise RuntimeError("mission read back differs from the upload")
+        diff = ms.mission_diff(items, back)      # both as ArduCopter stores them
+        if diff:
+            raise RuntimeError("mission read back differs from the upload: " + "; ".join(diff))
         mark("upload + read back a 4-corner 10 m square (+ NAV_LAND)")
         set_mode("AUTO")
         link.armed = True

@@ -28,6 +28,9 @@ Numbers
   QGC-side generators with no MAVLink equivalent and are refused with a clear error;
   geofence and rally points are not read (written empty).
 
+ArduCopter's storage (what a download gives back after an upload) is in
+  mission_stored.py, on top of the vehicle's own ``mavlink_bridge.mission_codec``.
+
 .waypoints (QGC WPL 110): read and written by pymavlink's ``mavwp.MAVWPLoader``.
   Note that ``MAVWPLoader.save`` prints every number with ``%f`` (6 decimals): a
   coordinate with a 7th decimal (degE7 not a multiple of 10, ~1 cm) or a tiny param

@@ -37,18 +37,40 @@ def test_arm_in_guided_idles_on_ground():
     assert any("Arming" in e.text for e in c.drain_events())
 
 
-@pytest.mark.parametrize("mode", [FlightMode.LAND, FlightMode.RTL])
-def test_modes_needing_armed_vehicle_refused_when_disarmed(mode):
+@pytest.mark.parametrize("mode", [FlightMode.LAND, FlightMode.RTL, FlightMode.AUTO,
+                                  FlightMode.BRAKE])
+def test_disarmed_every_mode_is_taken_and_arming_refuses(mode):
+    # Copter::set_mode: "allow switching to any mode if disarmed" (AUTO without a mission
+    # too); the arming checks refuse instead, with ArduCopter's texts
     c = ready()
-    r = c.handle(SetMode(mode))
-    assert r.result == Result.FAILED and c.mode == FlightMode.GUIDED
+    assert c.handle(SetMode(mode)).ok and c.mode == mode
+    c.drain_events()
+    r = c.handle(Arm())
+    want = "Mode requires mission" if mode == FlightMode.AUTO else f"{mode.name} mode not armable"
+    assert r.result == Result.FAILED and r.reason == want and not c.armed
+    assert [e.text for e in c.drain_events()] == [f"Arm: {want}"]
 
 
-def test_unknown_mode_unsupported_and_auto_without_mission_fails():
+def test_mode_lean_and_throttle_are_arm_time_checks_not_in_the_prearm_bit():
+    # ArduCopter's PREARM_CHECK bit comes from pre_arm_checks; the mode, the lean and the
+    # throttle are only checked on an attempt to arm (AP_Arming_Copter::arm_checks)
     c = ready()
-    assert c.handle(SetMode(42)).result == Result.UNSUPPORTED
+    c.handle(SetMode(FlightMode.RTL))
+    assert c.prearm_check() == (True, "")
+    assert c.arm_check() == (False, "RTL mode not armable")
+    c.handle(SetMode(FlightMode.AUTO))               # no mission: a pre-arm failure
+    assert c.prearm_check() == (False, "Mode requires mission")
+
+
+def test_unknown_mode_fails_with_arducopters_text_and_auto_armed_needs_a_mission():
+    c = ready()
+    assert c.handle(SetMode(42)).result == Result.FAILED and c.mode == FlightMode.GUIDED
+    assert [e.text for e in c.drain_events()] == ["No such mode 42"]
+    c.handle(Arm())
+    c.drain_events()
     assert c.handle(SetMode(FlightMode.AUTO)).result == Result.FAILED
     assert c.mode == FlightMode.GUIDED
+    assert [e.text for e in c.drain_events()] == ["Mode change to AUTO failed: init failed"]
 
 
 def test_prearm_refuses_leaning_vehicle_unless_forced():
@@ -90,9 +112,12 @@ def test_disarm_in_flight_needs_force():
     c.handle(Arm())
     c.handle(Takeoff(3.0))
     c.step(sample(0.01, pos=(0, 0, -3.0)), FLYING)
+    c.drain_events()
     r = c.handle(Disarm())
-    assert r.result == Result.DENIED and c.armed
+    assert r.result == Result.FAILED and c.armed and not r.say   # ArduCopter: no text
+    assert c.drain_events() == []
     assert c.handle(Disarm(force=True)).ok and not c.armed
+    assert [e.text for e in c.drain_events()] == ["Disarming motors"]
 
 
 def test_nan_setpoint_denied_and_target_kept():

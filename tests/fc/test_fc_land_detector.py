@@ -112,7 +112,7 @@ def test_touchdown_in_land_disarms_and_in_guided_idles():
     _hover(c, 0.002, 3.0, 5.0, ControlFeedback(thrust_frac=0.25))
     assert c.handle(SetMode(FlightMode.LAND)).ok
     _hover(c, 3.0, 5.0, 0.0, low)
-    assert not c.armed and any("Land complete" in e.text for e in c.drain_events())
+    assert not c.armed and [e.text for e in c.drain_events()][-1] == "Disarming motors"
 
     c = _flying()
     _hover(c, 0.002, 3.0, 5.0, ControlFeedback(thrust_frac=0.25))

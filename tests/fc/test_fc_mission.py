@@ -394,24 +394,32 @@ def test_land_keep_xy_descends_where_it_is():
     assert isinstance(st_.demand, Descend) and (st_.demand.n_m, st_.demand.e_m) == (7.0, -3.0)
 
 
+def phase_times(log_phases):
+    """{phase: first time} from [(t, phase)] (the executor's nav_phase after each step)."""
+    out = {}
+    for t, ph in log_phases:
+        out.setdefault(ph, t)
+    return out
+
+
 def test_rtl_climbs_returns_loiters_and_lands_at_home():
     p = ParamStore(overrides={"RTL_ALT": 1500.0, "RTL_LOIT_TIME": 2000.0})
     home = (2.0, 1.0, 0.0)
     ex = MissionExecutor(mission((C.NAV_RETURN_TO_LAUNCH, None)), p)
     veh = Vehicle(p, pos=(30.0, 0.0, -5.0))
-    log = run(ex, veh, 120.0, until=lambda s: ex.finished, home=home)
+    phases = []
+    log = run(ex, veh, 120.0, until=lambda s: (phases.append((veh.t, ex.nav_phase)),
+                                               ex.finished)[1], home=home)
     assert reached(log) == [1] and ex.finished
-    tx = texts(log)
-    assert [t for t in tx if t.startswith("RTL")] == ["RTL: return", "RTL: loiter", "RTL: land"]
-    t_ret = first_time(log, lambda t, pos, v, s: "RTL: return" in s.texts)
-    climb = [pos for t, pos, *_ in log if t < t_ret]
+    assert [t for t in texts(log) if t.startswith("RTL")] == []   # ArduCopter says nothing
+    at = phase_times(phases)
+    assert list(at)[:4] == ["climb", "return", "loiter", "land"]
+    climb = [pos for t, pos, *_ in log if t < at["return"]]
     assert all(pos[:2] == (30.0, 0.0) for pos in climb)
     assert abs(climb[-1][2] + 15.0) < 0.25
-    t_loit = first_time(log, lambda t, pos, v, s: "RTL: loiter" in s.texts)
-    t_land = first_time(log, lambda t, pos, v, s: "RTL: land" in s.texts)
-    assert t_land - t_loit >= 2.0 - 1e-9
-    assert all(abs(pos[2] + 15.0) < 0.2 for t, pos, *_ in log if t_ret <= t < t_land)
-    assert isinstance(next(s for t, _, _, s in log if t > t_land).demand, Descend)
+    assert at["land"] - at["loiter"] >= 2.0 - 1e-9
+    assert all(abs(pos[2] + 15.0) < 0.2 for t, pos, *_ in log if at["return"] <= t < at["land"])
+    assert isinstance(next(s for t, _, _, s in log if t > at["land"]).demand, Descend)
     assert veh.on_ground and math.hypot(veh.pos[0] - 2.0, veh.pos[1] - 1.0) < 0.1
 
 
@@ -419,8 +427,9 @@ def test_rtl_above_rtl_alt_does_not_climb():
     p = ParamStore()
     ex = MissionExecutor(mission((C.NAV_RETURN_TO_LAUNCH, None)), p)
     veh = Vehicle(p, pos=(10.0, 0.0, -30.0))
-    log = run(ex, veh, 3.0)
-    assert "RTL: return" in texts(log) and all(abs(pos[2] + 30.0) < 1e-6 for _, pos, *_ in log)
+    phases = []
+    log = run(ex, veh, 3.0, until=lambda s: phases.append((veh.t, ex.nav_phase)))
+    assert "return" in phase_times(phases) and all(abs(pos[2] + 30.0) < 1e-6 for _, pos, *_ in log)
 
 
 # ----------------------------------------------------------------------------- set_current

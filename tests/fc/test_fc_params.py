@@ -35,8 +35,6 @@ def test_names_short_unique_and_indexed():
     ("ABS_C1", 0.0),            # below 0.1
     ("ABS_C1", 500.0001),       # above 500
     ("ANGLE_MAX", 999.0),
-    ("ABS_ADAPT", 0.5),         # integer parameter
-    ("ABS_ALT_LAW", 0.999),
     ("ABS_ADAPT", 2.0),         # integer but out of range
     ("ABS_C2", "abc"),
     ("ABS_C2", None),
@@ -104,3 +102,13 @@ def test_controller_gains_law_mapping():
     assert (g.pitch.c_a, g.pitch.c_b, g.pitch.lam) == (7.0, 8.0, 2.0)
     assert all(x.adapt is False and x.est_bound == 9.0 for x in (g.yaw, g.roll, g.pitch))
     assert controller_gains(ParamStore()).altitude.variant == "tuning"
+
+
+@pytest.mark.parametrize("name, value, stored", [
+    ("ABS_ADAPT", 0.5, 0.0), ("ABS_ALT_LAW", 0.999, 1.0), ("FS_GCS_ENABLE", 1.6, 1.0),
+    ("FS_GCS_ENABLE", 2.9999, 3.0), ("RTL_ALT", 1234.99, 1235.0), ("ANGLE_MAX", 4500.4, 4500.0),
+])
+def test_integer_parameters_take_fractions_as_arducopter(name, value, stored):
+    # AP_Param::set_float: +0.01 towards the sign, then truncated to the integer type
+    store = ParamStore()
+    assert store.set(name, value) == stored and store.get(name) == stored

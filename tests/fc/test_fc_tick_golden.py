@@ -36,8 +36,8 @@ from vehicle.airframe import THESIS_AIRFRAME
 from vehicle.types import PositionSetpoint
 
 GOLDEN = {
-    "fc_modes": "8525144a5f4bbdd1ab71f56ed1eaaab082aaffb2c969a4c60374718c83aa5dfa",
-    "fc_attitude_modes": "d4dd2355ac253bde398ef4772ea2a1a795f66c0eddecd19e9c0b18fcc0fe9938",
+    "fc_modes": "417d87d804323ebd2ee5eefb7f33f77f1f26ea27e1d9f8b045fa607e0931cb1a",
+    "fc_attitude_modes": "a6752bb0cb6693c36818805bc804bfffc77715948529fceb2dfd3b3935480043",
     "closed_loop_position": "f7273b7592e1c751554a9f6425ab11735df403a1a10a49532d52ec863bd5b294",
     "thesis_alt_1_thesis_ideal": "bd01a3472e89af0d3ce8b185c5dc8f9e945851615ac7c92079266bedc7df5433",
     "thesis_pitch_0.5_project_saturated": "4cf7520a267c3f71396e2228dd8ff3ff02d39053cee8f3d02c380443408cf607",

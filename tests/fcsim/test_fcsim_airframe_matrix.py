@@ -23,7 +23,7 @@ def check(r: FlightResult) -> None:
     assert len(r.corner_dist_m) == 4, r.corner_dist_m
     assert max(r.corner_dist_m) <= WP_RADIUS_M + TICK_TRAVEL_M, r.corner_dist_m
     assert r.landing_dist_m < 1.0, r.landing_dist_m
-    assert r.disarm_text.startswith("Land complete"), r.disarm_text
+    assert r.landed_by_land, (r.disarm_text, r.disarm_mode, r.disarm_alt_m)
     assert math.isfinite(r.takeoff_settle_s) and math.isfinite(r.cross_track_rms_m)
 
 

@@ -113,11 +113,11 @@ def _square_mission():
 
 
 def test_auto_pause_in_loiter_and_resume_continues_from_the_current_item():
-    from fc.commands import LoadMission
+    from fc.commands import LoadMission, StartMission
     fc = FlightController(ParamStore(), THESIS_AIRFRAME)
     port = InProcessPlantPort(Plant("rigid_body"))
     cmds = [(0.05, LoadMission(_square_mission())), (0.1, SetMode(FlightMode.GUIDED)),
-            (0.2, Arm()), (0.3, SetMode(FlightMode.AUTO)), (7.0, SetMode(FlightMode.LOITER)),
+            (0.2, Arm()), (0.3, StartMission()), (7.0, SetMode(FlightMode.LOITER)),
             (12.0, SetMode(FlightMode.AUTO))]
     scen = ScenarioLink([TimedCommand(t, c) for t, c in cmds], fc.commander.handle)
     reached, states = [], {}

@@ -110,7 +110,10 @@ def fly_script(m):
     m.set_mode("AUTO")
     w.until(lambda: any(s == 5 for s, _ in w.reached), "the square's last corner")
     m.set_mode_rtl()
-    w.until(lambda: any("RTL: loiter" in t for t in w.texts), "RTL over home")
+    # RTL climbs to RTL_ALT (15 m) over the square's last corner, which is home, then
+    # loiters there (ArduCopter says nothing of its phases): LAND once it is up and still
+    w.until(lambda: -w.pos[2] > 14.8 and math.hypot(w.pos[0], w.pos[1]) < 0.5
+            and math.hypot(*w.vel) < 0.2, "RTL loitering over home at 15 m")
     m.set_mode("LAND")
     w.until(lambda: not w.armed, "landed and disarmed")
     return w
@@ -125,7 +128,7 @@ def check(w):
     for seq, p in got.items():   # LOCAL_POSITION_NED at 20 Hz: the distance flown since
         assert math.dist(p[:2], corners[seq]) < 2.0 + 0.3, (seq, p)
     assert math.hypot(w.pos[0], w.pos[1]) < 1.0 and abs(w.pos[2]) < 0.05
-    assert any("Land complete" in t for t in w.texts), w.texts[-5:]
+    assert w.texts and w.texts[-1] == "Disarming motors", w.texts[-5:]   # LAND's touchdown
 
 
 @pytest.mark.parametrize("name,scale", [("light", {"mass": 0.6}), ("heavy", {"mass": 1.5})])

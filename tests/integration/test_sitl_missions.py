@@ -39,6 +39,12 @@ def fly_auto(m):
     m.set_mode("AUTO")
     ack = wait_for(m, lambda a: a.command == MAV.MAV_CMD_DO_SET_MODE, "COMMAND_ACK")
     assert ack.result == MAV.MAV_RESULT_ACCEPTED
+    # on the ground, ArduCopter's AUTO takes off only once the throttle is up or the GCS
+    # sends MISSION_START (QGroundControl's "start mission"), which counts as that
+    m.mav.command_long_send(m.target_system, m.target_component, MAV.MAV_CMD_MISSION_START,
+                            0, 0, 0, 0, 0, 0, 0, 0)
+    ack = wait_for(m, lambda a: a.command == MAV.MAV_CMD_MISSION_START, "COMMAND_ACK")
+    assert ack.result == MAV.MAV_RESULT_ACCEPTED
 
 
 def collect_until_disarmed(m, timeout_s=600.0):  # a hang guard, not a speed check
@@ -115,11 +121,20 @@ def test_interrupted_upload_times_out_keeps_old_mission_and_retry_works(sitl_fac
 
 def test_unsupported_item_refused_with_the_right_result(sitl_factory):
     m, _ = start_vehicle(sitl_factory)
-    bad = (REL, MAV.MAV_CMD_DO_SET_SERVO, 1, 1500, 0, 0, 0, 0, 0)
+    # a spline waypoint: ArduCopter stores it, fc-sim does not fly splines and says so
+    bad = (REL, MAV.MAV_CMD_NAV_SPLINE_WAYPOINT, 0, 0, 0, 0, 0, 0, 10.0)
     assert upload_mission(m, [TAKEOFF, bad]) == MAV.MAV_MISSION_UNSUPPORTED
-    m.set_mode("AUTO")  # nothing was accepted: AUTO has no mission
+    txt = wait_for(m, lambda t: "not flown" in t.text, "STATUSTEXT", 5)
+    assert "82" in txt.text
+    m.mav.mission_request_list_send(m.target_system, m.target_component,
+                                    MAV.MAV_MISSION_TYPE_MISSION)
+    assert wait_for(m, lambda c: True, "MISSION_COUNT", 10).count == 1   # home only
+    m.set_mode("GUIDED")
+    m.arducopter_arm()
+    m.motors_armed_wait()
+    m.set_mode("AUTO")  # nothing was accepted: armed, AUTO has no mission to fly
     ack = wait_for(m, lambda a: a.command == MAV.MAV_CMD_DO_SET_MODE, "COMMAND_ACK")
-    assert ack.result != MAV.MAV_RESULT_ACCEPTED
+    assert ack.result == MAV.MAV_RESULT_FAILED
 
 
 def test_mission_tool_flies_the_example_square(sitl_factory):

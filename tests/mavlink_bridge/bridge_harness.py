@@ -25,6 +25,7 @@ class BridgeHarness:
                  dt_s: float = 0.01, params: ParamStore | None = None, **bridge_kw) -> None:
         self.commands: list = []
         self.deny: set[type] = set()
+        self.deny_say = False          # the refusal's reason goes out as a STATUSTEXT
         self.params = params if params is not None else ParamStore()
         self.status_fn = status_fn
         self.dt_s = dt_s
@@ -39,7 +40,7 @@ class BridgeHarness:
     def handle(self, cmd) -> CommandResult:
         self.commands.append(cmd)
         if type(cmd) in self.deny:
-            return CommandResult(Result.DENIED, "not now")
+            return CommandResult(Result.DENIED, "not now", self.deny_say)
         return ACCEPTED
 
     def _run(self) -> None:

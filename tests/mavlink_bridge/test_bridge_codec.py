@@ -234,15 +234,14 @@ def test_autopilot_version():
                                  | ml.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY)
 
 
-def test_statustext_chunks():
-    short = encode_statustext(packer(), Severity.INFO, "hello", 7)
-    assert len(short) == 1 and short[0].id == 0
-    text = "x" * 120
-    msgs = [roundtrip(m) for m in encode_statustext(packer(), Severity.WARNING, text, 7)]
-    assert [m.chunk_seq for m in msgs] == [0, 1, 2] and {m.id for m in msgs} == {7}
-    assert "".join(m.text for m in msgs) == text and msgs[0].severity == Severity.WARNING
-    exact = encode_statustext(packer(), Severity.INFO, "y" * 100, 8)
-    assert len(exact) == 3 and exact[-1].text in ("", b"")
+def test_statustext_is_cut_to_50_bytes_like_arducopter():
+    short = roundtrip(encode_statustext(packer(), Severity.INFO, "hello"))
+    assert short.text == "hello" and short.id == 0 and short.chunk_seq == 0
+    long = roundtrip(encode_statustext(packer(), Severity.WARNING, "x" * 120))
+    assert long.text == "x" * 50 and long.id == 0 and long.severity == Severity.WARNING
+    # a UTF-8 character that would straddle byte 50 is dropped, not split
+    cut = roundtrip(encode_statustext(packer(), Severity.INFO, "y" * 49 + "\u00e9z"))
+    assert cut.text == "y" * 49
 
 
 # ------------------------------------------------------------------ inbound
@@ -478,8 +477,22 @@ def test_param_server():
     assert [m.param_index for m in got] == list(range(len(store.names)))
     assert {m.param_count for m in got} == {len(store.names)}
     assert [m.param_id for m in got] == store.names
+    types = {m.param_id: m.param_type for m in got}      # ArduCopter 4.7's, read from its SITL
+    assert (types["FS_GCS_ENABLE"], types["ANGLE_MAX"], types["RTL_ALT"], types["WPNAV_SPEED"],
+            types["SR0_POSITION"], types["MIS_TOTAL"]) == (
+        ml.MAV_PARAM_TYPE_INT8, ml.MAV_PARAM_TYPE_INT16, ml.MAV_PARAM_TYPE_INT32,
+        ml.MAV_PARAM_TYPE_REAL32, ml.MAV_PARAM_TYPE_INT16, ml.MAV_PARAM_TYPE_INT16)
     int_msg = next(m for m in got if m.param_id == "ABS_ADAPT")
-    assert int_msg.param_type == ml.MAV_PARAM_TYPE_INT32 and int_msg.param_value == 1.0
+    assert int_msg.param_type == ml.MAV_PARAM_TYPE_INT8 and int_msg.param_value == 1.0
+    # a fraction for an integer parameter: truncated after +0.01 (AP_Param::set_float)
+    frac = roundtrip(GCS.param_set_encode(1, 1, b"FS_GCS_ENABLE", 1.6, 9), src=(255, 190))
+    assert srv.set(packer(), frac).text is None and store.get("FS_GCS_ENABLE") == 1.0
+    frac = roundtrip(GCS.param_set_encode(1, 1, b"FS_GCS_ENABLE", 2.9999, 9), src=(255, 190))
+    assert srv.set(packer(), frac).text is None and store.get("FS_GCS_ENABLE") == 3.0
+    seen.clear()
+    ro = roundtrip(GCS.param_set_encode(1, 1, b"MIS_TOTAL", 12, 4), src=(255, 190))
+    reply = srv.set(packer(), ro)            # the vehicle's own count: refused, said why
+    assert reply.text is not None and store.get("MIS_TOTAL") == 1.0 and not seen
     bad = roundtrip(GCS.param_set_encode(1, 1, b"ABS_C1", 1e6, ml.MAV_PARAM_TYPE_REAL32), src=(255, 190))
     reply = srv.set(packer(), bad)
     assert reply.messages[0].param_value == store.spec("ABS_C1").default and reply.text is not None \

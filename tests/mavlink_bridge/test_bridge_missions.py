@@ -188,7 +188,7 @@ def test_convert_keep_xy():
 @pytest.mark.parametrize("msg,result", [
     (item(1, REL, 31000), ml.MAV_MISSION_UNSUPPORTED),
     (item(1, REL, 1), ml.MAV_MISSION_INVALID),
-    (item(1, REL, 183, 1, 1500), ml.MAV_MISSION_UNSUPPORTED),                 # DO_SET_SERVO
+    (item(1, REL, 82, 1, z=10.0), ml.MAV_MISSION_UNSUPPORTED),    # SPLINE_WAYPOINT: stored by AC, not flown here
     (item(1, ml.MAV_FRAME_LOCAL_NED, 16, z=10.0), ml.MAV_MISSION_UNSUPPORTED_FRAME),
     (item(1, ml.MAV_FRAME_BODY_FRD, 16, z=10.0), ml.MAV_MISSION_UNSUPPORTED_FRAME),
     (item(1, MIS, 177, 7, 1), ml.MAV_MISSION_ERROR),                          # beyond the mission
@@ -482,10 +482,14 @@ def test_clear_all_and_count_zero(link):
     assert ack.type == ml.MAV_MISSION_ACCEPTED and ClearMission() in h.commands
     assert len(download(client)) == 0                # ArduCopter: MIS_TOTAL 0 after a clear
     assert upload(client, MISSION_INT[:3])[0].type == ml.MAV_MISSION_ACCEPTED
+    client.mav.mission_clear_all_send(1, 1, ml.MAV_MISSION_TYPE_ALL)   # ArduCopter 4.7:
+    ack = client.recv_match(type="MISSION_ACK", blocking=True, timeout=3)   # UNSUPPORTED
+    assert ack.type == ml.MAV_MISSION_UNSUPPORTED and ack.mission_type == ml.MAV_MISSION_TYPE_ALL
+    assert len(download(client)) == 3
     h.deny.add(ClearMission)       # e.g. armed with the mission running: ArduCopter's ERROR
-    client.mav.mission_clear_all_send(1, 1, ml.MAV_MISSION_TYPE_ALL)
+    client.mav.mission_clear_all_send(1, 1, 0)
     ack = client.recv_match(type="MISSION_ACK", blocking=True, timeout=3)
-    assert ack.type == ml.MAV_MISSION_ERROR and ack.mission_type == ml.MAV_MISSION_TYPE_ALL
+    assert ack.type == ml.MAV_MISSION_ERROR
     assert len(download(client)) == 3
     h.deny.clear()
     ack, requested = upload(client, [])

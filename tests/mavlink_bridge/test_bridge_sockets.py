@@ -88,6 +88,11 @@ def test_set_mode_guided_and_arm(link):
     client.arducopter_arm()
     ack = wait_ack(client, ml.MAV_CMD_COMPONENT_ARM_DISARM)
     assert ack.result == ml.MAV_RESULT_DENIED
+    assert "STATUSTEXT" not in client.messages    # a refusal ArduCopter makes silently
+    h.deny_say = True                             # input ArduCopter would take: said
+    client.arducopter_arm()
+    ack = wait_ack(client, ml.MAV_CMD_COMPONENT_ARM_DISARM)
+    assert ack.result == ml.MAV_RESULT_DENIED
     txt = client.messages.get("STATUSTEXT")      # sent just before the ACK, as ArduPilot does
     assert txt is not None and "not now" in txt.text
 
@@ -217,14 +222,9 @@ def test_gcs_heartbeat_timesync_statustext(link):
     assert ts is not None and ts.ts1 == 123456789 and ts.tc1 > 0
     assert h.bridge.last_gcs_heartbeat_s is not None
     h.call(h.bridge.send_statustext, StatusText(Severity.NOTICE, "ready " * 15))
-    parts = []
-    while True:
-        m = client.recv_match(type="STATUSTEXT", blocking=True, timeout=3)
-        assert m is not None
-        parts.append(m.text)
-        if len(m.text) < 50:
-            break
-    assert "".join(parts) == "ready " * 15
+    m = client.recv_match(type="STATUSTEXT", blocking=True, timeout=3)
+    assert m is not None and m.text == ("ready " * 15)[:50]    # ArduPilot's 50-byte cut
+    assert client.recv_match(type="STATUSTEXT", blocking=True, timeout=0.5) is None
 
 
 def test_two_endpoints_both_receive():

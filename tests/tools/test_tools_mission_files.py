@@ -1,4 +1,5 @@
-"""tools/mission_files.py (file formats) and tools/mission.py's mission protocol.
+"""tools/mission_files.py (file formats) and the mission protocol of tools/mission.py
+(tools/mavlink_link.py).
 
 The protocol tests run `upload`, `download` and `clear` against a tiny fake vehicle
 written here with pymavlink on 127.0.0.1 UDP sockets, so they do not depend on fc-sim.
@@ -26,6 +27,7 @@ TOOLS = ROOT / "tools"
 EXAMPLES = ROOT / "examples"
 sys.path.insert(0, str(TOOLS))
 import mission_files as mf  # noqa: E402
+import mission_stored as ms  # noqa: E402
 
 
 def _load_tool():
@@ -37,6 +39,7 @@ def _load_tool():
 
 
 tool = _load_tool()
+import mavlink_link as tool_link  # noqa: E402  (tools/ is on sys.path now)
 ml = mavutil.mavlink
 HOME = (-35.363261, 149.165230, 584.0)
 EXAMPLE_NAMES = ("square", "survey", "jump")
@@ -227,16 +230,31 @@ def _free_port() -> int:
 
 
 class FakeVehicle(threading.Thread):
-    """An ArduCopter-ish mission server on udpin:127.0.0.1:PORT (sysid 1, compid 1)."""
+    """An ArduCopter-ish mission server on udpin:127.0.0.1:PORT (sysid 1, compid 1).
 
-    def __init__(self, capacity=100, legacy=False, ignore_first_count=False):
+    ``legacy``: asks for items with MISSION_REQUEST, as ArduCopter does (it takes
+    MISSION_ITEM_INT and MISSION_ITEM in answer, like ArduCopter). ``boot``: how the
+    first MISSION_COUNTs are answered, as by an ArduCopter that is still booting:
+    "unsupported" (MISSION_ACK UNSUPPORTED), "nospace" (NO_SPACE + "Only 0 items are
+    supported"), "silent" (nothing). Items are stored as they came (no normalisation).
+    """
+
+    def __init__(self, capacity=100, legacy=False, ignore_first_count=False, boot=(),
+                 arm_refusals=0, streams_after=0):
         super().__init__(daemon=True)
         self.port = _free_port()
         self.m = mavutil.mavlink_connection(f"udpin:127.0.0.1:{self.port}", source_system=1,
                                             source_component=1)
         self.capacity, self.legacy, self.ignore_first_count = capacity, legacy, ignore_first_count
+        self.boot = list(boot) + (["silent"] if ignore_first_count else [])
         self.stored: list[mf.Item] = []
         self.counts_seen = 0
+        self.item_types: set[str] = set()
+        # commands: DO_SET_MODE and ARM (refused arm_refusals times, as before a position
+        # estimate); GLOBAL_POSITION_INT once streams_after REQUEST_DATA_STREAMs came
+        self.arm_refusals, self.streams_after = arm_refusals, streams_after
+        self.stream_requests = 0
+        self.armed, self.custom_mode = False, 0
         self.stop = threading.Event()
         self._rx: list[mf.Item] | None = None
         self._expect = 0
@@ -247,15 +265,53 @@ class FakeVehicle(threading.Thread):
         else:
             self.m.mav.mission_request_int_send(255, 190, seq, 0)
 
+    def _count(self, msg):
+        self.counts_seen += 1
+        if self.counts_seen <= len(self.boot):
+            how = self.boot[self.counts_seen - 1]
+            if how == "unsupported":
+                self.m.mav.mission_ack_send(255, 190, ml.MAV_MISSION_UNSUPPORTED, 0)
+            elif how == "nospace":
+                self.m.mav.mission_ack_send(255, 190, ml.MAV_MISSION_NO_SPACE, 0)
+                self.m.mav.statustext_send(ml.MAV_SEVERITY_WARNING,
+                                           b"Only 0 items are supported")
+            return
+        if msg.count > self.capacity:
+            self.m.mav.mission_ack_send(255, 190, ml.MAV_MISSION_NO_SPACE, 0)
+            return
+        self._rx, self._expect = [], msg.count
+        if msg.count == 0:
+            self.stored = []
+            self.m.mav.mission_ack_send(255, 190, ml.MAV_MISSION_ACCEPTED, 0)
+        else:
+            self._request(0)
+
+    def _command(self, msg):
+        res = ml.MAV_RESULT_ACCEPTED
+        if msg.command == ml.MAV_CMD_DO_SET_MODE:
+            self.custom_mode = int(msg.param2)
+        elif msg.command == ml.MAV_CMD_COMPONENT_ARM_DISARM and self.arm_refusals > 0:
+            self.arm_refusals -= 1
+            res = ml.MAV_RESULT_FAILED
+            self.m.mav.statustext_send(ml.MAV_SEVERITY_CRITICAL, b"Arm: Need Position Estimate")
+        elif msg.command == ml.MAV_CMD_COMPONENT_ARM_DISARM:
+            self.armed = msg.param1 == 1
+        self.m.mav.command_ack_send(msg.command, res)
+
     def run(self):
         last_hb = 0.0
         while not self.stop.is_set():
+            if self.streams_after and self.stream_requests >= self.streams_after:
+                self.m.mav.global_position_int_send(0, -353632610, 1491652300, 584000, 0,
+                                                    0, 0, 0, 0)
             if time.monotonic() - last_hb > 0.5:
                 last_hb = time.monotonic()
                 try:
-                    self.m.mav.heartbeat_send(ml.MAV_TYPE_QUADROTOR, ml.MAV_AUTOPILOT_ARDUPILOTMEGA,
-                                              ml.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 0,
-                                              ml.MAV_STATE_STANDBY)
+                    self.m.mav.heartbeat_send(
+                        ml.MAV_TYPE_QUADROTOR, ml.MAV_AUTOPILOT_ARDUPILOTMEGA,
+                        ml.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED |
+                        (ml.MAV_MODE_FLAG_SAFETY_ARMED if self.armed else 0),
+                        self.custom_mode, ml.MAV_STATE_STANDBY)
                 except OSError:
                     pass          # no GCS address yet
             msg = self.m.recv_match(blocking=True, timeout=0.05)
@@ -263,20 +319,15 @@ class FakeVehicle(threading.Thread):
                 continue
             t = msg.get_type()
             if t == "MISSION_COUNT":
-                self.counts_seen += 1
-                if self.ignore_first_count and self.counts_seen == 1:
-                    continue
-                if msg.count > self.capacity:
-                    self.m.mav.mission_ack_send(255, 190, ml.MAV_MISSION_NO_SPACE, 0)
-                    continue
-                self._rx, self._expect = [], msg.count
-                if msg.count == 0:
-                    self.stored = []
-                    self.m.mav.mission_ack_send(255, 190, ml.MAV_MISSION_ACCEPTED, 0)
-                else:
-                    self._request(0)
+                self._count(msg)
+            elif t == "COMMAND_LONG":
+                self._command(msg)
+                last_hb = 0.0                     # show the new state at once
+            elif t == "REQUEST_DATA_STREAM":
+                self.stream_requests += 1
             elif t in ("MISSION_ITEM_INT", "MISSION_ITEM") and self._rx is not None:
-                if (t == "MISSION_ITEM") != self.legacy or msg.seq != len(self._rx):
+                self.item_types.add(t)
+                if msg.seq != len(self._rx):
                     self.m.mav.mission_ack_send(255, 190, ml.MAV_MISSION_INVALID_SEQUENCE, 0)
                     self._rx = None
                     continue
@@ -332,18 +383,46 @@ def test_protocol_upload_download_clear(vehicle):
 
 
 @pytest.mark.parametrize("vehicle", [{"legacy": True}], indirect=True)
-def test_protocol_legacy_mission_request(vehicle):
+def test_protocol_mission_request_is_answered_with_mission_item_int(vehicle):
+    """ArduCopter asks with MISSION_REQUEST: the answer is still MISSION_ITEM_INT (a float
+    MISSION_ITEM's lat/lon would go through float32 there), so the items arrive exactly."""
     items = sample_items()
     link = _link(vehicle)
     try:
         assert tool.upload(link, items) == ml.MAV_MISSION_ACCEPTED
-        # legacy MISSION_ITEM carries lat/lon as float32 (~1e-6 deg, 0.1 m): all else exact
-        assert len(vehicle.stored) == len(items)
-        for got, want in zip(vehicle.stored, items):
-            assert abs(got.x - want.x) <= 40 and abs(got.y - want.y) <= 80
-            assert mf.Item(**{**tool._fields(got), "x": want.x, "y": want.y}) == want
+        assert vehicle.item_types == {"MISSION_ITEM_INT"}
+        assert vehicle.stored == items
     finally:
         link.close()
+
+
+@pytest.mark.parametrize("vehicle", [{"boot": ("unsupported", "nospace", "silent")}],
+                         indirect=True)
+def test_protocol_upload_waits_for_a_booting_vehicle(vehicle):
+    """UNSUPPORTED, then NO_SPACE with "Only 0 items are supported", then silence: what an
+    ArduCopter answers MISSION_COUNT with while its mission protocol does not exist yet."""
+    lines = []
+    link = _link(vehicle)
+    try:
+        assert tool.upload(link, sample_items(), timeout=0.3, log=lines.append) == \
+            ml.MAV_MISSION_ACCEPTED
+    finally:
+        link.close()
+    assert vehicle.counts_seen == 4 and vehicle.stored == sample_items()
+    assert len(lines) == 1 and "MAV_MISSION_UNSUPPORTED" in lines[0] and "retrying" in lines[0]
+
+
+@pytest.mark.parametrize("vehicle", [{"boot": ("unsupported",) * 100}], indirect=True)
+def test_protocol_upload_gives_up_on_a_vehicle_that_never_gets_ready(vehicle):
+    link = _link(vehicle)
+    t0 = time.monotonic()
+    try:
+        with pytest.raises(tool.MissionError, match="MAV_MISSION_UNSUPPORTED.*did not start"):
+            tool.upload(link, sample_items(), timeout=0.2, retries=2, boot_wait=1.5,
+                        log=lambda s: None)
+    finally:
+        link.close()
+    assert 1.4 < time.monotonic() - t0 < 4.0
 
 
 @pytest.mark.parametrize("vehicle", [{"ignore_first_count": True}], indirect=True)
@@ -355,6 +434,41 @@ def test_protocol_upload_retries_on_timeout(vehicle):
         assert vehicle.stored == sample_items()
     finally:
         link.close()
+
+
+@pytest.mark.parametrize("vehicle", [{"arm_refusals": 2}], indirect=True)
+def test_arm_retries_while_the_vehicle_is_not_ready(vehicle):
+    lines = []
+    link = _link(vehicle)
+    try:
+        link.arm("GUIDED", timeout=20, log=lines.append)
+    finally:
+        link.close()
+    assert vehicle.armed and vehicle.custom_mode == 4 and vehicle.arm_refusals == 0
+    assert "Arm: Need Position Estimate" in lines[0] and "retrying" in lines[0]
+
+
+@pytest.mark.parametrize("vehicle", [{"arm_refusals": 1000}], indirect=True)
+def test_arm_gives_up_with_the_reason(vehicle):
+    link = _link(vehicle)
+    try:
+        with pytest.raises(tool.MissionError, match=r"did not arm within 2 s: arming "
+                           r"MAV_RESULT_FAILED \(Arm: Need Position Estimate\)"):
+            link.arm("GUIDED", timeout=2, log=lambda s: None)
+    finally:
+        link.close()
+
+
+@pytest.mark.parametrize("vehicle", [{"streams_after": 3}], indirect=True)
+def test_streams_are_requested_again_until_they_come(vehicle):
+    """The first request (2 REQUEST_DATA_STREAMs) is lost, as one sent to a booting
+    ArduCopter can be: it is sent again."""
+    link = _link(vehicle)
+    try:
+        assert link.wait_streams(timeout=10).get_type() == "GLOBAL_POSITION_INT"
+    finally:
+        link.close()
+    assert vehicle.stream_requests > len(tool_link.STREAMS)     # asked a second time
 
 
 @pytest.mark.parametrize("vehicle", [{"capacity": 3}], indirect=True)
@@ -373,11 +487,19 @@ def test_cli_upload_then_download_files(vehicle, tmp_path):
     r = run(tool.cli, ["upload", str(EXAMPLES / "survey.waypoints"), "--connect", url])
     assert r.exit_code == 0, r.output
     assert "MAV_MISSION_ACCEPTED" in r.output
-    r = run(tool.cli, ["download", str(tmp_path / "got.plan"), "--connect", url])
-    assert r.exit_code == 0, r.output
-    assert mf.read_mission(tmp_path / "got.plan") == mf.read_mission(EXAMPLES / "survey.plan")
-    r = run(tool.cli, ["download", str(tmp_path / "got.waypoints"), "--connect", url])
-    assert r.exit_code == 0, r.output
-    assert mf.read_mission(tmp_path / "got.waypoints") == mf.read_mission(EXAMPLES / "survey.plan")
+    assert "verified" in r.output
+    # the fake keeps what it got (NaN param4, DO frame 2): the download is written as
+    # ArduCopter would give it back
+    plan = mf.read_mission(EXAMPLES / "survey.plan")
+    stored = ms.ardupilot_stored(plan)
+    for name in ("got.plan", "got.waypoints"):
+        r = run(tool.cli, ["download", str(tmp_path / name), "--connect", url])
+        assert r.exit_code == 0, r.output
+        got = mf.read_mission(tmp_path / name)
+        assert got[1:] == stored[1:] and (got[0].x, got[0].y, got[0].z) == \
+            (stored[0].x, stored[0].y, stored[0].z)
+        assert ms.mission_diff(plan, got) == []
+        assert not any(math.isnan(p) for it in got for p in it.params)
+        assert got[2].command == ml.MAV_CMD_DO_CHANGE_SPEED and got[2].frame == 0
     r = run(tool.cli, ["clear", "--connect", url])
     assert r.exit_code == 0 and vehicle.stored == []
