@@ -1,9 +1,9 @@
-"""Which implementation of the control laws a FlightController (or a closed loop) runs.
+"""Which path of the control laws a FlightController (or a closed loop) runs.
 
-``"python"``: the pure-Python reference (``fc.controller``, ``mixer``), always there.
-``"numba"``: the compiled kernel ``fc.laws_jit`` (needs numba, the ``fast`` extra),
-bit-identical to the reference. ``"auto"``: numba if it is importable, else Python.
-numba is imported only when the numba backend is asked for (or "auto" resolves).
+``"python"``: the laws' functions (fc/laws) called as they are, always there.
+``"numba"``: the same functions compiled (vehicle/jit.py; needs numba, the ``fast``
+extra). ``"auto"``: numba if it is importable, else Python. numba is imported only
+when the numba backend is used.
 """
 from __future__ import annotations
 
@@ -26,16 +26,9 @@ def resolve_backend(name: str) -> str:
         raise ValueError(f"unknown control-law backend {name!r}; known: {BACKENDS}")
     if name == "python":
         return "python"
-    return "numba" if load_kernel(required=name == "numba") is not None else "python"
-
-
-def load_kernel(required: bool = True):
-    """The compiled kernel module ``fc.laws_jit``, or None if numba is missing and not required."""
-    try:
-        from fc import laws_jit
-    except ImportError as exc:
-        if required:
-            raise ImportError("the numba control-law backend needs numba: pip install numba "
-                              f"(or the 'fast' extra) [{exc}]") from exc
-        return None
-    return laws_jit
+    if numba_available():
+        return "numba"
+    if name == "numba":
+        raise ImportError("the numba control-law backend needs numba: pip install numba "
+                          "(or the 'fast' extra)")
+    return "python"

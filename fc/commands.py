@@ -1,7 +1,7 @@
 """What a ground station can ask of the flight controller, as plain types.
 
 The MAVLink bridge translates messages into these (all unit conversions happen
-there); ``fc.commander.Commander.handle`` answers each with a ``CommandResult``.
+there); ``fc.flight.commander.Commander.handle`` answers each with a ``CommandResult``.
 Frames: local NED relative to the EKF origin (the plant's origin), SI units.
 """
 from __future__ import annotations
@@ -141,9 +141,9 @@ class ConditionYaw:
 
 @dataclass(frozen=True, slots=True)
 class LoadMission:
-    """A complete, validated mission replaces the stored one (fc.mission_items.Mission)."""
+    """A complete, validated mission replaces the stored one (fc.flight.mission_items.Mission)."""
 
-    mission: object  # fc.mission_items.Mission (kept untyped here to avoid an import cycle)
+    mission: object  # fc.flight.mission_items.Mission (kept untyped here to avoid an import cycle)
 
 
 @dataclass(frozen=True, slots=True)

@@ -12,9 +12,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, replace
 
-from fc.altitude import AltitudeGains
-from fc.attitude import AngleGains
-from fc.hover import HOVER_MAX, HOVER_MIN
+from fc.laws.altitude import AltitudeGains
+from fc.laws.attitude import AngleGains
+from fc.safety.hover import HOVER_MAX, HOVER_MIN
 from vehicle.airframe import THESIS_AIRFRAME, Airframe
 
 
@@ -237,7 +237,7 @@ class PositionGains:
 
 @dataclass(frozen=True, slots=True)
 class ControllerGains:
-    """All gains of ``fc.controller`` in SI, built from a ParamStore."""
+    """All gains of ``fc.laws.controller`` in SI, built from a ParamStore."""
 
     altitude: AltitudeGains = AltitudeGains()
     yaw: AngleGains = AngleGains()

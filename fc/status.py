@@ -9,7 +9,7 @@ import enum
 from dataclasses import dataclass, field
 
 from fc.commands import FlightMode
-from fc.estimates import AdaptiveEstimates
+from fc.laws.estimates import AdaptiveEstimates
 from vehicle.types import ControlOutput, MixerLimits, SensorSample, Vec3, Vec4
 
 

@@ -1,7 +1,7 @@
 """Model mismatch: the nominal controller flying plants it was not told about (issue 10).
 
 One scripted flight, the same for every plant airframe, flown through the flight
-controller's own loop (``fc.loop.FlightLoop`` over an ``InProcessPlantPort``), with
+controller's own loop (``fc.runtime.loop.FlightLoop`` over an ``InProcessPlantPort``), with
 the commands a ground station sends, issued when the vehicle is ready for them (not
 at fixed times, so that a slower airframe is not judged on a faster one's clock):
 
@@ -34,11 +34,11 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field, replace
 
-from fc.commander import MotorsIdle, MotorsOff
+from fc.flight.demands import MotorsIdle, MotorsOff
 from fc.commands import Arm, FlightMode, GuidedTarget, Land, LoadMission, SetMode, Takeoff
-from fc.flight_controller import FlightController
-from fc.loop import FlightLoop
-from fc.mission_items import Mission, MissionCmd, MissionItem
+from fc.runtime.flight_controller import FlightController
+from fc.runtime.loop import FlightLoop
+from fc.flight.mission_items import Mission, MissionCmd, MissionItem
 from fc.params import ParamStore
 from fc.status import LandedState
 from fcsim.inprocess_port import InProcessPlantPort

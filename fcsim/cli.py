@@ -180,7 +180,7 @@ def main(rate_hz, speedup, plant, frame, parm_file, params, airframe_file, home_
         raise click.BadParameter("--plant-addr attaches over UDP; it excludes --plant-link shm",
                                  param_hint="--plant-link")
     if plant_link == "shm":
-        from vehicle.shm_link import ShmUnsupported, check_supported
+        from vehicle.shm_file import ShmUnsupported, check_supported
         try:
             check_supported()
         except ShmUnsupported as exc:

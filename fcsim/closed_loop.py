@@ -10,12 +10,12 @@ time. Every tick:
 
 and the limits the mixer hit are fed back to the next controller tick.
 
-Backends: ``SimConfig.fc_backend`` selects the control laws of ``position_tick``
-("python", the reference, or "numba", ``fc.laws_jit``: laws and mixer in
-one compiled call, bit-identical; "auto": numba if importable) and
+Backends: ``SimConfig.fc_backend`` selects how the laws of ``position_tick`` run
+(``fc.laws.tick.fly_position``, laws and mixer in one call: "python" calls it as it
+is, "numba" compiled, the same source; "auto": numba if importable) and
 ``SimConfig.plant_backend`` the plant's integrator (``sitl.Plant(backend=...)``).
 With both numba, no sensor noise and a saturating actuator, the whole loop runs
-compiled (``fcsim.closed_loop_jit``); the log is the same bit for bit.
+compiled (``fcsim.fused_loop``); the log is the same bit for bit.
 """
 from __future__ import annotations
 
@@ -25,12 +25,14 @@ from typing import Callable
 
 import numpy as np
 
-from fc.backend import load_kernel, resolve_backend
-from fc.controller import (CONTROLLERS, FlightMemory, filters_at, initial_memory,
-                           position_control_step, shape_references)
-from fc.estimates import AdaptiveEstimates
+from fc.backend import resolve_backend
+from fc.laws import tick as laws
+from fc.laws.layout import S_EPS1, S_TGT
+from fc.laws.controller import CONTROLLERS, filters_at, shape_references
+from fc.laws.estimates import AdaptiveEstimates
 from fc.params import ControllerGains
 from mixer import Mixer
+from mixer.mix import limits_code
 from sitl import Plant, SensorNoise, Uncertainty, sense
 from vehicle.airframe import THESIS_AIRFRAME, Airframe
 from vehicle.geometry import PLUS, FrameGeometry
@@ -92,8 +94,8 @@ def simulate(cfg: SimConfig, tick: TickFn, duration_s: float,
                   cfg.ideal_actuator, cfg.plant_substeps, initial, backend=cfg.plant_backend)
     rng = random.Random(cfg.seed)
     n_ticks = int(round(duration_s * cfg.rate_hz))
-    if isinstance(tick, JitPositionTick):
-        from fcsim import closed_loop_jit as fused
+    if isinstance(tick, PositionTick):
+        from fcsim import fused_loop as fused
         if fused.fused_possible(cfg, tick, plant):   # the whole loop compiled
             log = fused.run(tick, plant, n_ticks, dt)
             if log is not None:
@@ -102,7 +104,7 @@ def simulate(cfg: SimConfig, tick: TickFn, duration_s: float,
             plant = Plant(cfg.plant_model, cfg.airframe, cfg.geometry, cfg.uncertainty,
                           cfg.full_terms, cfg.ideal_actuator, cfg.plant_substeps, initial,
                           backend=cfg.plant_backend)
-        rows = _run_jit(cfg, tick, plant, rng, n_ticks, dt)
+        rows = _run_position(cfg, tick, plant, rng, n_ticks, dt)
     else:
         rows = _run(cfg, tick, plant, rng, n_ticks, dt)
     arr = np.array(rows, dtype=float).reshape(-1, len(LOG_FIELDS))
@@ -131,22 +133,22 @@ def _run(cfg: SimConfig, tick: TickFn, plant: Plant, rng, n_ticks: int, dt: floa
     return rows
 
 
-def _run_jit(cfg: SimConfig, tick: "JitPositionTick", plant: Plant, rng, n_ticks: int,
-             dt: float) -> list[tuple]:
-    """The same loop for a numba position tick: laws and mixer in one call (``mix_step``),
+def _run_position(cfg: SimConfig, tick: "PositionTick", plant: Plant, rng, n_ticks: int,
+                  dt: float) -> list[tuple]:
+    """The same loop for a position tick: laws and mixer in one call (``mix_step``),
     target and estimates read from its state array; the same log rows as ``_run``."""
     limits = NO_LIMITS
     rows: list[tuple] = []
     airframe, noise = cfg.airframe, cfg.noise
     mix_step, state = tick.mix_step, tick.state
-    t0, e0 = tick.jit.S_TGT, tick.jit.S_EPS1
+    t0, e0 = S_TGT, S_EPS1
     i_alt, i_roll, i_pitch, i_yaw = t0, t0 + 3, t0 + 6, t0 + 9
     for _ in range(n_ticks):
         st = plant.state
         sample = sense(st, airframe, noise, rng, plant.accel_ned_m_s2)
         cmd, thrust, tx, ty, tz = mix_step(sample, limits)
         limits = cmd.limits
-        s = state.tolist()
+        s = list(state)
         rows.append((st.time_s, *st.pos_ned_m, *st.vel_ned_m_s, *st.euler_rad,
                      *st.rates_b_rad_s, *st.rotor_omega_rad_s, thrust, tx, ty, tz,
                      s[i_alt], s[i_roll], s[i_pitch], s[i_yaw], *s[e0:e0 + 5],
@@ -186,37 +188,42 @@ def attitude_tick(cfg: SimConfig, raw_target: Callable[[float], tuple], law_gain
     return tick
 
 
-class JitPositionTick:
-    """``position_tick`` on the compiled laws (``fc.laws_jit.fly_position``).
-
-    A TickFn like the Python one (``tick(sample, limits) -> (u, target, estimates)``);
-    ``simulate`` calls ``mix_step`` instead, which also mixes (``Mixer.mix``
-    transcribed in the kernel; the Python mixer for non-finite input or an ideal
-    actuator).
-    The memory of the laws is the float64 array ``state`` (layout ``fc.laws_jit.S_*``).
+class PositionTick:
+    """``position_tick``: a TickFn (``tick(sample, limits) -> (u, target, estimates)``) on
+    ``fc.laws.tick.fly_position``, called as it is ("python", on lists of floats) or
+    compiled ("numba"). ``simulate`` calls ``mix_step`` instead, which also mixes (the
+    kernel's mixer; the Python ``Mixer.mix`` for an ideal actuator). The memory of the
+    laws is the array ``state`` (fc/laws/layout.py).
     """
 
     def __init__(self, cfg: SimConfig, gains: ControllerGains,
-                 setpoint: Callable[[float], PositionSetpoint]) -> None:
-        self.jit = jit = load_kernel()
+                 setpoint: Callable[[float], PositionSetpoint], backend: str) -> None:
         model = cfg.controller_model or cfg.airframe
         self.mixer = Mixer.from_airframe(model, cfg.geometry, ideal=cfg.ideal_actuator)
-        self.params = jit.pack_params(gains, model, self.mixer,
-                                      1.0 / cfg.rate_hz)
-        self.state = jit.new_state()
+        self.params = laws.pack_params(gains, model, self.mixer.max_thrust_n, 1.0 / cfg.rate_hz)
+        self.mixer_params = np.array(self.mixer._m)
+        self.state = laws.new_state()
+        self.backend = backend
+        if backend == "numba":
+            from vehicle.jit import compiled
+            self.fly_position = compiled(laws.fly_position)
+        else:
+            self.fly_position = laws.fly_position
+            self.params, self.state = self.params.tolist(), self.state.tolist()
+            self.mixer_params = self.mixer._m
         self.setpoint = setpoint
         self.speed_m_s = gains.position.max_speed_xy_m_s
         self.descent_m_s = gains.position.descent_max_m_s
         self._started = False
 
     def _laws(self, sample: SensorSample, limits: MixerLimits) -> tuple:
-        jit, state = self.jit, self.state
+        state = self.state
         pn, pe, pd = sample.pos_ned_m
         vn, ve, vd = sample.vel_ned_m_s
         roll, pitch, yaw = sample.euler_rad
         gp, gq, gr = sample.gyro_b_rad_s
         if not self._started:            # initial_memory(sample)
-            jit.init_state(state, pd, roll, pitch, yaw)
+            laws.init_state(state, pd, roll, pitch, yaw)
             self._started = True
         sp = self.setpoint(sample.time_s)
         pos = sp.pos_ned_m
@@ -227,27 +234,27 @@ class JitPositionTick:
         svn, sve, svd = sp.vel_ned_m_s
         san, sae, sad = sp.acc_ned_m_s2
         sy = sp.yaw_rad
-        lim = 0 if limits is NO_LIMITS else jit.limits_code(limits)
-        return jit.fly_position(state, self.params, pn, pe, pd, vn, ve, vd, roll, pitch, yaw,
-                                gp, gq, gr, pos is not None, spn, spe, spd, svn, sve, svd,
-                                san, sae, sad, sy is not None, 0.0 if sy is None else sy,
-                                self.speed_m_s, self.descent_m_s, lim)
+        lim = 0 if limits is NO_LIMITS else limits_code(limits)
+        return self.fly_position(state, self.params, self.mixer_params, pn, pe, pd, vn, ve, vd,
+                                 roll, pitch, yaw, gp, gq, gr, pos is not None, spn, spe, spd,
+                                 svn, sve, svd, san, sae, sad, sy is not None,
+                                 0.0 if sy is None else sy, self.speed_m_s, self.descent_m_s, lim)
 
     def mix_step(self, sample: SensorSample, limits: MixerLimits
                  ) -> tuple[MotorCommand, float, float, float, float]:
         """Laws and mixer: (MotorCommand, U1, τx, τy, τz) of the laws' output."""
         r = self._laws(sample, limits)
         t = sample.time_s
-        if r[0]:   # non-finite, huge or ideal actuator: the Python mixer
+        if r[0]:   # ideal actuator: the Python mixer
             cmd = self.mixer.mix(ControlOutput(t, r[9], (r[10], r[11], r[12])))
         else:
-            cmd = self.jit.motor_command(r, t)
+            cmd = laws.motor_command(r, t)
         return cmd, r[9], r[10], r[11], r[12]
 
     def __call__(self, sample: SensorSample, limits: MixerLimits):
         r = self._laws(sample, limits)
-        s = self.state.tolist()
-        t0, e0 = self.jit.S_TGT, self.jit.S_EPS1
+        s = [float(x) for x in self.state]
+        t0, e0 = S_TGT, S_EPS1
         target = AttitudeAltitudeTarget(Reference(*s[t0:t0 + 3]), Reference(*s[t0 + 3:t0 + 6]),
                                         Reference(*s[t0 + 6:t0 + 9]),
                                         Reference(*s[t0 + 9:t0 + 12]))
@@ -262,16 +269,5 @@ def position_tick(cfg: SimConfig, gains: ControllerGains,
 
     backend: "python", "numba" or "auto"; None: ``cfg.fc_backend``.
     """
-    if resolve_backend(cfg.fc_backend if backend is None else backend) == "numba":
-        return JitPositionTick(cfg, gains, setpoint)
-    model = cfg.controller_model or cfg.airframe
-    dt = 1.0 / cfg.rate_hz
-    box: dict[str, FlightMemory | None] = {"mem": None}
-
-    def tick(sample: SensorSample, limits: MixerLimits):
-        if box["mem"] is None:
-            box["mem"] = initial_memory(sample)
-        u, box["mem"], target = position_control_step(sample, setpoint(sample.time_s), box["mem"],
-                                                      gains, model, limits, dt)
-        return u, target, box["mem"].estimates
-    return tick
+    return PositionTick(cfg, gains, setpoint,
+                        resolve_backend(cfg.fc_backend if backend is None else backend))

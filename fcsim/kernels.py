@@ -19,22 +19,22 @@ def warm_up() -> dict[str, float]:
         return {}
     out: dict[str, float] = {}
     t = time.perf_counter()
-    from fc.flight_controller import FlightController
+    from fc.runtime.flight_controller import FlightController
     from fc.params import ParamStore, controller_gains
     from vehicle.airframe import THESIS_AIRFRAME
     FlightController(ParamStore(), THESIS_AIRFRAME, backend="numba")   # warms its kernels
-    out["control laws (fc.laws_jit)"] = time.perf_counter() - t
+    out["control laws (fc.laws.tick, compiled)"] = time.perf_counter() - t
 
     t = time.perf_counter()
     from sitl import Plant
     Plant("rigid_body", backend="numba").advance((0.0, 0.0, 0.0, 0.0), 0.002)
-    out["plant (sitl.models.rigid_body_jit)"] = time.perf_counter() - t
+    out["plant (sitl.plant_kernel.plant_tick)"] = time.perf_counter() - t
 
     t = time.perf_counter()
     import numpy as np
     from sitl.batch import BatchPlant
     BatchPlant(2, backend="numba").step(np.zeros((2, 4)), 0.002)
-    out["batch plant (sitl.batch_jit)"] = time.perf_counter() - t
+    out["batch plant (sitl.batch.batch_step)"] = time.perf_counter() - t
 
     t = time.perf_counter()
     from fcsim.closed_loop import SimConfig, position_tick, simulate
@@ -42,7 +42,7 @@ def warm_up() -> dict[str, float]:
     cfg = SimConfig(fc_backend="numba", plant_backend="numba")
     sp = PositionSetpoint((0.0, 0.0, -1.0), yaw_rad=0.0)
     simulate(cfg, position_tick(cfg, controller_gains(ParamStore()), lambda _t: sp), 0.01)
-    out["compiled closed loop (fcsim.closed_loop_jit)"] = time.perf_counter() - t
+    out["compiled closed loop (fcsim.fused_loop)"] = time.perf_counter() - t
     return out
 
 

@@ -7,15 +7,17 @@ import time
 
 import click
 
-from fc.flight_controller import FlightController
-from fc.loop import FlightLoop
+from fc.runtime.flight_controller import FlightController
+from fc.runtime.loop import FlightLoop
 from fc.params import ParamStore
-from fc.plant_port import PlantLostError, UdpPlantPort
-from fc.shm_plant_port import ShmPlantPort
+from fc.runtime.plant_port import PlantLostError, UdpPlantPort
+from fc.runtime.shm_plant_port import ShmPlantPort
 from sitl import process as plant_process
 from vehicle.airframe import Airframe
 from vehicle.geometry import frame_by_name
-from vehicle.shm_link import DEFAULT_SPIN_S, ShmChannel, shm_supported
+from vehicle.jit import kernel_cache_warm
+from vehicle.shm_file import shm_supported
+from vehicle.shm_link import DEFAULT_SPIN_S, ShmChannel
 
 __version__ = (0, 1, 0)
 
@@ -149,14 +151,17 @@ def run_sitl(store: ParamStore, airframe: Airframe, plant: str, frame: str,
     plant_airframe_file, plant_airframe: the airframe the plant process flies
     (``--plant-airframe``) and its contents; None: ``airframe_file``, the controller's.
     """
-    t_load = time.perf_counter()
-    fc = FlightController(store, airframe, frame_by_name(frame), rate_hz, backend=fc_backend)
+    def compiled(seconds: float) -> None:
+        if seconds > 2.0:
+            click.echo(f"fc-sim: control-law kernels compiled in {seconds:.0f} s (first run "
+                       "after an install; numba caches them for the next runs); flying on "
+                       "them from the next tick", err=True)
+    cold = fc_backend == "numba" and not kernel_cache_warm()
+    # the compiled laws load in a thread while the first ticks fly on the python path
+    fc = FlightController(store, airframe, frame_by_name(frame), rate_hz, backend=fc_backend,
+                          defer_compile=True, on_compiled=compiled)
     if param_storage is not None:
         fc.commander.on_param_saved = param_storage.record
-    t_load = time.perf_counter() - t_load
-    if t_load > 3.0:  # a first compile of the numba kernels (cached from now on)
-        click.echo(f"fc-sim: compiled the control-law kernels in {t_load:.0f} s (first run "
-                   "after an install; numba caches them for the next runs)", err=True)
     proc = None
     link = plant_link or ("udp" if plant_addr is not None or not shm_supported() else "shm")
     if link == "shm" and plant_addr is not None:
@@ -241,6 +246,9 @@ def run_sitl(store: ParamStore, airframe: Airframe, plant: str, frame: str,
                    + (airframe_banner(airframe, plant_airframe or airframe, plant_airframe_file)
                       if proc is not None else f"controller airframe mass {airframe.mass_kg:g} "
                       "kg (the plant at the address flies its own)"), err=True)
+        if cold:
+            click.echo("fc-sim: compiling the numba kernels for the first time (about 20 s); "
+                       "flying on the python path of the same code meanwhile", err=True)
         try:
             timing = loop.run(duration_s)
         except PlantLostError as exc:

@@ -8,10 +8,10 @@ from __future__ import annotations
 import random
 from dataclasses import dataclass, replace
 
-from fc.altitude import AltitudeGains
-from fc.attitude import AngleGains
+from fc.laws.altitude import AltitudeGains
+from fc.laws.attitude import AngleGains
 from fc.params import ControllerGains, with_feasible_accel_limits
-from fc.pid import PidGains
+from fc.laws.pid import PidGains
 from fcsim.closed_loop import SimConfig, SimLog, attitude_tick, simulate
 from fcsim.metrics import StepFigures, step_figures
 from sitl import Uncertainty

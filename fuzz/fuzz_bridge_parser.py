@@ -20,7 +20,8 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 from mavlink_bridge.dialect import mavlink as ml, packer  # noqa: E402
 from fc.commands import ACCEPTED  # noqa: E402
 from fc.params import ParamStore  # noqa: E402
-from mavlink_bridge.bridge import MavlinkBridge, _nonfinite_field  # noqa: E402
+from mavlink_bridge.bridge import MavlinkBridge  # noqa: E402
+from mavlink_bridge.routing import _nonfinite_field  # noqa: E402
 
 HOME = (47.397742, 8.545594, 488.0)
 

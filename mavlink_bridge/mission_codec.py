@@ -26,7 +26,7 @@ on its SITL (docs/mavlink.md, "Missions"):
 
 This project is stricter than ArduCopter in a few places, where ArduCopter's answer is a
 wrapped cast rather than a decision (a negative hold time becomes 65535 s there): those
-checks stay in ``mavlink_bridge.missions`` and docs/mavlink.md lists them.
+checks stay in ``mavlink_bridge.mission_decode`` and docs/mavlink.md lists them.
 """
 from __future__ import annotations
 

@@ -49,8 +49,8 @@ from vehicle.geometry import PLUS, FrameGeometry
 from vehicle.types import NO_LIMITS, ControlOutput, MixerLimits, MotorCommand
 
 from .allocation import allocation_matrix, effectiveness_matrix
-
-_BIG = 1e100                      # pre-scale bound for absurd finite inputs (N, N·m)
+from .kernel import BIG as _BIG
+from .kernel import L_ROLL_PITCH, L_THRUST_HIGH, L_THRUST_LOW, L_YAW, mix, pack_mixer
 _ALL_LIMITS = MixerLimits(thrust_high=True, thrust_low=True, roll_pitch=True, yaw=True)
 
 
@@ -91,6 +91,8 @@ class Mixer:
     _h: tuple[float, ...] = field(init=False, repr=False, compare=False)   # F_max / c0_i
     f_min_n: float = field(init=False)
     f_max_n: float = field(init=False)
+    # the kernel's parameter array (mixer.kernel.pack_mixer), as a list of floats for Python
+    _m: list = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         if not (self.kp_n_s2_rad2 > 0.0 and math.isfinite(self.kp_n_s2_rad2)):
@@ -112,6 +114,7 @@ class Mixer:
             object.__setattr__(self, "_c0", c0)
             object.__setattr__(self, "_l", tuple(self.f_min_n / c for c in c0))
             object.__setattr__(self, "_h", tuple(self.f_max_n / c for c in c0))
+        object.__setattr__(self, "_m", pack_mixer(self).tolist())
 
     @classmethod
     def from_airframe(cls, airframe: Airframe, geometry: FrameGeometry = PLUS,
@@ -178,164 +181,45 @@ class Mixer:
 
         Never raises for a ControlOutput of floats. Saturated mode: every speed is
         finite and in [omega_min, omega_max]; desaturation priority and flags as in
-        the module docstring. Ideal mode: ω = sign(F)·sqrt(|F|/Kp), no limits.
+        the module docstring (the arithmetic is ``mixer.kernel.mix``, the same function
+        the compiled flight-controller tick calls). Ideal mode: ω = sign(F)·sqrt(|F|/Kp),
+        no limits.
         """
         t = u.thrust_n
         tx, ty, tz = u.torque_b_nm
+        if self.ideal:
+            return self._mix_ideal(u.time_s, t, tx, ty, tz)
+        r = mix(self._m, t, tx, ty, tz)
+        time_s = u.time_s
+        return MotorCommand(time_s, (r[1], r[2], r[3], r[4]), LIMITS_BY_CODE[r[9]],
+                            ControlOutput(time_s, r[5], (r[6], r[7], r[8])))
+
+    def _mix_ideal(self, time_s: float, t: float, tx: float, ty: float,
+                   tz: float) -> MotorCommand:
+        """The ideal actuator: F = A·u, signed speeds, no limits; non-finite input as the
+        saturated mixer takes it (zero torque, a finite thrust kept, else 0 N), all flags."""
+        limits = NO_LIMITS
         if not (math.isfinite(t) and math.isfinite(tx) and math.isfinite(ty)
                 and math.isfinite(tz)):
-            return self._mix_nonfinite(u)
-        if self.ideal:
-            forces = self._alloc(t, tx, ty, tz)
-            omega = self.forces_to_speeds(forces)
-            achieved = self.forces_to_control(self.speeds_to_forces(omega), u.time_s)
-            return MotorCommand(time_s=u.time_s, omega_rad_s=omega, limits=NO_LIMITS,
-                                achieved=achieved)
-        # keep absurd finite inputs from overflowing (they saturate and are flagged anyway)
-        m = max(abs(tx), abs(ty))
-        if m > _BIG:
-            tx, ty = tx * (_BIG / m), ty * (_BIG / m)
-        tz = min(_BIG, max(-_BIG, tz))
-        t = min(_BIG, max(-_BIG, t))
-        f1, f2, f3, f4 = self._alloc(t, tx, ty, tz)                  # F = A·u
-        lo, hi = self.f_min_n, self.f_max_n
-        if lo <= f1 <= hi and lo <= f2 <= hi and lo <= f3 <= hi and lo <= f4 <= hi:
-            # common case: the exact solution fits; ω = sqrt(F/Kp), clip is round-off only
-            return self._mix_unsaturated(u.time_s, f1, f2, f3, f4)
-        return self._mix_saturated(u.time_s, t, tx, ty, tz, NO_LIMITS)
-
-    def _mix_unsaturated(self, time_s: float, f1: float, f2: float, f3: float,
-                         f4: float) -> MotorCommand:
-        """Fast path of ``mix`` when F = A·u is inside [F_min, F_max] on every rotor.
-
-        ω_i = sqrt(F_i/Kp) clipped to [ω_min, ω_max] (round-off only), and the achieved
-        output B·(Kp·ω·|ω|); the same arithmetic, in the same order, as
-        ``speeds_to_forces`` and ``forces_to_control``, written out on locals.
-        """
-        kp, w_lo, w_hi = self.kp_n_s2_rad2, self.omega_min_rad_s, self.omega_max_rad_s
-        sqrt = math.sqrt
-        w1 = min(w_hi, max(w_lo, sqrt(f1 / kp)))
-        w2 = min(w_hi, max(w_lo, sqrt(f2 / kp)))
-        w3 = min(w_hi, max(w_lo, sqrt(f3 / kp)))
-        w4 = min(w_hi, max(w_lo, sqrt(f4 / kp)))
-        # realised forces F_i = Kp·ω_i·|ω_i| (ω_i >= ω_min >= 0 here)
-        g1, g2, g3, g4 = kp * w1 * abs(w1), kp * w2 * abs(w2), kp * w3 * abs(w3), kp * w4 * abs(w4)
-        b0, b1, b2, b3 = self._b
-        achieved = ControlOutput(
-            time_s,
-            b0[0] * g1 + b0[1] * g2 + b0[2] * g3 + b0[3] * g4,
-            (b1[0] * g1 + b1[1] * g2 + b1[2] * g3 + b1[3] * g4,
-             b2[0] * g1 + b2[1] * g2 + b2[2] * g3 + b2[3] * g4,
-             b3[0] * g1 + b3[1] * g2 + b3[2] * g3 + b3[3] * g4))
-        return MotorCommand(time_s, (w1, w2, w3, w4), NO_LIMITS, achieved)
-
-    def _c_interval(self, k: float, s: list[float], q: list[float]) -> tuple[float, float]:
-        """Collective thrusts c (N) for which some yaw scale m in [0, 1] is feasible.
-
-        Rotor i (forces divided by its thrust share c0_i): L_i <= c + k·s_i + m·q_i <= H_i.
-        m is eliminated by Fourier-Motzkin: every (lower bound on m, upper bound on m)
-        pair gives one linear inequality in c. Returns (c_min, c_max); empty if c_min > c_max.
-        """
-        lows: list[tuple[float, float]] = [(0.0, 0.0)]     # m >= const + coef·c
-        ups: list[tuple[float, float]] = [(1.0, 0.0)]      # m <= const + coef·c
-        c_min, c_max = -math.inf, math.inf
-        for i in range(4):
-            a_i = self._l[i] - k * s[i]
-            b_i = self._h[i] - k * s[i]
-            qi = q[i]
-            if qi > 0.0:
-                lows.append((a_i / qi, -1.0 / qi))
-                ups.append((b_i / qi, -1.0 / qi))
-            elif qi < 0.0:
-                lows.append((b_i / qi, -1.0 / qi))
-                ups.append((a_i / qi, -1.0 / qi))
-            else:
-                c_min, c_max = max(c_min, a_i), min(c_max, b_i)
-        for l_const, l_coef in lows:
-            for u_const, u_coef in ups:
-                coef, rhs = l_coef - u_coef, u_const - l_const     # coef·c <= rhs
-                if coef > 0.0:
-                    c_max = min(c_max, rhs / coef)
-                elif coef < 0.0:
-                    c_min = max(c_min, rhs / coef)
-                elif rhs < 0.0:
-                    return math.inf, -math.inf
-        return c_min, c_max
-
-    def _mix_saturated(self, time_s: float, t: float, tx: float, ty: float, tz: float,
-                       forced: MixerLimits) -> MotorCommand:
-        """Lexicographic desaturation: max roll/pitch scale k, then collective c nearest
-        the demand, then max yaw scale m (see module docstring)."""
-        lo, hi = self.f_min_n, self.f_max_n
-        a, c0 = self._a, self._c0
-        # only reached when the exact solution does not fit (or the input was non-finite)
-        # per-rotor parts divided by the rotor's thrust share: s roll/pitch, q yaw
-        s = [(a[i][1] * tx + a[i][2] * ty) / c0[i] for i in range(4)]
-        q = [a[i][3] * tz / c0[i] for i in range(4)]
-        if max(abs(qi) for qi in q) <= 1e-12 * self._h[0]:
-            q = [0.0, 0.0, 0.0, 0.0]      # negligible yaw (e.g. subnormal): realised by rounding
-        # 1. roll/pitch scale k: 1 if some (c, m) fits, else the largest k that fits
-        #    with m = 0 (exact for '+' and 'x': yaw moves each opposite/diagonal
-        #    pair together, so it cannot widen the roll/pitch envelope)
-        k = 1.0
-        c_lo, c_hi = self._c_interval(1.0, s, q)
-        if c_lo > c_hi:
-            # max_i (L_i - k·s_i) <= min_j (H_j - k·s_j)  ->  k <= (H_j - L_i)/(s_j - s_i)
-            for i in range(4):
-                for j in range(4):
-                    ds = s[j] - s[i]
-                    if ds > 0.0:
-                        k = min(k, (self._h[j] - self._l[i]) / ds)
-            # 1e-12 below the exact limit so the interval below is not emptied by rounding
-            k = max(0.0, k * (1.0 - 1e-12))
-            c_lo, c_hi = self._c_interval(k, s, q)
-            if not c_lo <= c_hi:
-                # round-off at the exact limit k: use the m = 0 interval, which is
-                # non-empty by construction of k (up to rounding: then its midpoint)
-                c_lo = max(self._l[i] - k * s[i] for i in range(4))
-                c_hi = min(self._h[i] - k * s[i] for i in range(4))
-                if not c_lo <= c_hi:
-                    c_lo = c_hi = 0.5 * (c_lo + c_hi)
-        # 2. collective: as demanded if some yaw scale allows it, else the nearest
-        c = min(c_hi, max(c_lo, t))
-        # 3. yaw scale m: the largest in [0, 1] with L_i <= c + k·s_i + m·q_i <= H_i
-        m, m_low = 1.0, 0.0
-        for i in range(4):
-            base, qi = c + k * s[i], q[i]
-            if qi > 0.0:
-                m = min(m, (self._h[i] - base) / qi)
-                m_low = max(m_low, (self._l[i] - base) / qi)
-            elif qi < 0.0:
-                m = min(m, (self._l[i] - base) / qi)
-                m_low = max(m_low, (self._h[i] - base) / qi)
-        m = min(1.0, max(m_low, m, 0.0))
-        f = [c0[i] * (c + k * s[i] + m * q[i]) for i in range(4)]
-        # 4. final clip (round-off only) and speeds ω = sqrt(F/Kp)
-        kp = self.kp_n_s2_rad2
-        w_lo, w_hi = self.omega_min_rad_s, self.omega_max_rad_s
-        omega = tuple(min(w_hi, max(w_lo, math.sqrt(min(hi, max(lo, fi)) / kp))) for fi in f)
-        if not all(math.isfinite(w) for w in omega):     # belt and braces
-            omega = (w_lo, w_lo, w_lo, w_lo)
-            forced = _ALL_LIMITS
-        if forced is _ALL_LIMITS:
+            t = t if math.isfinite(t) else 0.0
+            t = min(_BIG, max(-_BIG, t))
+            tx = ty = tz = 0.0
             limits = _ALL_LIMITS
-        elif c == t and k == 1.0 and m == 1.0:
-            limits = NO_LIMITS
-        else:
-            limits = MixerLimits(thrust_high=c < t, thrust_low=c > t,
-                                 roll_pitch=k < 1.0, yaw=m < 1.0)
+        omega = self.forces_to_speeds(self._alloc(t, tx, ty, tz))
         achieved = self.forces_to_control(self.speeds_to_forces(omega), time_s)
-        return MotorCommand(time_s=time_s, omega_rad_s=omega, limits=limits,  # type: ignore[arg-type]
-                            achieved=achieved)
+        return MotorCommand(time_s=time_s, omega_rad_s=omega, limits=limits, achieved=achieved)
 
-    def _mix_nonfinite(self, u: ControlOutput) -> MotorCommand:
-        """Safe output for NaN/inf input: zero torque, finite thrust kept (else 0 N), all flags."""
-        t = u.thrust_n
-        t = t if math.isfinite(t) else 0.0
-        t = min(_BIG, max(-_BIG, t))
-        if self.ideal:
-            omega = self.forces_to_speeds(self._alloc(t, 0.0, 0.0, 0.0))
-            achieved = self.forces_to_control(self.speeds_to_forces(omega), u.time_s)
-            return MotorCommand(time_s=u.time_s, omega_rad_s=omega, limits=_ALL_LIMITS,
-                                achieved=achieved)
-        return self._mix_saturated(u.time_s, t, 0.0, 0.0, 0.0, _ALL_LIMITS)
+
+# the kernels' limits bit mask -> MixerLimits (0 is NO_LIMITS itself)
+LIMITS_BY_CODE = tuple(
+    NO_LIMITS if code == 0 else
+    MixerLimits(thrust_high=bool(code & L_THRUST_HIGH), thrust_low=bool(code & L_THRUST_LOW),
+                roll_pitch=bool(code & L_ROLL_PITCH), yaw=bool(code & L_YAW))
+    for code in range(16))
+
+
+def limits_code(limits: MixerLimits) -> int:
+    """MixerLimits -> the kernels' bit mask."""
+    return ((L_THRUST_HIGH if limits.thrust_high else 0)
+            | (L_THRUST_LOW if limits.thrust_low else 0)
+            | (L_ROLL_PITCH if limits.roll_pitch else 0) | (L_YAW if limits.yaw else 0))

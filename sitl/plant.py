@@ -20,11 +20,14 @@ pack is discharged by one Euler step at the rotor speeds the step ended with;
 ``battery_reading`` is what a voltage/current monitor reads. It never limits the
 thrust.
 
-Backend (rigid body only): ``backend="python"`` runs the plain-Python model above;
-``"numba"`` runs the same sub-step loop (RK4, renormalisation, ground contact)
-compiled (``sitl.models.rigid_body_jit``, needs the ``fast`` extra); ``"auto"``
-(default) uses numba if it is importable, else Python. Both give the same states
-bit for bit (``docs/plant.md``, "Compiled backend"). The thesis model is always Python.
+The rigid body's step is written once, as the kernels of ``sitl.plant_kernel``
+(commands, RK4 sub-steps of ``sitl.models.rigid_body``, ground contact, battery,
+observation) on a per-plant work array. Backend (rigid body only):
+``backend="python"`` runs them as they stand on Python lists (numba is not imported);
+``"numba"`` runs the same source compiled (``vehicle.jit.compiled(plant_tick)``, one
+call per step); ``"auto"`` uses numba if it is importable, else Python. Both give the
+same states bit for bit (``docs/plant.md``, "Compiled backend"). The thesis model is
+always Python (``sitl.integrator.rk4_step``).
 
 Fast path (``docs/plant.md``, "Fast paths"): ``advance`` steps without building any
 object; ``state``, ``accel_ned_m_s2``, ``battery_reading`` and ``observation`` (the
@@ -37,36 +40,42 @@ writing the datagram's values in place.
 from __future__ import annotations
 
 import math
+import threading
 from typing import Sequence
 
+import numpy as np
+
 from vehicle.airframe import THESIS_AIRFRAME, Airframe
-from vehicle.frames import euler_to_quat, quat_to_euler
 from vehicle.geometry import PLUS, FrameGeometry
+from vehicle.jit import compiled, numba_importable
 from vehicle.plant_link import (STATE_FLAGS_OFFSET, STATE_VALUE_COUNT, STATE_VALUES_OFFSET,
                                 encode_state_values, set_frame, state_from_values,
                                 state_template)
 from vehicle.types import Vec3, VehicleState
 
-from sitl.battery import DEFAULT_BATTERY, Battery, BatteryParams, BatteryReading
-from sitl.sensors import observation as _observation
+from sitl import plant_kernel as K
+from sitl.battery import (DEFAULT_BATTERY, Battery, BatteryParams, BatteryReading,
+                          raise_battery_error)
 from sitl.integrator import rk4_step
 from sitl.models import rigid_body, thesis
+from sitl.sensors import observation as _observation
 from sitl.uncertainty import Uncertainty
 
 MODELS = ("rigid_body", "thesis")
 BACKENDS = ("auto", "python", "numba")
 
 
-def _load_jit(required: bool):
-    """The compiled kernel module, or None if numba is missing and not required."""
-    try:
-        from sitl.models import rigid_body_jit
-    except ImportError as exc:
-        if required:
-            raise ImportError("Plant(backend='numba') needs numba: pip install numba "
-                              f"(or the 'fast' extra) [{exc}]") from exc
-        return None
-    return rigid_body_jit
+def resolve_backend(backend: str, owner: str = "Plant") -> str:
+    """"auto" | "python" | "numba" -> "python" or "numba" (without importing numba);
+    ImportError for "numba" without numba."""
+    if backend == "python":
+        return "python"
+    if numba_importable():
+        return "numba"
+    if backend == "numba":
+        raise ImportError(f"{owner}(backend='numba') needs numba: pip install numba "
+                          "(or the 'fast' extra)")
+    return "python"
 
 
 class Plant:
@@ -86,18 +95,26 @@ class Plant:
         on the ground.
     battery: ``sitl.battery.BatteryParams`` of the pack (default 3S 2200 mAh), or
         None for no battery (``battery_reading`` is then None).
-    backend: ``"python"``, ``"numba"`` (compiled rigid-body steps; ImportError
+    backend: ``"python"``, ``"numba"`` (the rigid body's kernels compiled; ImportError
         without numba; ValueError for the thesis model) or ``"auto"`` (numba for the
         rigid body if importable, else Python). ``self.backend`` is the one in use.
         Default "python": numba's import and cache load cost ~0.5-1 s per process
         (``docs/plant.md``, "Fast paths").
+    defer_compile (numba): step on the python path (the same kernels) while a thread loads
+        the compiled one, and switch to it between two steps once it is loaded: the
+        states are the same bit for bit (the plant server starts so, to answer at once).
+
+    Rigid body: ``_w`` is the kernels' work array (``sitl.plant_kernel.W_*``), ``_obs``
+    the observation and ``_jit_params`` the packed parameters (float64 arrays with
+    numba, which ``fcsim.closed_loop_jit`` hands to ``plant_tick``; lists in Python).
     """
 
     def __init__(self, model: str = "rigid_body", airframe: Airframe = THESIS_AIRFRAME,
                  geometry: FrameGeometry = PLUS, uncertainty: Uncertainty = Uncertainty(),
                  full_terms: bool = False, ideal_actuator: bool = False, substeps: int = 1,
                  initial: VehicleState | None = None,
-                 battery: BatteryParams | None = DEFAULT_BATTERY, backend: str = "python") -> None:
+                 battery: BatteryParams | None = DEFAULT_BATTERY, backend: str = "python",
+                 defer_compile: bool = False) -> None:
         if model not in MODELS:
             raise ValueError(f"unknown plant model {model!r}; known: {MODELS}")
         if backend not in BACKENDS:
@@ -114,72 +131,115 @@ class Plant:
         self.substeps = substeps
         self._lo, self._hi = airframe.omega_min_rad_s, airframe.omega_max_rad_s
         self._rigid = model == "rigid_body"
-        self._jit = None
+        self._numba = False
         if self._rigid:
             if not uncertainty.is_zero:
                 raise ValueError("uncertainty terms belong to the thesis model, not the rigid body")
             self.params = rigid_body.RigidBodyParams(airframe, geometry, motor_lag=not ideal_actuator)
-            self._deriv = rigid_body.state_derivative
-            self._post = rigid_body.normalize_quaternion
-            jit = _load_jit(required=backend == "numba") if backend != "python" else None
-            if jit is not None:
-                self._jit = jit
-                self._tick = jit.plant_tick
-                self._jit_params = jit.pack_params(self.params, ground=True,
-                                                   ideal_actuator=self.ideal_actuator,
-                                                   substeps=substeps, battery=battery)
-                self._w = jit.np.zeros(jit.W_SIZE)
+            packed = K.pack_params(self.params, ground=True, ideal_actuator=self.ideal_actuator,
+                                   substeps=substeps, battery=battery)
+            self.backend = resolve_backend(backend)
+            self._numba = self.backend == "numba" and not defer_compile
+            if self.backend == "numba" and defer_compile:   # Python until the kernel is loaded
+                self._loader = threading.Thread(target=self._load_compiled, args=(packed,),
+                                                daemon=True, name="plant-kernel")
+            if self._numba:
+                self._tick = compiled(K.plant_tick)
+                self._jit_params = packed
+                self._w = np.zeros(K.W_SIZE)
                 self._wire = state_template()
-                self._obs = jit.np.frombuffer(self._wire, jit.np.float64, STATE_VALUE_COUNT,
-                                              STATE_VALUES_OFFSET)
-            self.backend = "numba" if jit is not None else "python"
+                self._obs = np.frombuffer(self._wire, np.float64, STATE_VALUE_COUNT,
+                                          STATE_VALUES_OFFSET)
+            else:
+                self._jit_params = packed.tolist()
+                self._w = [0.0] * K.W_SIZE
+                self._obs = [0.0] * K.O_COUNT
         else:
             self.backend = "python"
             self.params = thesis.ThesisParams(airframe, geometry, uncertainty, full_terms)
-            self._deriv = thesis.state_derivative
-            self._post = None
+        self._observed = False      # Python backend: _obs is up to date
+        self._pending_tick = None   # defer_compile: the loaded kernel, not yet stepping
         self._battery = (Battery(battery, airframe.kd_nm_s2_rad2, airframe.rotor_kd_scale)
                          if battery is not None else None)
         self.reset(initial if initial is not None else VehicleState(time_s=0.0))
+        if getattr(self, "_loader", None) is not None:
+            self._loader.start()
+
+    def _load_compiled(self, packed) -> None:
+        """defer_compile: load (or compile) ``plant_tick`` and call it once on scratch
+        arrays; the plant switches to it at the next step (``_use_compiled``)."""
+        tick = compiled(K.plant_tick)
+        w = np.zeros(K.W_SIZE)
+        tick(w, np.zeros(K.O_COUNT), packed.copy(), -1.0, 0.0, 0.0, 0.0, 0.0)
+        self._pending_tick = tick
+
+    def _use_compiled(self) -> None:
+        """Step on the compiled kernel from now on: the same work, observation and
+        parameters as float64 arrays (the same values: the flight does not change)."""
+        self._observe()
+        obs = list(self._obs)
+        self._tick, self._pending_tick = self._pending_tick, None
+        self._w = np.array(self._w, dtype=np.float64)
+        self._jit_params = np.array(self._jit_params, dtype=np.float64)
+        self._wire = state_template()
+        self._obs = np.frombuffer(self._wire, np.float64, STATE_VALUE_COUNT, STATE_VALUES_OFFSET)
+        self._obs[:] = obs
+        self._wire[STATE_FLAGS_OFFSET] = 1 if self._on_ground else 0
+        self._numba = True
+        self._observed = True
+
+    def compiled_ready(self) -> bool:
+        """True once the plant steps on the compiled kernel (numba backend)."""
+        return self._numba
 
     # ------------------------------------------------------------------ state
     def reset(self, state: VehicleState) -> None:
         """Set the plant state and clock (state.time_s); the battery restarts at its initial charge."""
         self._t = float(state.time_s)
-        self._cmd = [float(w) for w in state.rotor_omega_rad_s]
         self._on_ground = False
+        rotors = [float(w) for w in state.rotor_omega_rad_s]
         if self._rigid:
-            self._x = rigid_body.from_vehicle_state(state)
-            rigid_body.normalize_quaternion(self._x)
-            if self._x[2] >= 0.0:
-                self._put_on_ground()
+            w = self._w
+            w[K.W_X:K.W_X + 17] = rigid_body.from_vehicle_state(state)
+            rigid_body.normalize(w, K.W_X)
+            if w[K.W_X + 2] >= 0.0:
+                K.put_on_ground(w, K.W_X)
+                self._on_ground = True
+            w[K.W_CMD:K.W_CMD + 4] = rotors
+            w[K.W_T] = self._t
+            w[K.W_GROUND] = 1.0 if self._on_ground else 0.0
         else:
-            self._x = thesis.from_vehicle_state(state)
+            self._cmd = rotors
+            self._xs = thesis.from_vehicle_state(state)
         self._invalidate()
-        if self._battery is not None:
-            self._battery.reset(self._rotors())
-        if self._jit is not None:
-            jit, w = self._jit, self._w
-            w[jit.W_X:jit.W_X + 17] = self._x
-            w[jit.W_CMD:jit.W_CMD + 4] = self._cmd
-            w[jit.W_T] = self._t
-            w[jit.W_GROUND] = 1.0 if self._on_ground else 0.0
-            b = self._battery
-            if b is not None:
-                w[jit.W_USED], w[jit.W_VOLT], w[jit.W_AMP] = b.used_mah, b.voltage_v, b.current_a
-            self._x = w[jit.W_X:jit.W_X + 17]        # the kernel's state, a view
+        b = self._battery
+        if b is not None:
+            b.reset(self._rotors())
+            if self._rigid:
+                w[K.W_USED], w[K.W_VOLT], w[K.W_AMP] = b.used_mah, b.voltage_v, b.current_a
+        if self._numba:
             self._tick(w, self._obs, self._jit_params, -1.0, 0.0, 0.0, 0.0, 0.0)
             self._wire[STATE_FLAGS_OFFSET] = 1 if self._on_ground else 0
 
     def _invalidate(self) -> None:
         """Forget what was derived from the previous state (built again on demand)."""
         self._state = self._accel = self._values = self._reading = None
+        self._observed = self._numba
+
+    def _floats(self, i: int, n: int) -> tuple:
+        """The n values of the work array from index i, as a tuple of floats."""
+        v = self._w[i:i + n]
+        return tuple(v.tolist() if self._numba else v)
+
+    @property
+    def _x(self):
+        """The model state (rigid body: a view of the work array with numba, a copy in Python)."""
+        return self._w[K.W_X:K.W_X + 17] if self._rigid else self._xs
 
     def _rotors(self) -> tuple[float, float, float, float]:
         """The rotor speeds of ``state``, rad/s (the thesis model's are the command)."""
-        x = self._x
         if self._rigid:
-            return (x[13], x[14], x[15], x[16])
+            return self._floats(K.W_X + 13, 4)
         return tuple(self._cmd)
 
     @property
@@ -193,9 +253,8 @@ class Plant:
     @property
     def command_rad_s(self) -> tuple[float, float, float, float]:
         """The last command as applied (after clipping and NaN handling), rad/s."""
-        if self._jit is not None:
-            c = self._jit.W_CMD
-            return tuple(self._w[c:c + 4].tolist())
+        if self._rigid:
+            return self._floats(K.W_CMD, 4)
         return tuple(self._cmd)
 
     @property
@@ -203,24 +262,25 @@ class Plant:
         """True vehicle state now (built on first access after a step, then the same object)."""
         st = self._state
         if st is None:
-            if self._jit is not None:
+            if self._observed:   # numba, or the observation was asked for already
                 st = state_from_values(self.observation(), self._on_ground)
-            elif self._rigid:
-                st = rigid_body.to_vehicle_state(self._x, self._t, self._on_ground)
+            elif self._rigid:    # Python, not observed yet: the same values, cheaper
+                st = rigid_body.to_vehicle_state(self._w[K.W_X:K.W_X + 17], self._t,
+                                                 self._on_ground)
             else:
-                st = thesis.to_vehicle_state(self._x, self._cmd, self._t)
+                st = thesis.to_vehicle_state(self._xs, self._cmd, self._t)
             self._state = st
         return st
 
     @property
     def battery(self) -> Battery | None:
-        """The pack (None: no battery). With numba its charge lives in the kernel's work
-        array and is copied into this object when it is read: read it, do not modify it."""
+        """The pack (None: no battery). For the rigid body its charge lives in the kernels'
+        work array and is copied into this object when it is read: read it, do not modify it."""
         b = self._battery
-        if b is not None and self._jit is not None:
-            jit, w = self._jit, self._w
-            b.used_mah, b.voltage_v, b.current_a = (float(w[jit.W_USED]), float(w[jit.W_VOLT]),
-                                                    float(w[jit.W_AMP]))
+        if b is not None and self._rigid:
+            w = self._w
+            b.used_mah, b.voltage_v, b.current_a = (float(w[K.W_USED]), float(w[K.W_VOLT]),
+                                                    float(w[K.W_AMP]))
             b._reading = self.battery_reading
         return b
 
@@ -229,13 +289,13 @@ class Plant:
         """The battery monitor's reading after the last step (None: no battery)."""
         if self._battery is None:
             return None
-        if self._jit is None:
+        if not self._rigid:
             return self._battery.reading
         r = self._reading
         if r is None:
-            jit, w = self._jit, self._w
-            r = self._reading = BatteryReading(float(w[jit.W_VOLT]), float(w[jit.W_AMP]),
-                                               float(w[jit.W_USED]))
+            w = self._w
+            r = self._reading = BatteryReading(float(w[K.W_VOLT]), float(w[K.W_AMP]),
+                                               float(w[K.W_USED]))
         return r
 
     @property
@@ -243,16 +303,20 @@ class Plant:
         """Acceleration of the centre of mass in NED now (for the accelerometer), m/s²."""
         a = self._accel
         if a is None:
-            if self._jit is not None:
-                i = self._jit.W_ACC
-                a = tuple(self._w[i:i + 3].tolist())
-            elif self._on_ground:
-                a = (0.0, 0.0, 0.0)
+            if self._rigid:
+                self._observe()
+                a = self._floats(K.W_ACC, 3)
             else:
-                dx = self._deriv(self._x, self._cmd, self.params)
-                a = (dx[3], dx[4], dx[5]) if self._rigid else (dx[1], dx[3], dx[5])
+                dx = thesis.state_derivative(self._xs, self._cmd, self.params)
+                a = (dx[1], dx[3], dx[5])
             self._accel = a
         return a
+
+    def _observe(self) -> None:
+        """Python backend: bring ``_obs`` (and the acceleration) up to date."""
+        if not self._observed:
+            K.observe(self._w, self._obs, self._jit_params)
+            self._observed = True
 
     def observation(self) -> tuple:
         """The 35 values of a plant-link STATE datagram now (``vehicle.plant_link``): the
@@ -261,8 +325,11 @@ class Plant:
         ``accel_ned_m_s2`` and ``battery_reading``. Cached until the next step."""
         v = self._values
         if v is None:
-            if self._jit is not None:
+            if self._numba:
                 v = tuple(self._obs.tolist())
+            elif self._rigid:
+                self._observe()
+                v = tuple(self._obs)
             else:
                 v = _observation(self.state, self.airframe, self.accel_ned_m_s2,
                                  self.battery_reading)
@@ -273,29 +340,13 @@ class Plant:
         """The STATE datagram answering SERVO ``frame`` with noise-free sensors: the bytes of
         ``vehicle.plant_link.encode_state(frame, state, sense(state, ..., NO_NOISE, ...))``.
         With numba the kernel has already written the values into a reusable buffer."""
-        if self._jit is not None:
+        if self._numba:
             wire = self._wire
             set_frame(wire, frame)
             return bytes(wire)
         return encode_state_values(frame, self.observation(), self._on_ground)
 
     # ------------------------------------------------------------------- step
-    def _sanitize(self, omega_cmd: Sequence[float]) -> list[float]:
-        """Clip to the motor range (unless ideal); a non-finite command becomes omega_min."""
-        if len(omega_cmd) != 4:
-            raise ValueError(f"need 4 rotor speed commands, got {len(omega_cmd)}")
-        lo, hi, ideal = self._lo, self._hi, self.ideal_actuator
-        out = []
-        for w in omega_cmd:
-            w = float(w)
-            if not _isfinite(w):
-                w = lo
-            elif not ideal:  # min(max(w, lo), hi), written out (same result, -0.0 included)
-                w = lo if lo > w else w
-                w = hi if hi < w else w
-            out.append(w)
-        return out
-
     def step(self, omega_cmd_rad_s: Sequence[float], dt_s: float) -> VehicleState:
         """Advance dt_s seconds holding the rotor speed commands (rad/s, motors 1..4).
 
@@ -312,83 +363,59 @@ class Plant:
         dt_s = float(dt_s)
         if not _isfinite(dt_s) or dt_s < 0.0:
             raise ValueError(f"dt_s must be finite and >= 0, got {dt_s}")
-        if self._jit is not None:
-            if len(omega_cmd_rad_s) != 4:
-                raise ValueError(f"need 4 rotor speed commands, got {len(omega_cmd_rad_s)}")
-            c1, c2, c3, c4 = omega_cmd_rad_s
+        if len(omega_cmd_rad_s) != 4:
+            raise ValueError(f"need 4 rotor speed commands, got {len(omega_cmd_rad_s)}")
+        c1, c2, c3, c4 = omega_cmd_rad_s
+        if self._rigid:
             self.advance_values(float(c1), float(c2), float(c3), float(c4), dt_s)
-            return
-        cmd = self._sanitize(omega_cmd_rad_s)
+        else:
+            self._advance_thesis((c1, c2, c3, c4), dt_s)
+
+    def _advance_thesis(self, omega_cmd: tuple, dt_s: float) -> None:
+        """``advance`` of the thesis model: ``sitl.integrator.rk4_step`` on ``sitl.models.thesis``."""
+        lo, hi, ideal, sanitize = self._lo, self._hi, self.ideal_actuator, K.sanitize
+        cmd = [sanitize(float(c), lo, hi, ideal) for c in omega_cmd]
         self._cmd = cmd
-        self._state = self._accel = self._values = None
+        self._invalidate()
         battery = self._battery
-        if dt_s == 0.0:
-            if battery is not None:  # the thesis model's rotor speed is the command
-                battery.step(*self._rotors(), 0.0)
-            return
-        h = dt_s / self.substeps
-        deriv, params, post = self._deriv, self.params, self._post
+        if dt_s != 0.0:
+            h = dt_s / self.substeps
+            deriv, params = thesis.state_derivative, self.params
 
-        def f(_t: float, x: Sequence[float]) -> list[float]:
-            return deriv(x, cmd, params)
+            def f(_t: float, x: Sequence[float]) -> list[float]:
+                return deriv(x, cmd, params)
 
-        rigid = self._rigid
-        lagged = rigid and params.has_lag
-        t0 = self._t
-        for i in range(self.substeps):
-            if rigid and not lagged:
-                self._x[13:17] = cmd  # no lag: the rotor speed is the command
-            self._x = rk4_step(f, t0 + i * h, self._x, h, post)
-            if rigid:
-                self._ground_contact()
-        self._t = t0 + dt_s
-        if battery is not None:
-            battery.step(*self._rotors(), dt_s)
+            t0 = self._t
+            for i in range(self.substeps):
+                self._xs = rk4_step(f, t0 + i * h, self._xs, h)
+            self._t = t0 + dt_s
+        if battery is not None:  # the thesis model's rotor speed is the command
+            battery.step(*cmd, dt_s)
 
     def advance_values(self, w1: float, w2: float, w3: float, w4: float, dt_s: float) -> None:
         """``advance((w1, w2, w3, w4), dt_s)`` for five Python floats (the lockstep server's
         call: the values come from ``struct``), without the sequence and type handling."""
-        if self._jit is None:
+        if not self._rigid:
             self.advance((w1, w2, w3, w4), dt_s)
             return
         if not (dt_s >= 0.0 and dt_s - dt_s == 0.0):  # finite and >= 0
             raise ValueError(f"dt_s must be finite and >= 0, got {dt_s}")
-        status = self._tick(self._w, self._obs, self._jit_params, dt_s, w1, w2, w3, w4)
+        if self._pending_tick is not None:
+            self._use_compiled()
+        if self._numba:
+            status = self._tick(self._w, self._obs, self._jit_params, dt_s, w1, w2, w3, w4)
+            self._wire[296] = status & 1           # STATE_FLAGS_OFFSET <- ST_ON_GROUND
+        else:
+            status = _plant_step(self._w, self._jit_params, dt_s, w1, w2, w3, w4)
+            self._observed = False
         if dt_s != 0.0:
             self._t = self._t + dt_s
-        self._on_ground = g = status & 1 == 1
-        self._wire[STATE_FLAGS_OFFSET] = 1 if g else 0
+        self._on_ground = status & 1 == 1          # ST_ON_GROUND
         self._state = self._accel = self._values = self._reading = None
-        if status > 1:
-            self._raise_battery_error(status)
-
-    def _raise_battery_error(self, status: int) -> None:
-        """The exception the Python battery update raises where the kernel flagged it."""
-        if status & self._jit.ST_OVERFLOW:
-            raise OverflowError(34, "Numerical result out of range")  # float ** int overflow
-        raise ZeroDivisionError("float division by zero")
-
-    # ----------------------------------------------------------------- ground
-    def _ground_contact(self) -> None:
-        x = self._x
-        if x[2] < 0.0:
-            self._on_ground = False
-            return
-        lift = rigid_body.vertical_thrust_n(x, self.params)
-        if x[5] > 0.0 or lift <= self.airframe.weight_n:
-            self._put_on_ground()
-        else:  # at the ground plane, climbing with thrust > weight: lifting off
-            x[2] = 0.0
-            self._on_ground = False
-
-    def _put_on_ground(self) -> None:
-        x = self._x
-        yaw = quat_to_euler(x[6], x[7], x[8], x[9])[2]
-        x[2] = 0.0
-        x[3] = x[4] = x[5] = 0.0
-        x[6:10] = euler_to_quat(0.0, 0.0, yaw)
-        x[10] = x[11] = x[12] = 0.0
-        self._on_ground = True
+        if status > 1:                             # a battery error bit
+            raise_battery_error(status)
 
 
 _isfinite = math.isfinite
+_plant_step = K.plant_step
+assert K.ST_ON_GROUND == 1 and STATE_FLAGS_OFFSET == 296   # the literals of advance_values

@@ -264,8 +264,10 @@ def make_plant(model: str, airframe: Airframe, frame: str, substeps: int,
         w = airframe.hover_omega_rad_s
         initial = VehicleState(time_s=0.0, pos_ned_m=(0.0, 0.0, -initial_alt_m),
                                rotor_omega_rad_s=(w, w, w, w))
+    # numba: answer from the first request on the python path of the same kernels while
+    # the compiled one loads (the states are the same bit for bit)
     return Plant(model, airframe, frame_by_name(frame), substeps=substeps, initial=initial,
-                 battery=battery, backend=backend)
+                 battery=battery, backend=backend, defer_compile=model == "rigid_body")
 
 
 def battery_params(airframe_file: str | None, cells: int | None, capacity_mah: float | None,

@@ -14,6 +14,9 @@ def pytest_sessionstart(session):
 
     Every fc-sim and plant process the tests start then loads them from numba's
     on-disk cache instead of compiling them while a test waits for a heartbeat.
+    FCSIM_TEST_NO_WARM_UP=1 skips it (a quick run of tests that start no process).
     """
+    if os.environ.get("FCSIM_TEST_NO_WARM_UP"):
+        return
     from fcsim.kernels import warm_up
     warm_up()

@@ -1,13 +1,13 @@
-"""Cost of the flight controller's control laws per tick: Python reference vs numba kernel.
+"""Cost of the flight controller's control laws per tick: the python and the numba paths of
+the one source (fc/laws, vehicle/jit.py).
 
     python tools/bench_fc_laws.py [--ticks N]
 
 1. Records a flight (GUIDED take-off, goto, LOITER, STABILIZE sticks, LAND; the
    rigid-body plant, sensor noise) as the list of (sample, demand, limits) the laws
    saw, then replays it through the laws and the mixer only (no commander):
-   Python = ``position_control_step`` / ``FlightController._fly_attitude`` + ``Mixer.mix``;
-   numba = ``FlightController._fly_jit`` (the same work in one compiled call, Python
-   mixer on saturated ticks). Both replays are checked equal to the recording.
+   ``FlightController._fly`` (``fc.laws.tick.fly_position`` / ``fly_attitude``) on each
+   backend. Both replays are checked equal to the recording.
 2. The whole ``FlightController.tick`` (commander included) on the same samples.
 3. The closed loop of benchmark row 1a (``simulate`` + ``position_tick``, 60 s),
    each backend combination.
@@ -29,11 +29,10 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from fc.commander import FlyPosition                        # noqa: E402
 from fc.commands import (Arm, FlightMode, GuidedTarget, Land, ManualControl,  # noqa: E402
                          SetMode, Takeoff)
-from fc.controller import initial_memory, position_control_step  # noqa: E402
-from fc.flight_controller import FlightController           # noqa: E402
+from fc.laws.controller import initial_memory  # noqa: E402
+from fc.runtime.flight_controller import FlightController           # noqa: E402
 from fc.params import ParamStore, controller_gains          # noqa: E402
 from fcsim.closed_loop import SimConfig, position_tick, simulate  # noqa: E402
 from sitl import Plant, SensorNoise, sense                  # noqa: E402
@@ -77,24 +76,9 @@ def record(n_ticks: int):
     return rec, start, samples
 
 
-def replay_python(fc: FlightController, rec, start) -> list:
-    fc._memory = start
-    mix, model, dt = fc.mixer.mix, fc.model, fc.dt_s
-    out = []
-    for s, d, lim, _ in rec:
-        if isinstance(d, FlyPosition):
-            gains = fc._gains(d.speed_m_s, d.descent_m_s)
-            u, fc._memory, _ = position_control_step(s, d.setpoint, fc._memory, gains, model,
-                                                     lim, dt)
-        else:
-            u = fc._fly_attitude(s, d, lim)
-        out.append(mix(u))
-    return out
-
-
-def replay_numba(fc: FlightController, rec, start) -> list:
+def replay(fc: FlightController, rec, start) -> list:
     fc.memory = start
-    fly = fc._fly_jit
+    fly = fc._fly
     return [fly(s, d, lim) for s, d, lim, _ in rec]
 
 
@@ -109,16 +93,16 @@ def best_of(fn, reps: int = 5) -> float:
 
 def import_cost(cold: bool) -> float:
     code = ("import time; t0 = time.perf_counter()\n"
-            "from fc.flight_controller import FlightController\n"
+            "from fc.runtime.flight_controller import FlightController\n"
             "from fc.params import ParamStore\n"
             "from vehicle.airframe import THESIS_AIRFRAME\n"
             "from vehicle.types import SensorSample\n"
-            "from fc.commander import FlyPosition, FlyAttitude\n"
+            "from fc.flight.demands import FlyPosition, FlyAttitude\n"
             "from vehicle.types import PositionSetpoint, NO_LIMITS\n"
             "fc = FlightController(ParamStore(), THESIS_AIRFRAME, backend='numba')\n"
             "s = SensorSample(0.0, (0.0, 0.0, -1.0), (0.0,) * 3, (0.0,) * 3, (0.0,) * 3)\n"
-            "fc._fly_jit(s, FlyPosition(PositionSetpoint((0.0, 0.0, -1.0)), 5.0), NO_LIMITS)\n"
-            "fc._fly_jit(s, FlyAttitude(0.0, 0.0, 0.0, None, 0.5), NO_LIMITS)\n"
+            "fc._fly(s, FlyPosition(PositionSetpoint((0.0, 0.0, -1.0)), 5.0), NO_LIMITS)\n"
+            "fc._fly(s, FlyAttitude(0.0, 0.0, 0.0, None, 0.5), NO_LIMITS)\n"
             "print(time.perf_counter() - t0)\n")
     env = dict(os.environ)
     with tempfile.TemporaryDirectory() as tmp:
@@ -132,7 +116,7 @@ def import_cost(cold: bool) -> float:
 
 def python_import_cost() -> float:
     code = ("import time; t0 = time.perf_counter()\n"
-            "from fc.flight_controller import FlightController\n"
+            "from fc.runtime.flight_controller import FlightController\n"
             "from fc.params import ParamStore\n"
             "from vehicle.airframe import THESIS_AIRFRAME\n"
             "FlightController(ParamStore(), THESIS_AIRFRAME)\n"
@@ -172,11 +156,11 @@ def main() -> None:
     fc_py = FlightController(ParamStore(), THESIS_AIRFRAME)
     fc_jit = FlightController(ParamStore(), THESIS_AIRFRAME, backend="numba")
     expect = [repr(c) for *_, c in rec]
-    assert [repr(c) for c in replay_python(fc_py, rec, start)] == expect
-    assert [repr(c) for c in replay_numba(fc_jit, rec, start)] == expect
+    assert [repr(c) for c in replay(fc_py, rec, start)] == expect
+    assert [repr(c) for c in replay(fc_jit, rec, start)] == expect
     sat = sum(c.limits.any for *_, c in rec)
-    t_py = best_of(lambda: replay_python(fc_py, rec, start)) / n * 1e6
-    t_jit = best_of(lambda: replay_numba(fc_jit, rec, start)) / n * 1e6
+    t_py = best_of(lambda: replay(fc_py, rec, start)) / n * 1e6
+    t_jit = best_of(lambda: replay(fc_jit, rec, start)) / n * 1e6
     print(f"laws + mixer, {n} recorded flying ticks ({sat} saturated): "
           f"python {t_py:.1f} µs/tick, numba {t_jit:.2f} µs/tick, ratio {t_py / t_jit:.0f}x")
 

@@ -1,6 +1,6 @@
 """Wire codec of the flight-controller <-> plant lockstep link (spec: ``docs/plant_link.md``).
 
-Pure functions, no sockets: ``fc.plant_port`` (FC side) and ``sitl.server`` (plant
+Pure functions, no sockets: ``fc.runtime.plant_port`` (FC side) and ``sitl.server`` (plant
 side) both use them, so the two ends share one layout and neither imports the other.
 
 Every datagram is a fixed little-endian ``struct`` layout::

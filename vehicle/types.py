@@ -9,7 +9,7 @@ Frame convention (the only one used inside the project)
   matrix). Positive roll = right side down, positive pitch = nose up, positive yaw =
   clockwise seen from above (towards east from north).
 * Altitude, where a law needs it (thesis x5), is ``alt_m = -z_ned_m`` (up positive).
-  That sign change happens in ``fc.altitude`` and nowhere else.
+  That sign change happens in ``fc.laws.altitude`` and nowhere else.
 * Control output: ``U1`` total thrust in N along -z_b, ``U2..U4`` torques in N·m
   about the body x, y, z axes. (The thesis's U2..U4 are force differences; the
   conversion to torques lives in the mixer's allocation matrix.)

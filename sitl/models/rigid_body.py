@@ -23,8 +23,17 @@ ERRATA eq. 3-11), and the world frame is NED.
 
 Without motor lag (``motor_lag=False`` or ``airframe.motor_tau_s == 0``) the rotor
 speed *is* the command: the derivative uses ``omega_cmd`` for the forces and returns
-ω̇ = 0; the caller (``sitl.plant.Plant``) copies the command into the rotor states
-so the reported speeds are the ones that acted.
+ω̇ = 0; the caller (the plant's sub-step loop, ``sitl.plant_kernel.substeps``) copies
+the command into the rotor states so the reported speeds are the ones that acted.
+
+One source (``vehicle.jit``): ``derivative`` and ``normalize`` are the model, written
+once as ``@jitable`` kernels on flat float buffers with offsets (a Python list or a
+float64 array: the Python backend runs them as they stand, the numba backend compiles
+them into ``sitl.plant_kernel.plant_tick`` and ``sitl.batch.batch_step``). Their
+parameters are the model block of the plant's packed parameter array (the ``P_*``
+indices below, ``RigidBodyParams.packed``). ``state_derivative`` and
+``normalize_quaternion`` are the same kernels behind a sequence interface (tests,
+``sitl.integrator.rk4_step``).
 """
 from __future__ import annotations
 
@@ -35,6 +44,7 @@ from typing import Sequence
 from vehicle.airframe import THESIS_AIRFRAME, Airframe
 from vehicle.frames import euler_to_quat, quat_to_euler
 from vehicle.geometry import PLUS, FrameGeometry
+from vehicle.jit import jitable
 from vehicle.plant_link import new_vehicle_state
 from vehicle.types import VehicleState
 
@@ -42,6 +52,14 @@ from sitl.models.rotors import rotor_coefficients
 
 STATE_SIZE = 17
 ROTOR_SLICE = slice(13, 17)
+
+# the model block of the packed parameters (sitl.plant_kernel.pack_params puts it first)
+P_KP_M, P_G, P_KFX, P_KFY, P_KFZ = 0, 1, 2, 3, 4   # Kp/m, g, Kft/m (x, y, z)
+P_IX, P_IY, P_IZ, P_IXI, P_IYI, P_IZI = 5, 6, 7, 8, 9, 10   # J and 1/J
+P_KAX, P_KAY, P_KAZ, P_INV_TAU = 11, 12, 13, 14    # Kfa; 1/τ_motor (0: no lag)
+P_AKP = 15                                         # 4 per-rotor Kp factors a_i
+P_ROT = 19                                         # 4 rotors x (kx, ky, kz, kh)
+N_MODEL = P_ROT + 16
 
 
 @dataclass(frozen=True, slots=True)
@@ -52,12 +70,13 @@ class RigidBodyParams:
     geometry: rotor table (``vehicle.geometry``).
     motor_lag: apply the first-order lag ``airframe.motor_tau_s``; False (or τ = 0):
         the rotor speed is the command.
+    ``packed``: the model block of the kernels' parameters (``P_*`` layout), built once.
     """
 
     airframe: Airframe = THESIS_AIRFRAME
     geometry: FrameGeometry = PLUS
     motor_lag: bool = True
-    _c: tuple = field(init=False, repr=False, compare=False)
+    packed: tuple = field(init=False, repr=False, compare=False)
 
     @property
     def has_lag(self) -> bool:
@@ -65,77 +84,103 @@ class RigidBodyParams:
 
     def __post_init__(self) -> None:
         a = self.airframe
-        rc = rotor_coefficients(a, self.geometry)
         m = a.mass_kg
-        object.__setattr__(self, "_c", (
+        p = [0.0] * N_MODEL
+        p[P_KP_M:P_INV_TAU + 1] = (
             a.kp_n_s2_rad2 / m, a.gravity_m_s2,
             a.kftx_n_s_m / m, a.kfty_n_s_m / m, a.kftz_n_s_m / m,
-            rc[0], rc[1], rc[2], rc[3],
             a.ix_kg_m2, a.iy_kg_m2, a.iz_kg_m2,
             1.0 / a.ix_kg_m2, 1.0 / a.iy_kg_m2, 1.0 / a.iz_kg_m2,
             a.kfax_nm_s2_rad2, a.kfay_nm_s2_rad2, a.kfaz_nm_s2_rad2,
-            1.0 / a.motor_tau_s if self.has_lag else 0.0,
-            *a.rotor_kp_scale,
-        ))
+            1.0 / a.motor_tau_s if self.has_lag else 0.0)
+        p[P_AKP:P_AKP + 4] = a.rotor_kp_scale
+        for i, rc in enumerate(rotor_coefficients(a, self.geometry)):
+            p[P_ROT + 4 * i:P_ROT + 4 * i + 4] = rc
+        object.__setattr__(self, "packed", tuple(float(v) for v in p))
+
+
+@jitable
+def derivative(x, xo, c, co, p, out, oo):
+    """ẋ of the rigid-body model (module docstring) into out[oo:oo + 17].
+
+    x[xo:xo + 17]: the state; c[co:co + 4]: the rotor speed commands, rad/s; p: the
+    packed parameters (``P_*``). Plain indexing on floats: called four times per RK4
+    sub-step, in Python on lists.
+    """
+    kp_m = p[P_KP_M]
+    vn, ve, vd = x[xo + 3], x[xo + 4], x[xo + 5]
+    qw, qx, qy, qz = x[xo + 6], x[xo + 7], x[xo + 8], x[xo + 9]
+    pr, qr, rr = x[xo + 10], x[xo + 11], x[xo + 12]
+    inv_tau = p[P_INV_TAU]
+    if inv_tau != 0.0:
+        w1, w2, w3, w4 = x[xo + 13], x[xo + 14], x[xo + 15], x[xo + 16]
+        dw1 = (c[co] - w1) * inv_tau
+        dw2 = (c[co + 1] - w2) * inv_tau
+        dw3 = (c[co + 2] - w3) * inv_tau
+        dw4 = (c[co + 3] - w4) * inv_tau
+    else:   # no lag: the rotor speed is the command
+        w1, w2, w3, w4 = c[co], c[co + 1], c[co + 2], c[co + 3]
+        dw1 = dw2 = dw3 = dw4 = 0.0
+    f1, f2, f3, f4 = w1 * abs(w1), w2 * abs(w2), w3 * abs(w3), w4 * abs(w4)
+    # -ΣF/m (a_i = 1.0: exact)
+    k = -kp_m * (p[P_AKP] * f1 + p[P_AKP + 1] * f2 + p[P_AKP + 2] * f3 + p[P_AKP + 3] * f4)
+    # v̇ = R_nb·(0,0,-ΣF)/m + g·e_z - Kft⊙v/m; R_nb·e_z from the quaternion (3-2, 3-8..3-10)
+    an = k * 2.0 * (qx * qz + qw * qy) - p[P_KFX] * vn
+    ae = k * 2.0 * (qy * qz - qw * qx) - p[P_KFY] * ve
+    ad = k * (1.0 - 2.0 * (qx * qx + qy * qy)) + p[P_G] - p[P_KFZ] * vd
+    # body torques from the rotor table (3-11, 3-12)
+    R = P_ROT
+    tx = p[R + 0] * f1 + p[R + 4] * f2 + p[R + 8] * f3 + p[R + 12] * f4
+    ty = p[R + 1] * f1 + p[R + 5] * f2 + p[R + 9] * f3 + p[R + 13] * f4
+    tz = p[R + 2] * f1 + p[R + 6] * f2 + p[R + 10] * f3 + p[R + 14] * f4
+    hr = p[R + 3] * w1 + p[R + 7] * w2 + p[R + 11] * w3 + p[R + 15] * w4
+    # L = J·Ω + (0, 0, h_r);  J·Ω̇ = τ - Ω × L - Kfa⊙Ω|Ω|  (3-4, 3-13)
+    lx, ly, lz = p[P_IX] * pr, p[P_IY] * qr, p[P_IZ] * rr + hr
+    dp = (tx - (qr * lz - rr * ly) - p[P_KAX] * pr * abs(pr)) * p[P_IXI]
+    dq = (ty - (rr * lx - pr * lz) - p[P_KAY] * qr * abs(qr)) * p[P_IYI]
+    dr = (tz - (pr * ly - qr * lx) - p[P_KAZ] * rr * abs(rr)) * p[P_IZI]
+    out[oo] = vn                                      # ζ̇ = v (3-1)
+    out[oo + 1] = ve
+    out[oo + 2] = vd
+    out[oo + 3] = an
+    out[oo + 4] = ae
+    out[oo + 5] = ad
+    out[oo + 6] = 0.5 * (-qx * pr - qy * qr - qz * rr)    # q̇ = ½ q ⊗ (0, Ω) (3-3)
+    out[oo + 7] = 0.5 * (qw * pr + qy * rr - qz * qr)
+    out[oo + 8] = 0.5 * (qw * qr + qz * pr - qx * rr)
+    out[oo + 9] = 0.5 * (qw * rr + qx * qr - qy * pr)
+    out[oo + 10] = dp
+    out[oo + 11] = dq
+    out[oo + 12] = dr
+    out[oo + 13] = dw1
+    out[oo + 14] = dw2
+    out[oo + 15] = dw3
+    out[oo + 16] = dw4
+
+
+@jitable
+def normalize(x, xo):
+    """Renormalise q_nb (x[xo + 6:xo + 10]) in place after an integration step."""
+    qw, qx, qy, qz = x[xo + 6], x[xo + 7], x[xo + 8], x[xo + 9]
+    n = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
+    if n > 0.0 and math.isfinite(n):
+        x[xo + 6], x[xo + 7], x[xo + 8], x[xo + 9] = qw / n, qx / n, qy / n, qz / n
+    else:  # cannot happen with finite inputs; never let a bad quaternion through
+        x[xo + 6], x[xo + 7], x[xo + 8], x[xo + 9] = 1.0, 0.0, 0.0, 0.0
 
 
 def state_derivative(x: Sequence[float], omega_cmd: Sequence[float],
                      params: RigidBodyParams) -> list[float]:
-    """ẋ of the rigid-body model (module docstring); omega_cmd: rotor speed commands, rad/s.
-
-    Plain floats, no numpy: it is called four times per RK4 step.
-    """
-    (kp_m, g, kfx, kfy, kfz, r1, r2, r3, r4, ix, iy, iz, ixi, iyi, izi,
-     kax, kay, kaz, inv_tau, a1, a2, a3, a4) = params._c
-    (_, _, _, vn, ve, vd, qw, qx, qy, qz, p, q, r, w1, w2, w3, w4) = x
-    c1, c2, c3, c4 = omega_cmd
-    if inv_tau:
-        dw1, dw2, dw3, dw4 = (c1 - w1) * inv_tau, (c2 - w2) * inv_tau, (c3 - w3) * inv_tau, (c4 - w4) * inv_tau
-    else:
-        w1, w2, w3, w4 = c1, c2, c3, c4
-        dw1 = dw2 = dw3 = dw4 = 0.0
-    f1, f2, f3, f4 = w1 * abs(w1), w2 * abs(w2), w3 * abs(w3), w4 * abs(w4)
-    k = -kp_m * (a1 * f1 + a2 * f2 + a3 * f3 + a4 * f4)  # -ΣF/m (a_i = 1.0: exact)
-    # v̇ = R_nb·(0,0,-ΣF)/m + g·e_z - Kft⊙v/m; R_nb·e_z from the quaternion
-    an = k * 2.0 * (qx * qz + qw * qy) - kfx * vn
-    ae = k * 2.0 * (qy * qz - qw * qx) - kfy * ve
-    ad = k * (1.0 - 2.0 * (qx * qx + qy * qy)) + g - kfz * vd
-    # body torques from the rotor table
-    tx = r1[0] * f1 + r2[0] * f2 + r3[0] * f3 + r4[0] * f4
-    ty = r1[1] * f1 + r2[1] * f2 + r3[1] * f3 + r4[1] * f4
-    tz = r1[2] * f1 + r2[2] * f2 + r3[2] * f3 + r4[2] * f4
-    hr = r1[3] * w1 + r2[3] * w2 + r3[3] * w3 + r4[3] * w4
-    # L = J·Ω + (0, 0, h_r);  J·Ω̇ = τ - Ω × L - Kfa⊙Ω|Ω|
-    lx, ly, lz = ix * p, iy * q, iz * r + hr
-    dp = (tx - (q * lz - r * ly) - kax * p * abs(p)) * ixi
-    dq = (ty - (r * lx - p * lz) - kay * q * abs(q)) * iyi
-    dr = (tz - (p * ly - q * lx) - kaz * r * abs(r)) * izi
-    # q̇ = ½ q ⊗ (0, Ω)
-    dqw = 0.5 * (-qx * p - qy * q - qz * r)
-    dqx = 0.5 * (qw * p + qy * r - qz * q)
-    dqy = 0.5 * (qw * q + qz * p - qx * r)
-    dqz = 0.5 * (qw * r + qx * q - qy * p)
-    return [vn, ve, vd, an, ae, ad, dqw, dqx, dqy, dqz, dp, dq, dr, dw1, dw2, dw3, dw4]
+    """ẋ of the rigid-body model (``derivative``) as a list; omega_cmd: rad/s."""
+    out = [0.0] * STATE_SIZE
+    derivative(x, 0, omega_cmd, 0, params.packed, out, 0)
+    return out
 
 
 def normalize_quaternion(x: list[float]) -> list[float]:
-    """Renormalise q_nb (x[6:10]) in place after an integration step; returns x."""
-    qw, qx, qy, qz = x[6], x[7], x[8], x[9]
-    n = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
-    if n > 0.0 and math.isfinite(n):
-        x[6], x[7], x[8], x[9] = qw / n, qx / n, qy / n, qz / n
-    else:  # cannot happen with finite inputs; never let a bad quaternion through
-        x[6], x[7], x[8], x[9] = 1.0, 0.0, 0.0, 0.0
+    """``normalize`` of a whole state list, in place; returns x (an ``rk4_step`` post hook)."""
+    normalize(x, 0)
     return x
-
-
-def vertical_thrust_n(x: Sequence[float], params: RigidBodyParams) -> float:
-    """Upward (−d) component of the total rotor thrust for state x, N (uses the rotor states)."""
-    kp = params.airframe.kp_n_s2_rad2
-    thrust = kp * sum(a * (w * abs(w)) for a, w in zip(params.airframe.rotor_kp_scale,
-                                                        x[ROTOR_SLICE]))
-    qx, qy = x[7], x[8]
-    return thrust * (1.0 - 2.0 * (qx * qx + qy * qy))
 
 
 def to_vehicle_state(x: Sequence[float], t: float, on_ground: bool = False) -> VehicleState:

@@ -1,4 +1,4 @@
-"""Altitude law (fc.altitude): Lyapunov derivative from first principles, tilt, freeze, projection.
+"""Altitude law (fc.laws.altitude): Lyapunov derivative from first principles, tilt, freeze, projection.
 
 Model (z up):  ḣ = v + ε·h,   v̇ = cosφ·cosθ·U1/m - g.
 Error coordinates (written out again here, not imported):
@@ -15,7 +15,7 @@ import sys
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from fc.altitude import AltitudeGains, altitude_law
+from fc.laws.altitude import AltitudeGains, altitude_law
 from vehicle.types import Reference
 
 M = 0.486
@@ -27,7 +27,7 @@ fin = lambda lo, hi: st.floats(lo, hi, allow_nan=False, allow_infinity=False)  #
 
 def lyapunov_residual(h, v, phi, theta, ref, e1_old, e2_old, e1_new, e2_new, u1, eps_true,
                       c1, c2, lam, dt, two_estimates):
-    """(V̇, expected V̇, tolerance) computed independently of fc.altitude."""
+    """(V̇, expected V̇, tolerance) computed independently of fc.laws.altitude."""
     hr, hr_d, hr_dd = ref.value, ref.rate, ref.accel
     z1 = h - hr
     v1 = -c1 * z1 - e1_old * h

@@ -1,4 +1,4 @@
-"""Angle law (fc.attitude): Lyapunov derivative from first principles, freeze, projection.
+"""Angle law (fc.laws.attitude): Lyapunov derivative from first principles, freeze, projection.
 
 Model:  ẋ_a = x_b,  ẋ_b = (coupling + τ)/I + ϑ·x_a
     z_a = x_a - r,  v = -c_a·z_a,  z_b = x_b - v - ṙ
@@ -12,7 +12,7 @@ import sys
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from fc.attitude import AngleGains, angle_law
+from fc.laws.attitude import AngleGains, angle_law
 from vehicle.types import Reference
 
 EPS_MACH = sys.float_info.epsilon

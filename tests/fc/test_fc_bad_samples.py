@@ -8,8 +8,8 @@ import pytest
 
 from fc.backend import numba_available
 from fc.commands import Arm, SetMode, FlightMode, Takeoff
-from fc.flight_controller import FlightController
-from fc.loop import FlightLoop
+from fc.runtime.flight_controller import FlightController
+from fc.runtime.loop import FlightLoop
 from fc.params import ParamStore
 from fcsim.inprocess_port import InProcessPlantPort
 from sitl import Plant

@@ -1,4 +1,4 @@
-"""Command filter (fc.command_filter): linear response vs scipy, derivative consistency, limits."""
+"""Command filter (fc.laws.command_filter): linear response vs scipy, derivative consistency, limits."""
 from __future__ import annotations
 
 import math
@@ -8,7 +8,7 @@ import pytest
 from hypothesis import given, settings, strategies as st
 from scipy import signal
 
-from fc.command_filter import FilterState, command_filter_step, sqrt_controller
+from fc.laws.command_filter import FilterState, command_filter_step, sqrt_controller
 
 DT = 1e-3
 fin = lambda lo, hi: st.floats(lo, hi, allow_nan=False, allow_infinity=False)  # noqa: E731

@@ -3,7 +3,8 @@ import math
 
 import pytest
 
-from fc.commander import Commander, ControlFeedback, FlyPosition, MotorsIdle, MotorsOff
+from fc.flight.commander import Commander
+from fc.flight.demands import ControlFeedback, FlyPosition, MotorsIdle, MotorsOff
 from fc.commands import (Arm, ConditionYaw, Disarm, FlightMode, GuidedTarget, ManualControl,
                          Result, SetMode, Takeoff)
 from fc.params import ParamStore

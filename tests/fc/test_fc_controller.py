@@ -1,4 +1,4 @@
-"""Controller contracts (fc.controller, fc.pid): signature, determinism, hover, finiteness."""
+"""Controller contracts (fc.laws.controller, fc.laws.pid): signature, determinism, hover, finiteness."""
 from __future__ import annotations
 
 import dataclasses
@@ -8,11 +8,11 @@ import math
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from fc.controller import (CONTROLLERS, backstepping_step, initial_memory,
+from fc.laws.controller import (CONTROLLERS, backstepping_step, initial_memory,
                            position_control_step)
-from fc.estimates import AdaptiveEstimates
+from fc.laws.estimates import AdaptiveEstimates
 from fc.params import ControllerGains, ParamStore, controller_gains
-from fc.pid import PidGains, PidMemory, pid_step
+from fc.laws.pid import PidGains, PidMemory, pid_step
 from vehicle.airframe import THESIS_AIRFRAME as A
 from vehicle.types import (AttitudeAltitudeTarget, MixerLimits, NO_LIMITS, PositionSetpoint,
                            Reference, SensorSample)

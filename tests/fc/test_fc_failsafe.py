@@ -1,11 +1,11 @@
-"""Failsafe decisions (fc.failsafe): GCS heartbeat, battery, geofence."""
+"""Failsafe decisions (fc.safety.failsafe): GCS heartbeat, battery, geofence."""
 import math
 
 import pytest
 
-from fc.commander import ControlFeedback
+from fc.flight.demands import ControlFeedback
 from fc.commands import FlightMode
-from fc.failsafe import FailsafeState, Situation, check_battery, check_fence, check_gcs
+from fc.safety.failsafe import FailsafeState, Situation, check_battery, check_fence, check_gcs
 from fc.params import ParamStore
 from vehicle.types import SensorSample
 
@@ -132,7 +132,7 @@ def test_fence_altitude_and_radius_breach_then_clear():
 
 # ---------------------------------------------------------------- check rates (Commander)
 def _flying_commander(**params):
-    from fc.commander import Commander
+    from fc.flight.commander import Commander
     from fc.commands import Arm, SetMode, Takeoff
     c = Commander(ParamStore(overrides=params))
     c.step(sample(0.0, pos=(0.0, 0.0, 0.0)))

@@ -1,14 +1,16 @@
-"""Hover thrust learning (fc.hover, MOT_THST_HOVER / MOT_HOVER_LEARN) and the throttle curve."""
+"""Hover thrust learning (fc.safety.hover, MOT_THST_HOVER / MOT_HOVER_LEARN) and the throttle curve."""
 import math
 
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from fc.commander import Commander, ControlFeedback, FlyAttitude
+from fc.flight.commander import Commander
+from fc.flight.demands import ControlFeedback, FlyAttitude
 from fc.commands import Arm, Disarm, FlightMode, ManualControl, SetMode, Takeoff
-from fc.flight_controller import FlightController
-from fc.hover import (HOVER_MAX, HOVER_MIN, HOVER_TC_S, hover_learning_allowed, learn_hover,
+from fc.runtime.flight_controller import FlightController
+from fc.laws.layout import P_MASS
+from fc.safety.hover import (HOVER_MAX, HOVER_MIN, HOVER_TC_S, hover_learning_allowed, learn_hover,
                       non_takeoff_throttle, pilot_throttle)
 from fc.params import HOVER_DEFAULT, ParamStore, hover_prior
 from fc.status import LandedState
@@ -58,7 +60,7 @@ def test_prior_is_the_controllers_airframe():
     # the law's mass is then the model's, to the bit, for the nominal airframe
     fc = FlightController(ParamStore(), THESIS_AIRFRAME)
     fc._hover_mass()
-    assert fc._law_model.mass_kg == THESIS_AIRFRAME.mass_kg
+    assert fc._params_arr[P_MASS] == THESIS_AIRFRAME.mass_kg
 
 
 def _hovering(params=None, t_end=30.0, thrust=0.30, saved=None):

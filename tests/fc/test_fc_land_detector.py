@@ -1,4 +1,4 @@
-"""The land detector (fc.land_detector) and the commander's use of it, with no plant."""
+"""The land detector (fc.safety.land_detector) and the commander's use of it, with no plant."""
 import math
 
 import numpy as np
@@ -7,9 +7,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy import signal
 
-from fc.commander import Commander, ControlFeedback, MotorsIdle
+from fc.flight.commander import Commander
+from fc.flight.demands import ControlFeedback, MotorsIdle
 from fc.commands import Arm, FlightMode, GuidedTarget, SetMode, Takeoff
-from fc.land_detector import (LAND_ACCEL_TAU_S, LAND_DETECTOR_TRIGGER_S, LandDetector,
+from fc.safety.land_detector import (LAND_ACCEL_TAU_S, LAND_DETECTOR_TRIGGER_S, LandDetector,
                               landed_criteria)
 from fc.params import ParamStore
 from fc.status import LandedState

@@ -1,8 +1,8 @@
-"""fc.loop.FlightLoop: status snapshots only for the links that read them; timing at speedup 0."""
+"""fc.runtime.loop.FlightLoop: status snapshots only for the links that read them; timing at speedup 0."""
 from fc.commands import Arm, FlightMode, SetMode, Takeoff
-from fc.flight_controller import FlightController
-from fc.loop import STATUS_EVERY, FlightLoop
-from fc.plant_port import PlantLostError
+from fc.runtime.flight_controller import FlightController
+from fc.runtime.loop import STATUS_EVERY, FlightLoop
+from fc.runtime.plant_port import PlantLostError
 from fc.params import ParamStore
 from fcsim.inprocess_port import InProcessPlantPort
 from fcsim.scenario import ScenarioLink, TimedCommand
@@ -76,8 +76,8 @@ def test_lazy_link_gets_this_tick_s_snapshot_on_demand_only():
 def test_timing_snapshot_is_that_of_the_whole_window_sorted(monkeypatch):
     import random
 
-    import fc.loop as loop_mod
-    from fc.loop import TimingMeter
+    import fc.runtime.loop as loop_mod
+    from fc.runtime.loop import TimingMeter
     monkeypatch.setattr(loop_mod, "LATENESS_WINDOW", 1000)
     rng = random.Random(5)
     m = TimingMeter(0.002)

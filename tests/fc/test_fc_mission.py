@@ -3,10 +3,11 @@ import math
 
 from hypothesis import given, settings, strategies as st
 
-from fc.command_filter import sqrt_controller
-from fc.commander import FlyPosition
-from fc.mission import Descend, MissionExecutor, MissionStep
-from fc.mission_items import Mission, MissionCmd as C, MissionItem
+from fc.laws.command_filter import sqrt_controller
+from fc.flight.demands import FlyPosition
+from fc.flight.mission import MissionExecutor
+from fc.flight.mission_types import Descend, MissionStep
+from fc.flight.mission_items import Mission, MissionCmd as C, MissionItem
 from fc.params import ParamStore
 from vehicle.frames import wrap_pi
 from vehicle.types import SensorSample

@@ -10,7 +10,7 @@ import time
 
 import pytest
 
-from fc.plant_port import PlantLostError, PlantPort, UdpPlantPort
+from fc.runtime.plant_port import PlantLostError, PlantPort, UdpPlantPort
 from sitl.process import running
 from vehicle.airframe import THESIS_AIRFRAME as A
 from vehicle.plant_link import decode, encode_state

@@ -1,4 +1,4 @@
-"""Outer position loop (fc.position): tilt geometry and the horizontal P/PI cascade."""
+"""Outer position loop (fc.laws.position): tilt geometry and the horizontal P/PI cascade."""
 from __future__ import annotations
 
 import math
@@ -8,7 +8,7 @@ import pytest
 from hypothesis import assume, given, settings, strategies as st
 
 from fc.params import PositionGains
-from fc.position import PositionMemory, horizontal_accel, tilt_from_accel
+from fc.laws.position import PositionMemory, horizontal_accel, tilt_from_accel
 from vehicle.frames import rotation_nb
 from vehicle.types import PositionSetpoint, SensorSample
 

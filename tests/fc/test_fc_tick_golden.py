@@ -10,7 +10,7 @@ moves a digest, recompute them with ``python tests/fc/test_fc_tick_golden.py``
 and paste the new values, after checking the flights are still right.
 
 The scenarios the compiled control laws cover (``FlightController`` and
-``position_tick``) run on both backends, "python" and "numba" (``fc.laws_jit``),
+``position_tick``) run on both backends, "python" and "numba" (the same functions compiled),
 against the *same* digests: the numba backend is bit-identical. The numba variant is
 skipped only when numba is not importable.
 """
@@ -23,9 +23,9 @@ import pytest
 from fc.backend import numba_available
 from fc.commands import (Arm, AttitudeTarget, FlightMode, GuidedTarget, LoadMission,
                          ManualControl, SetMode, Takeoff)
-from fc.flight_controller import FlightController
-from fc.loop import FlightLoop
-from fc.mission_items import Mission, MissionCmd, MissionItem
+from fc.runtime.flight_controller import FlightController
+from fc.runtime.loop import FlightLoop
+from fc.flight.mission_items import Mission, MissionCmd, MissionItem
 from fc.params import ParamStore, controller_gains
 from fcsim.closed_loop import SimConfig, position_tick, simulate
 from fcsim.inprocess_port import InProcessPlantPort

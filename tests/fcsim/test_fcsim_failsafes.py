@@ -2,8 +2,8 @@
 import math
 
 from fc.commands import Arm, FlightMode, GuidedTarget, SetMode, Takeoff
-from fc.flight_controller import FlightController
-from fc.loop import FlightLoop
+from fc.runtime.flight_controller import FlightController
+from fc.runtime.loop import FlightLoop
 from fc.params import ParamStore
 from fc.status import LandedState
 from fcsim.inprocess_port import InProcessPlantPort

@@ -5,8 +5,8 @@ import pytest
 
 from fc.commands import (Arm, AttitudeTarget, FlightMode, GuidedTarget, Land, ManualControl,
                          SetMode, Takeoff)
-from fc.flight_controller import FlightController
-from fc.loop import FlightLoop
+from fc.runtime.flight_controller import FlightController
+from fc.runtime.loop import FlightLoop
 from fc.params import ParamStore
 from fc.status import LandedState
 from fcsim.inprocess_port import InProcessPlantPort
@@ -104,7 +104,7 @@ def test_brake_holds_position(mode):
 
 
 def _square_mission():
-    from fc.mission_items import Mission, MissionCmd, MissionItem
+    from fc.flight.mission_items import Mission, MissionCmd, MissionItem
     pts = [(10.0, 0.0, -5.0), (10.0, 10.0, -5.0), (0.0, 10.0, -5.0)]
     items = [MissionItem(1, MissionCmd.NAV_TAKEOFF, (0.0, 0.0, -5.0), keep_xy=True)]
     items += [MissionItem(i + 2, MissionCmd.NAV_WAYPOINT, p) for i, p in enumerate(pts)]

@@ -6,7 +6,7 @@ import sys
 import pytest
 
 from test_fcsim_sitl_determinism import _fly  # the same scenario and fc-sim invocation
-from vehicle.shm_link import shm_supported
+from vehicle.shm_file import shm_supported
 
 pytestmark = pytest.mark.skipif(not shm_supported(),
                                 reason="shm plant link needs x86-64 and /dev/shm")

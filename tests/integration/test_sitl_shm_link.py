@@ -8,7 +8,7 @@ import pytest
 
 from conftest import client, free_udp_port, mavutil, wait_for
 from test_sitl_processes import _wait_gone
-from vehicle.shm_link import SHM_DIR, shm_supported
+from vehicle.shm_file import SHM_DIR, shm_supported
 
 MAV = mavutil.mavlink
 

@@ -21,7 +21,7 @@ from hypothesis import HealthCheck, given, settings, strategies as st
 from mavlink_bridge.dialect import mavlink as ml, mavutil, packer  # sets MAVLINK20 first
 from fc.commands import ACCEPTED, CommandResult, LoadMission
 from fc.params import ParamStore
-from mavlink_bridge import bridge as bridge_mod
+from mavlink_bridge import links as links_mod
 from mavlink_bridge.bridge import MavlinkBridge
 from test_bridge_sockets import HOME, fixed_status, free_udp_port, wait_ack
 
@@ -360,7 +360,7 @@ def test_flood_does_not_stall_the_loop():
           f" us max {lateness[-1] * 1e6:.0f} us; handled {handled} messages, "
           f"{b.stats['datagrams']} datagrams, bad {b.stats['bad']}, refused {b.stats['refused']}, "
           f"ignored_other_target {b.stats['ignored_other_target']}, "
-          f"cap {bridge_mod.MAX_MESSAGES_PER_POLL}/poll; poll CPU p99 "
+          f"cap {links_mod.MAX_MESSAGES_PER_POLL}/poll; poll CPU p99 "
           f"{poll_cpu[int(len(poll_cpu) * 0.99)] * 1e6:.0f} us max {poll_cpu[-1] * 1e6:.0f} us")
     assert rec.violations == [] and b.stats["errors"] == 0
     assert handled > 1000, "the bridge stopped reading"

@@ -17,11 +17,12 @@ import pytest
 
 from mavlink_bridge.dialect import mavlink as ml, mavutil, packer  # MAVLINK20 before connections
 from fc.commands import (ACCEPTED, ClearMission, FlightMode, LoadMission, SetCurrentItem, StartMission)
-from fc.mission_items import Mission, MissionCmd
+from fc.flight.mission_items import Mission, MissionCmd
 from fc.status import FlightStatus, LandedState, SystemStatus
 from mavlink_bridge import inbound
 from mavlink_bridge.mission_codec import ItemError, StoredItem, float_location_e7, store_item
-from mavlink_bridge.missions import MissionServer, decode_item
+from mavlink_bridge.mission_decode import decode_item
+from mavlink_bridge.missions import MissionServer
 from mavlink_bridge.streams import STREAM_GROUPS, StreamScheduler
 from mavlink_bridge.telemetry import ENCODERS, TelemetryContext
 from pymavlink import mavwp

@@ -324,9 +324,8 @@ def test_numba_batch_is_the_scalar_plant_bit_for_bit(airframe, geometry, substep
     ref = BatchPlant.from_states(states, airframe, geometry, substeps)
     plants = [Plant(airframe=airframe, geometry=geometry, substeps=substeps, initial=s,
                     battery=None) for s in states]
-    assert jit.backend == "numba" and ref.backend == "numpy"
+    assert jit.backend == "numba" and ref.backend == "python"
     phase = np.arange(4 * n, dtype=float).reshape(n, 4)
-    worst = 0.0
     landings = 0
     for k in range(1000):
         t = k * DT
@@ -342,10 +341,9 @@ def test_numba_batch_is_the_scalar_plant_bit_for_bit(airframe, geometry, substep
             p.advance(cmd[i].tolist(), DT)
             assert np.array_equal(np.array(p._x), x[i]) and p.on_ground == jit.on_ground[i]
         landings += int(np.sum(jit.on_ground & ~was))
-        worst = max(worst, float(np.max(np.abs(x - r) / np.maximum(1.0, np.abs(r)))))
+        assert np.array_equal(x, r)                          # compiled = interpreted
         assert np.array_equal(jit.on_ground, ref.on_ground)
         assert np.array_equal(jit.command_rad_s, ref.command_rad_s)
-    assert worst <= 1e-12
     assert landings >= 1 and not jit.on_ground[0]            # vehicle 0 lifted off
     assert np.array_equal(jit.time_s, ref.time_s)
     assert jit.to_state(2) == plants[2].state
@@ -361,7 +359,7 @@ def test_numba_batch_api_and_non_contiguous_input():
     b.step(wide, DT)
     a = BatchPlant(3)
     a.step(np.full((3, 4), 1.3 * H), DT)
-    np.testing.assert_allclose(b.state, a.state, rtol=0, atol=1e-12)
+    assert np.array_equal(b.state, a.state)
     before = b.state.copy()
     b.step(np.full((3, 4), 0.5 * H), 0.0)                    # dt = 0: only the commands
     assert np.array_equal(b.state, before) and np.all(b.command_rad_s == 0.5 * H)
@@ -372,16 +370,12 @@ def test_numba_batch_api_and_non_contiguous_input():
 
 def test_batch_without_numba(monkeypatch):
     import sys
-    monkeypatch.setitem(sys.modules, "numba", None)
-    for mod in ("sitl.batch_jit", "sitl.models.rigid_body_jit"):
-        monkeypatch.delitem(sys.modules, mod, raising=False)
-    import sitl
-    import sitl.models
-    monkeypatch.delattr(sitl, "batch_jit", raising=False)
-    monkeypatch.delattr(sitl.models, "rigid_body_jit", raising=False)
-    assert BatchPlant(2, backend="auto").backend == "numpy"
+    monkeypatch.setitem(sys.modules, "numba", None)           # import numba -> ImportError
+    assert BatchPlant(2, backend="auto").backend == "python"
     with pytest.raises(ImportError, match="needs numba"):
         BatchPlant(2, backend="numba")
+    with pytest.raises(ValueError):
+        BatchPlant(2, backend="numpy")                        # gone: one formulation only
 
 
 # ----------------------------------------------------------- goldens, numba plant
@@ -395,3 +389,30 @@ def test_fc_golden_flight_with_the_numba_plant(monkeypatch):
     spec.loader.exec_module(golden)
     monkeypatch.setattr(golden, "Plant", functools.partial(Plant, backend="numba"))
     assert golden.digest_fc_attitude_modes() == golden.GOLDEN["fc_attitude_modes"]
+
+
+@pytest.mark.skipif(importlib.util.find_spec("numba") is None, reason="numba is not installed")
+def test_deferred_compile_plant_switches_between_steps_bit_identically(monkeypatch):
+    """The plant server's start: step on the python path while a thread loads the compiled
+    kernel, then switch between two steps (forced here after step 300). Every STATE
+    datagram equals the python plant's, before and after the switch."""
+    import threading
+    gate = threading.Event()
+    real = Plant._load_compiled
+    monkeypatch.setattr(Plant, "_load_compiled",
+                        lambda self, packed: (gate.wait(120.0), real(self, packed)))
+    ref = Plant("rigid_body", backend="python")
+    got = Plant("rigid_body", backend="numba", defer_compile=True)
+    assert got.backend == "numba" and not got.compiled_ready()
+    w = ref.airframe.hover_omega_rad_s
+    for k in range(800):
+        if k == 300:
+            assert not got.compiled_ready()
+            gate.set()
+            got._loader.join(120.0)
+        cmd = (w * 1.3, w * 1.29, w * 1.3, w * 1.28) if k < 500 else (w, w * 0.99, w, w)
+        ref.advance(cmd, 0.002)
+        got.advance(cmd, 0.002)
+        assert got.state_datagram(k) == ref.state_datagram(k), k
+        assert got.compiled_ready() == (k >= 300), k
+    assert -ref.state.pos_ned_m[2] > 0.1

@@ -80,3 +80,22 @@ def test_rigid_body_rk4_matches_dop853_with_motor_lag():
     assert np.max(np.abs(xr[:, 13] - xs[:, 13])) < 1e-6  # the lagged rotor speed too
     assert pos_err <= 1e-6, pos_err
     assert att_err <= 1e-6, att_err
+
+
+def test_plant_substeps_are_rk4_step_bit_for_bit():
+    """The plant's sub-step kernel (sitl.plant_kernel.substeps, what Plant and BatchPlant
+    integrate with) is the RK4 checked above: ``rk4_step`` of the same derivative with the
+    quaternion renormalised, under each step's held command, to the bit."""
+    from sitl.plant_kernel import SCRATCH_SIZE, pack_params, substeps
+    params = rigid_body.RigidBodyParams(motor_lag=True)
+    p = pack_params(params, ground=False).tolist()
+    q0 = euler_to_quat(0.05, -0.03, 0.2)
+    x0 = [0.0, 0.0, -10.0, 0.2, -0.1, 0.0, *q0, 0.1, -0.05, 0.1, *omega_of_t(0.0)]
+    ref, got, s = list(x0), list(x0), [0.0] * SCRATCH_SIZE
+    for i in range(1000):
+        w = omega_of_t(i * DT)
+        ref = rk4_step(lambda t, y: rigid_body.state_derivative(y, w, params), i * DT, ref, DT,
+                       rigid_body.normalize_quaternion)
+        substeps(got, 0, w, 0, s, 0, DT, 1, p, False)
+        assert got == ref, i
+    assert abs(quat_to_euler(*got[6:10])[0]) > 0.01     # it manoeuvred

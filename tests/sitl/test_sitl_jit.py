@@ -1,4 +1,5 @@
-"""The numba backend of the rigid-body plant against the plain-Python reference."""
+"""The rigid-body plant's one source (sitl.plant_kernel): compiled (numba) and interpreted
+(Python) paths agree to the bit; backend selection; Python never imports numba."""
 from __future__ import annotations
 
 import math
@@ -11,10 +12,10 @@ pytest.importorskip("numba")
 
 import numpy as np  # noqa: E402
 
-from fc.plant_port import UdpPlantPort  # noqa: E402
+from fc.runtime.plant_port import UdpPlantPort  # noqa: E402
 from sitl import Plant  # noqa: E402
-from sitl.models import rigid_body_jit as jit  # noqa: E402
 from sitl.models.rigid_body import RigidBodyParams  # noqa: E402
+from sitl.plant_kernel import SCRATCH_SIZE, pack_params, substeps  # noqa: E402
 from sitl.process import start, stop  # noqa: E402
 from vehicle.airframe import THESIS_AIRFRAME as A  # noqa: E402
 from vehicle.geometry import X  # noqa: E402
@@ -70,21 +71,17 @@ def test_backend_selection():
 
 
 @pytest.mark.parametrize("kw", CONFIGS, ids=["default", "sub3", "ideal", "x-sub2", "airborne"])
-def test_numba_matches_python_over_5s_manoeuvre(kw):
+def test_compiled_and_interpreted_agree_over_5s_manoeuvre(kw):
     ref = fly(Plant(backend="python", **kw))
     got = fly(Plant(backend="numba", **kw))
     grounded = [g for _, g, _, _ in ref]
     assert any(grounded) and not all(grounded)          # contact and lift-off both happen
     assert any(a and not b for a, b in zip(grounded, grounded[1:]))  # lift-off
     assert any(b and not a for a, b in zip(grounded, grounded[1:]))  # landing
-    worst = 0.0
-    for (xr, gr, _, _), (xg, gg, _, _) in zip(ref, got):
-        assert gr == gg
-        assert all(math.isfinite(v) for v in xg)
-        for a, b in zip(xr, xg):
-            worst = max(worst, abs(a - b) / max(abs(a), 1e-9))
-    assert worst <= 1e-12
-    # in practice the kernel mirrors the Python expression order: bit-identical
+    assert all(math.isfinite(v) for xg, *_ in got for v in xg)
+    # one source, fastmath=False: the same bits, not merely close
+    assert [x for x, *_ in got] == [x for x, *_ in ref]
+    assert [g for _, g, _, _ in got] == grounded
     assert [s for _, _, s, _ in got] == [s for _, _, s, _ in ref]
     assert [b for _, _, _, b in got] == [b for _, _, _, b in ref]
 
@@ -95,16 +92,27 @@ def test_numba_repeat_runs_bit_identical():
     assert [s for _, _, s, _ in a] == [s for _, _, s, _ in b]
 
 
-def test_kernel_direct_call_and_no_ground_variant():
-    p = RigidBodyParams()
-    pa = jit.pack_params(p)
-    x = np.array(Plant(initial=VehicleState(0.0, pos_ned_m=(0.0, 0.0, -0.001)))._x)
-    c = np.array([H * 0.5] * 4)
-    x_free = jit.rk4_steps(x, c, 0.05, 5, pa)           # no ground: falls through d = 0
-    x_gnd, on_ground = jit.plant_steps(x, c, 0.05, 5, pa)
-    assert x_free[2] > 0.0 and x_gnd[2] == 0.0 and on_ground
-    assert x[2] == -0.001                                # input not modified
-    assert abs(math.fsum(v * v for v in x_free[6:10]) - 1.0) < 1e-15
+@pytest.mark.parametrize("buffer", [list, np.array], ids=["list", "float64"])
+def test_substeps_kernel_with_and_without_ground(buffer):
+    """The sub-step kernel on a list (as the Python backend runs it) and on a float64 array."""
+    p = buffer(pack_params(RigidBodyParams()).tolist())
+    x0 = list(Plant(initial=VehicleState(0.0, pos_ned_m=(0.0, 0.0, -0.001)))._x)
+    c = buffer([H * 0.5] * 4)
+    free, gnd = buffer(x0), buffer(x0)
+    s = buffer([0.0] * SCRATCH_SIZE)
+    assert not substeps(free, 0, c, 0, s, 0, 0.05, 5, p, False)   # no ground: falls through
+    assert substeps(gnd, 0, c, 0, s, 0, 0.05, 5, p, True)
+    assert free[2] > 0.0 and gnd[2] == 0.0
+    assert abs(math.fsum(v * v for v in free[6:10]) - 1.0) < 1e-15
+
+
+def test_python_backend_never_imports_numba():
+    code = ("import sys, numpy as np; from sitl import Plant; from sitl.batch import BatchPlant; "
+            "p = Plant(backend='python'); p.step([300.0] * 4, 0.002); p.observation(); "
+            "BatchPlant(2).step(np.full((2, 4), 300.0), 0.002); "
+            "Plant('thesis').step([300.0] * 4, 0.002); "
+            "sys.exit('numba' in sys.modules)")
+    assert subprocess.run([sys.executable, "-c", code], timeout=60).returncode == 0
 
 
 def test_server_backend_numba_option():
@@ -135,10 +143,7 @@ def test_server_rejects_unknown_backend():
 
 
 def test_without_numba_auto_falls_back_and_numba_raises(monkeypatch):
-    import sitl.models
     monkeypatch.setitem(sys.modules, "numba", None)           # import numba -> ImportError
-    monkeypatch.delitem(sys.modules, "sitl.models.rigid_body_jit")
-    monkeypatch.delattr(sitl.models, "rigid_body_jit", raising=False)
-    assert Plant().backend == "python"
+    assert Plant(backend="auto").backend == "python"
     with pytest.raises(ImportError, match="needs numba"):
         Plant(backend="numba")

@@ -100,7 +100,7 @@ def test_battery_power_follows_the_kd_factors():
         (200.0 ** 3 + 1.2 * 210.0 ** 3 + 0.8 * 190.0 ** 3 + 205.0 ** 3) * 1e-7 / 0.8)
 
 
-@pytest.mark.parametrize("backend", ["numpy", "numba"])
+@pytest.mark.parametrize("backend", ["python", "numba"])
 def test_batch_plant_follows_the_python_plant_with_factors(backend):
     if backend == "numba":
         pytest.importorskip("numba")

@@ -10,12 +10,13 @@ import sys
 
 import pytest
 
-from fc.plant_port import PlantLostError, PlantPort
-from fc.shm_plant_port import ShmPlantPort
+from fc.runtime.plant_port import PlantLostError, PlantPort
+from fc.runtime.shm_plant_port import ShmPlantPort
 from sitl import Plant, SensorNoise, sense
 from sitl.process import running_shm
 from vehicle.airframe import THESIS_AIRFRAME as A
-from vehicle.shm_link import ShmChannel, _pid_alive, shm_supported
+from vehicle.shm_file import _pid_alive, shm_supported
+from vehicle.shm_link import ShmChannel
 
 pytestmark = pytest.mark.skipif(not shm_supported(), reason="shm link needs x86-64 and /dev/shm")
 
@@ -183,8 +184,8 @@ def test_flight_loop_plant_killed_while_links_are_served_is_plant_link_lost():
     import threading
 
     from fc.commands import Arm, FlightMode, SetMode, Takeoff
-    from fc.flight_controller import FlightController
-    from fc.loop import FlightLoop
+    from fc.runtime.flight_controller import FlightController
+    from fc.runtime.loop import FlightLoop
     from fc.params import ParamStore
     from fcsim.scenario import ScenarioLink, TimedCommand
 
@@ -233,7 +234,7 @@ def test_flight_loop_plant_killed_while_links_are_served_is_plant_link_lost():
 # stdout in a file, do one exchange, print the plant's pid, then wait to be killed.
 FC_STANDIN = r"""
 import subprocess, sys, time
-from fc.shm_plant_port import ShmPlantPort
+from fc.runtime.shm_plant_port import ShmPlantPort
 from vehicle.airframe import THESIS_AIRFRAME as A
 from vehicle.shm_link import ShmChannel
 ch = ShmChannel.create()

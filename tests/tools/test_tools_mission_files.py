@@ -40,6 +40,7 @@ def _load_tool():
 
 tool = _load_tool()
 import mavlink_link as tool_link  # noqa: E402  (tools/ is on sys.path now)
+import mission_geometry as geometry  # noqa: E402
 ml = mavutil.mavlink
 HOME = (-35.363261, 149.165230, 584.0)
 EXAMPLE_NAMES = ("square", "survey", "jump")
@@ -191,7 +192,7 @@ def test_examples_parse_and_twins_agree(name):
     for it in items[1:]:
         if it.command == ml.MAV_CMD_NAV_WAYPOINT:
             assert it.frame == ml.MAV_FRAME_GLOBAL_RELATIVE_ALT and it.z == 10.0
-            n, e = tool.ne_of(it.lat, it.lon, (home.lat, home.lon, home.z))
+            n, e = geometry.ne_of(it.lat, it.lon, (home.lat, home.lon, home.z))
             assert -1 <= n <= 41 and -1 <= e <= 21
 
 
@@ -200,7 +201,7 @@ def test_example_square_geometry():
     cmds = [it.command for it in items[1:]]
     assert cmds == [22, 16, 16, 16, 16, 20]
     home = items[0]
-    corners = [tool.ne_of(it.lat, it.lon, (home.lat, home.lon, home.z)) for it in items[2:6]]
+    corners = [geometry.ne_of(it.lat, it.lon, (home.lat, home.lon, home.z)) for it in items[2:6]]
     for (n, e), (n0, e0) in zip(corners, [(20, 0), (20, 20), (0, 20), (0, 0)]):
         assert abs(n - n0) < 0.2 and abs(e - e0) < 0.2
 
@@ -209,7 +210,7 @@ def test_example_jump_and_survey():
     jump = mf.read_mission(EXAMPLES / "jump.plan")
     assert [it.command for it in jump[1:]] == [22, 16, 16, 177, 16, 20]
     assert jump[4].param1 == 2 and jump[4].param2 == 2          # back to WP A (seq 2), twice
-    assert tool.expected_sequence(jump) == [1, 2, 3, 2, 3, 2, 3, 5, 6]
+    assert geometry.expected_sequence(jump) == [1, 2, 3, 2, 3, 2, 3, 5, 6]
     survey = mf.read_mission(EXAMPLES / "survey.plan")
     assert survey[2].command == ml.MAV_CMD_DO_CHANGE_SPEED and survey[2].param2 == 3.0
     assert sum(it.command == 16 for it in survey[1:]) == 8 and survey[-1].command == 21
@@ -219,7 +220,7 @@ def test_cross_track():
     import numpy as np
     poly = np.array([(0.0, 0.0), (10.0, 0.0), (10.0, 10.0)])
     pts = np.array([(5.0, 1.0), (12.0, 5.0), (-3.0, 0.0), (10.0, 10.0)])
-    assert np.allclose(tool.cross_track(pts, poly), [1.0, 2.0, 3.0, 0.0])
+    assert np.allclose(geometry.cross_track(pts, poly), [1.0, 2.0, 3.0, 0.0])
 
 
 # ---------------------------------------------------------------- protocol

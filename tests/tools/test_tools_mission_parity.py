@@ -2,14 +2,13 @@
 
 * ``mission_stored.ardupilot_stored``: the upload/download normalisation, against a
   25-item upload and its download recorded on ArduCopter 4.7.0-dev SITL (2598e9d4);
-* ``mission.Progress``: completion from MISSION_ITEM_REACHED / MISSION_CURRENT / the
+* ``mission_progress.Progress``: completion from MISSION_ITEM_REACHED / MISSION_CURRENT / the
   disarm, against the event order of two ArduCopter SITL flights (an RTL ending, a LAND
   ending) and the survey example.
 All pure: no sockets, no vehicle.
 """
 from __future__ import annotations
 
-import importlib.util
 import math
 import os
 import sys
@@ -24,22 +23,12 @@ ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT / "tools"))
 import mission_files as mf  # noqa: E402
 import mission_stored as ms  # noqa: E402
+from mission_geometry import expected_sequence, flown_sequence  # noqa: E402
+from mission_progress import Progress  # noqa: E402
 
 ml = mavutil.mavlink
 NAN = math.nan
 
-
-def _load_tool():
-    if "mission_tool" in sys.modules:       # test_tools_mission_files.py loaded it already
-        return sys.modules["mission_tool"]
-    spec = importlib.util.spec_from_file_location("mission_tool", ROOT / "tools" / "mission.py")
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules["mission_tool"] = mod
-    spec.loader.exec_module(mod)
-    return mod
-
-
-tool = _load_tool()
 
 # (seq, frame, cmd, autocontinue, p1, p2, p3, p4, x, y, z): the MISSION_ITEM_INTs uploaded
 # to the SITL over MAVLink 2, and the MISSION_ITEM_INTs it gave back on download.
@@ -165,15 +154,15 @@ TAKEOFF, WP, RTL, LAND, SPEED, JUMP = 22, 16, 20, 21, 178, 177
 
 def test_flown_sequence_unrolls_jumps():
     jump = mf.read_mission(ROOT / "examples" / "jump.plan")
-    assert tool.flown_sequence(jump) == [1, 2, 3, 2, 3, 2, 3, 5, 6]
+    assert flown_sequence(jump) == [1, 2, 3, 2, 3, 2, 3, 5, 6]
     survey = mf.read_mission(ROOT / "examples" / "survey.plan")
-    assert tool.flown_sequence(survey) == list(range(1, 12))
-    assert tool.expected_sequence(survey) == [1] + list(range(3, 12))
+    assert flown_sequence(survey) == list(range(1, 12))
+    assert expected_sequence(survey) == [1] + list(range(3, 12))
 
 
 def test_rtl_ending_as_arducopter_reports_it():
     """SITL flight 1: TAKEOFF, CHANGE_SPEED, WP, RTL -> REACHED 2, 3, 4, then the disarm."""
-    p = tool.Progress(mission((TAKEOFF,), (SPEED, 1, 3), (WP,), (RTL,)))
+    p = Progress(mission((TAKEOFF,), (SPEED, 1, 3), (WP,), (RTL,)))
     assert p.reached(2, 1.0) == [(1, "implied"), (2, "reported")]   # only seq 2 is sent
     assert p.reached(3, 2.0) == [(3, "reported")]
     p.current(4, armed=True)
@@ -186,7 +175,7 @@ def test_land_ending_is_complete_on_the_disarm():
     """SITL flight 2: ... WP, LAND: REACHED 2, 3, no report for the LAND; after the disarm
     the mission restarts (MISSION_CURRENT 1, "Mission: 1 Takeoff"), maybe before the
     disarmed HEARTBEAT is seen."""
-    p = tool.Progress(mission((TAKEOFF,), (SPEED, 1, 3), (WP,), (LAND,)))
+    p = Progress(mission((TAKEOFF,), (SPEED, 1, 3), (WP,), (LAND,)))
     p.reached(2, 1.0)
     p.reached(3, 2.0)
     assert p.final_started and not p.complete
@@ -198,7 +187,7 @@ def test_land_ending_is_complete_on_the_disarm():
 def test_land_started_seen_only_through_mission_current():
     """The WP's report is lost: MISSION_CURRENT showing the final LAND while armed still
     tells that it started."""
-    p = tool.Progress(mission((TAKEOFF,), (WP,), (WP,), (LAND,)))
+    p = Progress(mission((TAKEOFF,), (WP,), (WP,), (LAND,)))
     p.reached(1, 1.0)
     p.reached(2, 2.0)
     assert not p.final_started
@@ -208,7 +197,7 @@ def test_land_started_seen_only_through_mission_current():
 
 
 def test_disarm_before_the_final_land_started_is_not_complete():
-    p = tool.Progress(mission((TAKEOFF,), (WP,), (WP,), (LAND,)))
+    p = Progress(mission((TAKEOFF,), (WP,), (WP,), (LAND,)))
     p.reached(1, 1.0)
     p.current(2, armed=True)
     p.current(4, armed=False)               # after a disarm: ignored
@@ -216,7 +205,7 @@ def test_disarm_before_the_final_land_started_is_not_complete():
 
 
 def test_jump_reports_and_duplicates():
-    p = tool.Progress(mf.read_mission(ROOT / "examples" / "jump.plan"))
+    p = Progress(mf.read_mission(ROOT / "examples" / "jump.plan"))
     for k, seq in enumerate([1, 2, 3, 2, 3, 2, 3, 5]):
         assert p.reached(seq, float(k)) == [(seq, "reported")]
         assert p.reached(seq, k + 0.1) == []        # the same report twice
@@ -227,7 +216,7 @@ def test_jump_reports_and_duplicates():
 
 def test_a_later_report_completes_the_items_before_it():
     """Two items done within one loop: only the later seq is reported."""
-    p = tool.Progress(mf.read_mission(ROOT / "examples" / "jump.plan"))
+    p = Progress(mf.read_mission(ROOT / "examples" / "jump.plan"))
     p.reached(1, 0.0)
     assert p.reached(3, 1.0) == [(2, "implied"), (3, "reported")]
     assert p.reached(3, 5.0) == [(2, "implied"), (3, "reported")]   # second pass

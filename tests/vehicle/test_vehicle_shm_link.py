@@ -8,9 +8,10 @@ import time
 
 import pytest
 
-from vehicle import shm_link
-from vehicle.shm_link import (CAPACITY, MAGIC, OFF_REQ_DATA, OFF_REQ_LEN, OFF_REQ_SEQ, SIZE,
-                              PeerGone, ShmChannel, ShmUnsupported, shm_supported, sweep_stale)
+from vehicle import shm_file, shm_link
+from vehicle.shm_file import (CAPACITY, MAGIC, OFF_REQ_DATA, OFF_REQ_LEN, OFF_REQ_SEQ, SIZE,
+                              ShmUnsupported, shm_supported, sweep_stale)
+from vehicle.shm_link import PeerGone, ShmChannel
 
 pytestmark = pytest.mark.skipif(not shm_supported(), reason="shm link needs x86-64 and /dev/shm")
 
@@ -189,7 +190,7 @@ def test_attach_refuses_what_is_not_a_channel(tmp_path):
 
 
 def test_refused_on_other_architectures(monkeypatch, tmp_path):
-    monkeypatch.setattr(shm_link.platform, "machine", lambda: "aarch64")
+    monkeypatch.setattr(shm_file.platform, "machine", lambda: "aarch64")
     assert not shm_supported()
     with pytest.raises(ShmUnsupported, match="x86-64"):
         ShmChannel.create(directory=str(tmp_path))

@@ -1,0 +1,38 @@
+"""The float64 arrays the control-law kernels work on (fc/laws, vehicle/jit.py).
+
+* state ``S`` (``N_STATE``): the memory of the laws between ticks (``FlightMemory`` at
+  the edge): estimates ``S_EPS1..S_MU`` (ε̂, ε̂2 1/s; ρ̂2, η̂2, μ̂2 1/s²), the four
+  command filters (``S_ALT``, ``S_ROLL``, ``S_PITCH``, ``S_YAW``, each ``+0`` value,
+  ``+1`` rate, ``+2`` accel), the velocity integrator ``S_VI_N``, ``S_VI_E`` (m/s²);
+  and, written every tick for logging only, the shaped target ``S_TGT`` (alt, roll,
+  pitch, yaw × value, rate, accel).
+* params ``P`` (``N_PARAMS``, ``fc.laws.tick.pack_params``): gains, the airframe the
+  controller believes in, the tick. Booleans are 0.0/1.0.
+* the mixer's ``M`` (``mixer.kernel``), and the previous tick's MixerLimits as an int
+  bit mask (``mixer.kernel.L_*``).
+"""
+from __future__ import annotations
+
+# state S
+S_EPS1, S_EPS2, S_RHO, S_ETA, S_MU = 0, 1, 2, 3, 4
+S_ALT, S_ROLL, S_PITCH, S_YAW = 5, 8, 11, 14      # filter blocks: +0 value, +1 rate, +2 accel
+S_VI_N, S_VI_E = 17, 18
+N_MEMORY = 19                                      # S[:N_MEMORY] is FlightMemory
+S_TGT = 19                                         # target: alt, roll, pitch, yaw × (v, r, a)
+N_STATE = S_TGT + 12
+
+# params P: altitude law (fc.laws.altitude.AltitudeGains)
+P_C1, P_C2, P_LAM1, P_THESIS, P_NORM, P_ALT_ADAPT, P_EPS_MAX = 0, 1, 2, 3, 4, 5, 6
+# angle laws (fc.laws.attitude.AngleGains): block + (0 c_a, 1 c_b, 2 lam, 3 adapt, 4 est_bound)
+P_YAW, P_ROLL, P_PITCH = 7, 12, 17
+# position loop (fc.params.PositionGains)
+P_POS_P, P_VEL_P, P_VEL_I, P_VEL_IMAX, P_MAX_TILT = 22, 23, 24, 25, 26
+P_MAX_SPEED, P_MAX_ACCEL, P_CLIMB, P_DESCENT = 27, 28, 29, 30
+# command filters
+P_ATT_WN, P_ALT_WN, P_YAW_WN, P_ALT_ACC, P_ATT_ACC, P_YAW_ACC = 31, 32, 33, 34, 35, 36
+# the airframe the controller believes in, and the tick
+P_MASS, P_G, P_IX, P_IY, P_IZ, P_MAX_THRUST, P_DT = 37, 38, 39, 40, 41, 42, 43
+# module constants: fc.laws.altitude.MIN_TILT_COS, fc.laws.position.HOLD_RADIUS_M,
+# HOLD_SPEED_M_S
+P_MIN_TILT_COS, P_HOLD_R, P_HOLD_V = 44, 45, 46
+N_PARAMS = 47

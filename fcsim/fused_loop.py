@@ -1,0 +1,130 @@
+"""The in-process closed loop of ``fcsim.closed_loop.simulate`` as one compiled loop.
+
+Used by ``simulate`` when both sides run compiled: a numba position tick
+(``SimConfig.fc_backend="numba"``) and the numba rigid-body plant
+(``SimConfig.plant_backend="numba"``, whose ``plant_tick`` also writes the noise-free
+sensor sample into its observation array), with no sensor noise and a saturating
+actuator. Per tick, in the same order as the Python loop:
+
+    log the true state (observation[0:17])
+    laws + mixer on the noise-free sample (observation[17:29])   fc.laws.tick.fly_position
+    log U1..U4, the shaped target, the estimates, the saturation flag
+    plant step under the command                                  the plant's plant_tick
+
+The loop is wiring, not a model: it calls the one source of the laws and of the plant
+(vehicle/jit.py), compiled with them into one call. The setpoints are evaluated before
+the loop (``setpoint(t)`` at each tick's time, which the plant clock reproduces exactly:
+t_{k+1} = t_k + dt), deduplicated by identity into a small table. The result is the
+Python loop's log bit for bit. If a tick needs the Python side (the ideal actuator's
+mixer, or a battery error the Python plant raises), the loop stops and returns the
+tick index; ``simulate`` then reruns the flight with the Python loop, which reproduces
+the same ticks and the exception.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from fc.laws import tick as L
+from fc.laws.layout import S_EPS1, S_TGT
+from sitl.plant_kernel import plant_tick
+from vehicle.jit import compiled, jitable
+
+# setpoint table row: has_pos, pos (3), vel (3), acc (3), has_yaw, yaw
+SP_SIZE = 12
+N_LOG = 31                    # fcsim.closed_loop.LOG_FIELDS
+
+
+def setpoint_row(sp) -> tuple:
+    """A PositionSetpoint as one row of the setpoint table (None fields: flag 0)."""
+    pos = sp.pos_ned_m
+    y = sp.yaw_rad
+    return ((0.0, 0.0, 0.0, 0.0) if pos is None else (1.0, *pos)) + tuple(sp.vel_ned_m_s) \
+        + tuple(sp.acc_ned_m_s2) + ((0.0, 0.0) if y is None else (1.0, y))
+
+
+@jitable
+def run_position_loop(w, obs, plant_params, dt, S, P, M, started, sp_table, sp_index,
+                      max_speed, descent, log):
+    """Fly ``sp_index.size`` ticks; fill ``log`` (ticks × 31, LOG_FIELDS order).
+
+    w, obs, plant_params: the numba Plant's work array, observation and parameters;
+    S, P, M: the laws' state and parameters, the mixer's (fc/laws/layout.py); started: S already holds
+    memory (else initial_memory of the first sample). Returns the number of ticks
+    flown; fewer (or negative) when a tick needs the Python side (module docstring).
+    """
+    lim = 0
+    n = sp_index.size
+    for k in range(n):
+        for j in range(17):
+            log[k, j] = obs[j]
+        pn, pe, pd = obs[17], obs[18], obs[19]
+        vn, ve, vd = obs[20], obs[21], obs[22]
+        roll, pitch, yaw = obs[23], obs[24], obs[25]
+        gp, gq, gr = obs[26], obs[27], obs[28]
+        if k == 0 and not started:
+            L.init_state(S, pd, roll, pitch, yaw)
+        i = sp_index[k]
+        r = L.fly_position(S, P, M, pn, pe, pd, vn, ve, vd, roll, pitch, yaw, gp, gq, gr,
+                           sp_table[i, 0] != 0.0, sp_table[i, 1], sp_table[i, 2],
+                           sp_table[i, 3], sp_table[i, 4], sp_table[i, 5], sp_table[i, 6],
+                           sp_table[i, 7], sp_table[i, 8], sp_table[i, 9],
+                           sp_table[i, 10] != 0.0, sp_table[i, 11], max_speed, descent, lim)
+        if r[0] != 0.0:
+            return k                 # the Python mixer is needed for this output (ideal)
+        lim = r[13]
+        log[k, 17] = r[9]
+        log[k, 18] = r[10]
+        log[k, 19] = r[11]
+        log[k, 20] = r[12]
+        log[k, 21] = S[S_TGT]
+        log[k, 22] = S[S_TGT + 3]
+        log[k, 23] = S[S_TGT + 6]
+        log[k, 24] = S[S_TGT + 9]
+        for j in range(5):
+            log[k, 25 + j] = S[S_EPS1 + j]
+        log[k, 30] = 1.0 if lim != 0 else 0.0
+        status = plant_tick(w, obs, plant_params, dt, r[1], r[2], r[3], r[4])
+        if status > 1:
+            return -1 - k            # the Python plant raises in this step
+    return n
+
+
+def fused_possible(cfg, tick, plant) -> bool:
+    """True if ``simulate`` can run this configuration as one compiled loop."""
+    noise = cfg.noise
+    return (tick.backend == "numba" and getattr(plant, "backend", None) == "numba"
+            and plant.model == "rigid_body"
+            and not cfg.ideal_actuator and hasattr(plant, "_w") and hasattr(plant, "_obs")
+            and hasattr(plant, "_jit_params")
+            and noise.pos_m == 0.0 and noise.vel_m_s == 0.0 and noise.attitude_rad == 0.0
+            and noise.gyro_rad_s == 0.0 and noise.accel_m_s2 == 0.0)
+
+
+def run(tick, plant, n_ticks: int, dt: float):
+    """The compiled loop on a fresh plant: the log array (n_ticks × 31), or None if a
+    tick needs the Python side (the tick's memory is then restored, the plant is spent)."""
+    t = plant.time_s
+    setpoint = tick.setpoint
+    table: list[tuple] = []
+    index = np.empty(n_ticks, dtype=np.int64)
+    last, last_i = None, -1
+    for k in range(n_ticks):
+        sp = setpoint(t)
+        if sp is not last:
+            last, last_i = sp, len(table)
+            table.append(setpoint_row(sp))
+        index[k] = last_i
+        t = t + dt
+    sp_table = np.array(table, dtype=np.float64).reshape(-1, SP_SIZE)
+    log = np.empty((n_ticks, N_LOG), dtype=np.float64)
+    saved = tick.state.copy()
+    done = compiled(run_position_loop)(
+        plant._w, plant._obs, plant._jit_params, float(dt), tick.state, tick.params,
+        tick.mixer_params, tick._started, sp_table, index, tick.speed_m_s,
+        tick.descent_m_s, log)
+    if done != n_ticks:
+        tick.state[:] = saved
+        return None
+    tick._started = True
+    return log
+

@@ -1,0 +1,169 @@
+"""Rows C1a, C1b, C2a, C4, C5c of tools/bench.py (``--baseline REV``): rows 1a, 1b, 2a, 4 and
+5c measured on this tree and on another revision in the same run, alternately, so the
+comparison is a ratio on one machine at one load.
+
+The other revision is checked out with ``git worktree add --detach`` into a temporary
+folder (removed afterwards). The in-process rows (1a, 1b, 5c) run in a child process
+whose ``sys.path`` starts with the tree being measured (``--measure ROW --tree DIR``:
+the code below imports from either layout of the packages); rows 2a and 4 launch that
+tree's fc-sim (``bench_common.TREE``).
+"""
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import bench_common
+from bench_common import ROOT, Bench
+
+ROWS = ("1a", "1b", "2a", "4", "5c")
+WHAT = {"1a": "laws-only closed loop, numba (× real time)",
+        "1b": "in-process full FC, numba (× real time)",
+        "2a": "two-process lockstep, fc-sim's defaults (× real time)",
+        "4": "scripted flight, first connection → disarm (s)",
+        "5c": "batch plant N = 1000, numba (µs per vehicle-step)"}
+HIGHER_IS_BETTER = {"1a": True, "1b": True, "2a": True, "4": False, "5c": False}
+
+
+# ------------------------------------------------------------------ child: one measurement
+def _import_fc():
+    try:
+        from fc.runtime.flight_controller import FlightController
+        from fc.runtime.loop import FlightLoop
+    except ImportError:          # the layout before fc/ had subpackages
+        from fc.flight_controller import FlightController
+        from fc.loop import FlightLoop
+    return FlightController, FlightLoop
+
+
+def measure(row: str, sim_s: float) -> float:
+    import numpy as np
+    from fc.commands import Arm, FlightMode, GuidedTarget, SetMode, Takeoff
+    from fc.params import ParamStore, controller_gains
+    from fcsim.closed_loop import SimConfig, position_tick, simulate
+    from sitl import Plant
+    from vehicle.airframe import THESIS_AIRFRAME
+    from vehicle.types import PositionSetpoint
+    if row == "1a":
+        legs = ((0.0, PositionSetpoint((0.0, 0.0, -5.0), yaw_rad=0.0)),
+                (8.0, PositionSetpoint((5.0, 0.0, -5.0), yaw_rad=0.0)))
+        cfg = SimConfig(fc_backend="numba", plant_backend="numba")
+        sp = lambda t: legs[0][1] if t < legs[1][0] else legs[1][1]  # noqa: E731
+        simulate(cfg, position_tick(cfg, controller_gains(ParamStore()), sp), 0.1)  # warm-up
+        t0 = time.perf_counter()
+        simulate(cfg, position_tick(cfg, controller_gains(ParamStore()), sp), sim_s)
+        return sim_s / (time.perf_counter() - t0)
+    if row == "1b":
+        from fcsim.inprocess_port import InProcessPlantPort
+        from fcsim.scenario import ScenarioLink, TimedCommand
+        FlightController, FlightLoop = _import_fc()
+        fc = FlightController(ParamStore(), THESIS_AIRFRAME, backend="numba")
+        port = InProcessPlantPort(Plant("rigid_body", backend="numba"))
+        cmds = [TimedCommand(0.1, SetMode(FlightMode.GUIDED)), TimedCommand(0.2, Arm()),
+                TimedCommand(0.3, Takeoff(5.0)),
+                TimedCommand(6.0, GuidedTarget(pos_ned_m=(5.0, 0.0, -5.0), yaw_rad=0.0))]
+        loop = FlightLoop(fc, port, [ScenarioLink(cmds, fc.commander.handle)], speedup=0)
+        t0 = time.perf_counter()
+        loop.run(sim_s)
+        return sim_s / (time.perf_counter() - t0)
+    if row == "5c":
+        from sitl.batch import BatchPlant
+        n, dt = 1000, 0.002
+        plant = BatchPlant(n, backend="numba")
+        w = Plant("rigid_body").airframe.omega_max_rad_s * 0.55
+        cmd = np.full((n, 4), w)
+        plant.step(cmd, dt)
+        steps = max(10, int(sim_s * 50))
+        t0 = time.perf_counter()
+        for _ in range(steps):
+            plant.step(cmd, dt)
+        return (time.perf_counter() - t0) / (steps * n) * 1e6
+    raise ValueError(row)
+
+
+def _child(tree: Path, row: str, sim_s: float) -> float:
+    env = dict(os.environ, PYTHONPATH=str(tree))
+    out = subprocess.run([sys.executable, str(Path(__file__)), "--measure", row, "--tree",
+                          str(tree), "--sim-s", str(sim_s)], cwd=tree, env=env, check=True,
+                         capture_output=True, text=True, timeout=900).stdout
+    return float(out.strip().splitlines()[-1])
+
+
+# ------------------------------------------------------------------ parent: the comparison
+def _fcsim_row(tree: Path, row: str, sim_s: float) -> float | None:
+    """Rows 2a and 4 of this bench, against ``tree``'s fc-sim."""
+    scratch = Bench(quick=True)
+    old = bench_common.TREE
+    bench_common.TREE = tree
+    try:
+        if row == "2a":
+            from bench_lockstep import lockstep_run
+            rtf, _ = lockstep_run(scratch, "2a", "", sim_s, [])
+            return rtf
+        from bench_flight import bench_scripted_flight
+        bench_scripted_flight(scratch)
+        r = scratch.rows.get("4")
+        return None if r is None or not r.result[0].isdigit() else float(r.result.split()[0])
+    finally:
+        bench_common.TREE = old
+
+
+def one(tree: Path, row: str, sim_s: float) -> float | None:
+    try:
+        if row in ("2a", "4"):
+            return _fcsim_row(tree, row, sim_s)
+        return _child(tree, row, sim_s)
+    except (subprocess.SubprocessError, ValueError, OSError) as exc:
+        print(f"  compare {row} on {tree}: {exc}", flush=True)
+        return None
+
+
+def bench_compare(b: Bench, baseline: str, sim_s: float, repeat: int = 2) -> None:
+    """Rows C<row>: this tree against ``baseline`` (a git revision), best of ``repeat``
+    alternating runs of each."""
+    rev = subprocess.run(["git", "rev-parse", "--short", baseline], cwd=ROOT, check=True,
+                         capture_output=True, text=True).stdout.strip()
+    tmp = Path(tempfile.mkdtemp(prefix="fc-bench-base-")) / "tree"
+    subprocess.run(["git", "worktree", "add", "--detach", "-q", str(tmp), rev], cwd=ROOT,
+                   check=True)
+    try:
+        for row in ROWS:
+            got = {"this": [], "base": []}
+            for _ in range(repeat):
+                for name, tree in (("base", tmp), ("this", ROOT)):
+                    v = one(tree, row, sim_s)
+                    if v is not None:
+                        got[name].append(v)
+            pick = max if HIGHER_IS_BETTER[row] else min
+            this = pick(got["this"]) if got["this"] else None
+            base = pick(got["base"]) if got["base"] else None
+            if this is None or base is None:
+                b.row("C" + row, f"row {row} against {rev}: {WHAT[row]}",
+                      f"error (this tree {this}, {rev} {base})", "not worse", "error")
+                b.errors.append(f"C{row}: a run failed")
+                continue
+            better = this / base if HIGHER_IS_BETTER[row] else base / this
+            b.row("C" + row, f"row {row} against {rev}: {WHAT[row]}",
+                  f"this tree {this:.3g}, {rev} {base:.3g}: {better:.2f}x as good "
+                  f"(best of {repeat} alternating runs each)", "≥ 0.95x (no regression)",
+                  "met" if better >= 0.95 else "missed",
+                  f"`git worktree` of {rev}; the same measurement on both trees")
+    finally:
+        subprocess.run(["git", "worktree", "remove", "--force", str(tmp)], cwd=ROOT,
+                       capture_output=True)
+
+
+if __name__ == "__main__":
+    import argparse
+    ap = argparse.ArgumentParser(description="one comparison measurement (bench.py --baseline)")
+    ap.add_argument("--measure", required=True, choices=("1a", "1b", "5c"))
+    ap.add_argument("--tree", required=True)
+    ap.add_argument("--sim-s", type=float, default=20.0)
+    a = ap.parse_args()
+    sys.path.insert(0, a.tree)
+    print(json.dumps(measure(a.measure, a.sim_s)))

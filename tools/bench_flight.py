@@ -1,0 +1,165 @@
+"""Rows 4, 4a, 4b and 6c, 6d of tools/bench.py: a complete scripted flight with pymavlink
+against fc-sim at full speed, from the launch of the process (first HEARTBEAT, disarm),
+and the peak RSS of its processes."""
+from __future__ import annotations
+
+import math
+import socket
+import time
+
+from bench_common import HOME, LOOPBACK, Bench, FcSimRun, fmt_cmd, met
+
+
+def bench_scripted_flight(b: Bench) -> None:
+    import mission as msn
+    import mission_files as mf
+    import mission_stored as ms
+    from pymavlink import mavutil
+    ml = mavutil.mavlink
+
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind((LOOPBACK, 0))
+        gcs_port = s.getsockname()[1]
+    link = msn.Link(f"udpin:{LOOPBACK}:{gcs_port}", quiet=True)
+    run = FcSimRun(["--speedup", "0", "--gcs", f"udpout:{LOOPBACK}:{gcs_port}"])
+    how = (f"`{fmt_cmd(run.argv)}` + a pymavlink script (`tools/mission.py` Link/upload/"
+           "download) in the bench process")
+    phases: list[tuple[str, float]] = []
+    info: dict[str, object] = {}
+    try:
+        try:
+            link.wait_vehicle(30)                # listening before the launch: no race
+        except Exception as exc:  # noqa: BLE001 - say why fc-sim did not come up
+            raise RuntimeError(f"fc-sim did not start ({exc}): " + " | ".join(run.lines[-5:]))
+        t_heartbeat = time.perf_counter() - run.t_start
+        t0 = time.perf_counter()
+        boot = {}
+
+        def mark(name):
+            phases.append((name, time.perf_counter()))
+
+        track = link._track
+
+        def track_boot(msg):   # simulation time (time_boot_ms) of every message from the vehicle
+            tb = getattr(msg, "time_boot_ms", None)
+            if tb is not None:
+                boot.setdefault("first", tb)
+                boot["last"] = tb
+            track(msg)
+        link._track = track_boot
+        recv = link.recv
+
+        def set_mode(name):
+            custom = {v: k for k, v in mavutil.mode_mapping_acm.items()}[name]
+            res = link.command(ml.MAV_CMD_DO_SET_MODE, ml.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+                               custom)
+            if res != ml.MAV_RESULT_ACCEPTED:
+                raise RuntimeError(f"mode {name} refused: {res}")
+
+        ts, tc = link.target_system, link.target_component
+        # all parameters
+        got: dict[int, float] = {}
+        count = None
+        link.m.mav.param_request_list_send(ts, tc)
+        deadline = time.monotonic() + 30
+        while count is None or len(got) < count:
+            if time.monotonic() > deadline:
+                raise RuntimeError(f"parameters: {len(got)} of {count}")
+            msg = recv({"PARAM_VALUE"}, 0.5)
+            if msg is None:
+                for i in range(count or 0):
+                    if i not in got:
+                        link.m.mav.param_request_read_send(ts, tc, b"", i)
+                continue
+            count = msg.param_count
+            got[msg.param_index] = msg.param_value
+        info["params"] = count
+        mark(f"download {count} parameters")
+        set_mode("GUIDED")
+        mark("GUIDED (COMMAND_ACK)")
+        deadline = time.monotonic() + 60
+        while link.command(ml.MAV_CMD_COMPONENT_ARM_DISARM, 1) != ml.MAV_RESULT_ACCEPTED:
+            if time.monotonic() > deadline:
+                raise RuntimeError("arming refused for 60 s")
+            time.sleep(0.05)
+        mark("arm (COMMAND_ACK)")
+        res = link.command(ml.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, 0, 0, 5.0)
+        if res != ml.MAV_RESULT_ACCEPTED:
+            raise RuntimeError(f"takeoff refused: {res}")
+
+        def wait_pos(pred, what, timeout=60.0):
+            deadline = time.monotonic() + timeout
+            while time.monotonic() < deadline:
+                msg = recv({"LOCAL_POSITION_NED"}, 1.0)
+                if msg is not None and pred(msg):
+                    return msg
+            raise RuntimeError(f"{what}: not reached")
+        wait_pos(lambda p: p.z <= -4.75, "take-off to 5 m")
+        mark("take off to 5 m (within 0.25 m)")
+        link.m.mav.set_position_target_local_ned_send(
+            0, ts, tc, ml.MAV_FRAME_LOCAL_NED, 0x0DF8, 5.0, 0.0, -5.0, 0, 0, 0, 0, 0, 0, 0, 0)
+        wait_pos(lambda p: math.dist((p.x, p.y, p.z), (5.0, 0.0, -5.0)) < 0.5, "goto (5, 0, -5)")
+        mark("fly to (5, 0, -5) NED (within 0.5 m)")
+        rel = ml.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
+        import pymap3d
+        items = [mf.home_item(*HOME)]
+        for n_m, e_m in ((10, 0), (10, 10), (0, 10), (0, 0)):
+            lat, lon, _ = pymap3d.ned2geodetic(n_m, e_m, 0.0, *HOME)
+            items.append(mf.Item(len(items), rel, ml.MAV_CMD_NAV_WAYPOINT, param4=math.nan,
+                                 x=mf.deg_to_e7(lat), y=mf.deg_to_e7(lon), z=5.0))
+        items.append(mf.Item(len(items), rel, ml.MAV_CMD_NAV_LAND, param4=math.nan, z=0.0))
+        res = msn.upload(link, items)
+        if res != ml.MAV_MISSION_ACCEPTED:
+            raise RuntimeError(f"mission upload: {msn.result_name(res)}")
+        back = msn.download(link)
+        diff = ms.mission_diff(items, back)      # both as ArduCopter stores them
+        if diff:
+            raise RuntimeError("mission read back differs from the upload: " + "; ".join(diff))
+        mark("upload + read back a 4-corner 10 m square (+ NAV_LAND)")
+        set_mode("AUTO")
+        link.armed = True
+        reached = []
+        deadline = time.monotonic() + 120
+        while link.armed or not reached:
+            if time.monotonic() > deadline:
+                raise RuntimeError(f"mission did not end (reached {reached})")
+            msg = recv({"MISSION_ITEM_REACHED", "HEARTBEAT", "LOCAL_POSITION_NED"}, 1.0)
+            if msg is not None and msg.get_type() == "MISSION_ITEM_REACHED":
+                reached.append(msg.seq)
+        mark("fly the square in AUTO, land, disarm")
+        wall = time.perf_counter() - t0
+        info["reached"] = reached
+        sim_s = (boot.get("last", 0) - boot.get("first", 0)) / 1000.0
+        prev = t0
+        steps = []
+        for name, t in phases:
+            steps.append(f"{name} {(t - prev) * 1e3:.0f} ms")
+            prev = t
+        b.row("4", "scripted flight at full speed, first connection → disarm",
+              f"{wall:.2f} s wall ({sim_s:.1f} s of simulated flight; waypoints reached "
+              f"{reached})", "≤ 1.2 s (ArduPilot SITL at speedup 50: 2.3 s)",
+              met(wall <= 1.2), how)
+        b.row("4a", "launch of fc-sim → first HEARTBEAT (numba's cache warm)",
+              f"{t_heartbeat:.3f} s", "≤ 0.4 s", met(t_heartbeat <= 0.4),
+              "the GCS socket listens before `" + fmt_cmd(run.argv) + "` is launched")
+        total = t_heartbeat + wall
+        b.row("4b", "launch of fc-sim → disarm of the scripted flight of row 4",
+              f"{total:.2f} s ({t_heartbeat:.2f} s to the first HEARTBEAT + {wall:.2f} s)",
+              "≤ 1.2 s (ArduPilot SITL, the same script: 2.3 s)", met(total <= 1.2), how)
+        b.notes.append("Scripted flight (row 4), wall time per step: " + "; ".join(steps) + ".")
+    except Exception as exc:  # noqa: BLE001 - a failed flight is reported, not fatal
+        b.errors.append(f"4: {exc}")
+        for key, what in (("4", "scripted flight at full speed, first connection → disarm"),
+                          ("4a", "launch of fc-sim → first HEARTBEAT (numba's cache warm)"),
+                          ("4b", "launch of fc-sim → disarm of the scripted flight of row 4")):
+            b.row(key, what, f"error: {exc}", "", "error", how)
+    finally:
+        hwm = dict(run.hwm)
+        link.close()
+        run.stop()
+    b.row("6c", "peak RSS (VmHWM), FC process of item 4 (with the MAVLink bridge)",
+          f"{hwm['fc'] / 1024:.1f} MiB" if "fc" in hwm else "not read",
+          how="`/proc/PID/status` polled while item 4 runs")
+    b.row("6d", "peak RSS (VmHWM), plant process of item 4",
+          f"{hwm['plant'] / 1024:.1f} MiB" if "plant" in hwm else "not read",
+          how="`/proc/PLANT_PID/status` polled while item 4 runs")

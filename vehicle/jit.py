@@ -1,0 +1,103 @@
+"""One source for the compiled and the interpreted paths of every model and law.
+
+A model or a law is written once, as plain Python on floats, float64 arrays and
+tuples, in the subset numba compiles. ``@jitable`` marks such a function: it is
+returned unchanged, so the ``python`` backend calls it as it stands (numba is not even
+imported). ``compiled(fn)`` is the ``numba`` backend of an entry point: numba is
+imported then, every ``@jitable`` function is registered with numba (as
+``numba.extending.register_jitable``: a call from compiled code compiles the same
+function object), and ``fn`` is compiled with ``njit(cache=True, fastmath=False)``.
+Both paths therefore execute the same source; with ``fastmath=False`` (no
+reassociation, no FMA contraction) and only operations whose result IEEE 754 fixes
+(+, −, ×, ÷, sqrt; the CPython semantics of ``max``/``min``/``hypot`` are written out
+as functions in ``vehicle.jit_math``), they agree to the bit.
+
+numba's on-disk cache is keyed on the file of the compiled entry point only and does
+not notice an edit in a callee elsewhere. The cache therefore lives in a folder named
+after a hash of every source file that holds a ``@jitable`` function
+(``~/.cache/fcsim-numba/<hash>``, or under ``NUMBA_CACHE_DIR`` if that is set): an edit
+anywhere in the kernels starts a fresh cache instead of loading stale machine code.
+"""
+from __future__ import annotations
+
+import hashlib
+import os
+from pathlib import Path
+
+_JITABLE: dict[object, str] = {}           # function -> numba inline option
+_REGISTERED: set[object] = set()
+_COMPILED: dict[object, object] = {}
+
+
+def jitable(fn=None, *, inline: bool = False):
+    """Mark ``fn`` as part of a kernel: unchanged for Python, compiled where a compiled
+    entry point calls it. ``inline=True`` inlines it into its callers (numba IR)."""
+    def mark(f):
+        _JITABLE[f] = "always" if inline else "never"
+        return f
+    return mark if fn is None else mark(fn)
+
+
+def numba_importable() -> bool:
+    import importlib.util
+    return importlib.util.find_spec("numba") is not None
+
+
+_ROOT = Path(__file__).resolve().parent.parent
+_PACKAGES = ("vehicle", "mixer", "fc", "sitl", "fcsim")
+_cache_dir: Path | None = None
+
+
+def kernel_sources() -> list[Path]:
+    """Every project source file that holds a @jitable function (found by reading them, so
+    the answer does not depend on what was imported). A function handed to ``compiled``
+    is marked @jitable too, so its file is among them."""
+    out = []
+    for pkg in _PACKAGES:
+        for path in sorted((_ROOT / pkg).rglob("*.py")):
+            text = path.read_text(encoding="utf-8")
+            if "@jitable" in text:
+                out.append(path)
+    return out
+
+
+def cache_dir() -> Path:
+    """numba's cache folder for the kernels as they are now (see the module doc)."""
+    global _cache_dir
+    if _cache_dir is None:
+        h = hashlib.sha256()
+        for path in kernel_sources():
+            h.update(path.relative_to(_ROOT).as_posix().encode())
+            h.update(path.read_bytes())
+        base = os.environ.get("NUMBA_CACHE_DIR") or os.path.join(
+            os.environ.get("XDG_CACHE_HOME") or os.path.expanduser("~/.cache"), "fcsim-numba")
+        _cache_dir = Path(base) / h.hexdigest()[:16]
+    return _cache_dir
+
+
+def kernel_cache_warm() -> bool:
+    """True if numba's cache folder for the kernels as they are now holds compiled code."""
+    d = cache_dir()
+    return d.is_dir() and any(d.rglob("*.nbc"))
+
+
+def _register_all(numba) -> None:
+    from numba.extending import register_jitable
+    for f, inline in list(_JITABLE.items()):
+        if f not in _REGISTERED:
+            register_jitable(inline=inline)(f)
+            _REGISTERED.add(f)
+
+
+def compiled(fn):
+    """The numba dispatcher of entry point ``fn`` (compiled, or loaded from the cache, at
+    its first call). ImportError without numba."""
+    got = _COMPILED.get(fn)
+    if got is not None:
+        return got
+    import numba
+    _register_all(numba)
+    numba.config.CACHE_DIR = str(cache_dir())
+    got = numba.njit(cache=True, fastmath=False)(fn)
+    _COMPILED[fn] = got
+    return got
