@@ -12,11 +12,8 @@ import sys
 import time
 
 import click
-import numpy as np
 
 from fc.params import ParamError, ParamStore, controller_gains
-from fcsim.closed_loop import SimConfig, position_tick, simulate
-from fcsim.scenarios import setpoint_at, takeoff_step_hover
 from vehicle.airframe import load_airframe
 from vehicle.geometry import FRAMES, frame_by_name
 
@@ -228,6 +225,9 @@ def _in_process_demo(store: ParamStore, airframe, plant: str, frame: str, rate_h
     from fcsim.sitl_run import airframe_banner
     gains = controller_gains(store)
     plant_airframe = plant_airframe or airframe
+    import numpy as np   # the in-process demo's imports: not on fc-sim's start-up path
+    from fcsim.closed_loop import SimConfig, position_tick, simulate
+    from fcsim.scenarios import setpoint_at, takeoff_step_hover
     cfg = SimConfig(plant_model=plant, rate_hz=rate_hz, airframe=plant_airframe,
                     controller_model=airframe, geometry=frame_by_name(frame),
                     fc_backend=fc_backend,

@@ -36,8 +36,10 @@ import math
 import numpy as np
 
 from vehicle.jit import jitable
-from vehicle.jit_math import py_atan2, py_max, py_min
+from vehicle.frames import euler_to_quat, quat_to_euler
+from vehicle.jit_math import py_max, py_min
 
+from sitl.sensors import specific_force
 from sitl.battery import (B_AV, B_BKD, B_CAP, B_CELLS, B_EFF, B_KD, B_RES, B_SOC0,
                           N_BATTERY, ST_OVERFLOW, ST_ZERO_DIV, battery_step, pack_battery)
 from sitl.models.rigid_body import (N_MODEL, P_AKP, P_G, P_INV_TAU, P_IX, P_IXI, P_IY,
@@ -122,20 +124,10 @@ def sanitize(c, lo, hi, ideal):
 @jitable
 def put_on_ground(x, xo):
     """On the ground: d = 0, v = 0, rates = 0, roll and pitch levelled, yaw kept."""
-    w, qx, qy, qz = x[xo + 6], x[xo + 7], x[xo + 8], x[xo + 9]
-    yaw = py_atan2(2.0 * (w * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
-    # vehicle.frames.euler_to_quat(0.0, 0.0, yaw), with the same operations
-    roll = 0.0
-    pitch = 0.0
-    cr, sr = math.cos(roll / 2), math.sin(roll / 2)
-    cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
-    cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
+    _, _, yaw = quat_to_euler(x[xo + 6], x[xo + 7], x[xo + 8], x[xo + 9])
     for j in (2, 3, 4, 5, 10, 11, 12):
         x[xo + j] = 0.0
-    x[xo + 6] = cr * cp * cy + sr * sp * sy
-    x[xo + 7] = sr * cp * cy - cr * sp * sy
-    x[xo + 8] = cr * sp * cy + sr * cp * sy
-    x[xo + 9] = cr * cp * sy - sr * sp * cy
+    x[xo + 6], x[xo + 7], x[xo + 8], x[xo + 9] = euler_to_quat(0.0, 0.0, yaw)
 
 
 @jitable
@@ -228,11 +220,7 @@ def observe(w, obs, p):
     """The STATE datagram's 35 values into obs (true state, noise-free sensor sample,
     battery reading) and the true acceleration into w[W_ACC:W_ACC + 3]."""
     xo = W_X
-    qw, qx, qy, qz = w[xo + 6], w[xo + 7], w[xo + 8], w[xo + 9]
-    # vehicle.frames.quat_to_euler
-    roll = py_atan2(2.0 * (qw * qx + qy * qz), 1.0 - 2.0 * (qx * qx + qy * qy))
-    pitch = math.asin(py_max(-1.0, py_min(1.0, 2.0 * (qw * qy - qz * qx))))
-    yaw = py_atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+    roll, pitch, yaw = quat_to_euler(w[xo + 6], w[xo + 7], w[xo + 8], w[xo + 9])
     # Plant.accel_ned_m_s2: ẋ[3:6] (zero on the ground)
     if w[W_GROUND] != 0.0:
         a0 = a1 = a2 = 0.0
@@ -242,14 +230,7 @@ def observe(w, obs, p):
     w[W_ACC] = a0
     w[W_ACC + 1] = a1
     w[W_ACC + 2] = a2
-    # sitl.sensors.specific_force_b: R_nb^T (a - g e_z), R_nb = vehicle.frames.rotation_nb
-    cf, sf = math.cos(roll), math.sin(roll)
-    ct, st = math.cos(pitch), math.sin(pitch)
-    cp, sp = math.cos(yaw), math.sin(yaw)
-    s2 = a2 - p[P_G]
-    f0 = (ct * cp) * a0 + (ct * sp) * a1 + (-st) * s2
-    f1 = (sf * st * cp - cf * sp) * a0 + (sf * st * sp + cf * cp) * a1 + (sf * ct) * s2
-    f2 = (cf * st * cp + sf * sp) * a0 + (cf * st * sp - sf * cp) * a1 + (cf * ct) * s2
+    f0, f1, f2 = specific_force(roll, pitch, yaw, a0, a1, a2, p[P_G])
     obs[0] = w[W_T]
     for j in range(3):
         obs[1 + j] = w[xo + j]           # position

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from vehicle.airframe import Airframe
+from vehicle.jit import jitable
 from vehicle.frames import rotation_nb, wrap_pi
 from vehicle.types import SensorSample, Vec3, VehicleState
 
@@ -48,8 +49,17 @@ def _noisy(v: Vec3, std: float, rng: Any) -> Vec3:
 
 def specific_force_b(state: VehicleState, airframe: Airframe, accel_ned: Vec3) -> Vec3:
     """Accelerometer reading without noise: R_nbᵀ·(a_ned - g·e_z), FRD, m/s²."""
-    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = rotation_nb(*state.euler_rad)
-    s0, s1, s2 = accel_ned[0], accel_ned[1], accel_ned[2] - airframe.gravity_m_s2
+    roll, pitch, yaw = state.euler_rad
+    return specific_force(roll, pitch, yaw, accel_ned[0], accel_ned[1], accel_ned[2],
+                          airframe.gravity_m_s2)
+
+
+@jitable
+def specific_force(roll, pitch, yaw, a_n, a_e, a_d, g):
+    """R_nbᵀ·(a - g·e_z) for the attitude (rad) and the NED acceleration (m/s²): the
+    accelerometer's noise-free reading, FRD, m/s² (one source: the plant kernel's too)."""
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = rotation_nb(roll, pitch, yaw)
+    s0, s1, s2 = a_n, a_e, a_d - g
     return (r00 * s0 + r10 * s1 + r20 * s2,
             r01 * s0 + r11 * s1 + r21 * s2,
             r02 * s0 + r12 * s1 + r22 * s2)

@@ -10,8 +10,6 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
-
 from vehicle.jit import jitable
 
 
@@ -102,16 +100,3 @@ def py_hypot(x, y):
     if math.isinf(mx):
         return mx
     return _vector_norm2(ax, ay, mx)
-
-
-@jitable
-def wrap_pi(angle):
-    """vehicle.frames.wrap_pi: wrap to (-π, π] (math.fmod is exact: np.fmod gives its bits;
-    an infinite angle raises ValueError, as math.fmod does)."""
-    x = angle + math.pi
-    if math.isinf(x):
-        raise ValueError("math domain error")
-    a = float(np.fmod(x, 2.0 * math.pi))   # (numba has no math.fmod; float(): a Python float)
-    if a <= 0.0:
-        a += 2.0 * math.pi
-    return a - math.pi

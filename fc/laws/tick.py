@@ -30,7 +30,8 @@ from mixer.kernel import L_ROLL_PITCH, L_THRUST_HIGH, L_THRUST_LOW, L_YAW, mix
 from mixer.mix import LIMITS_BY_CODE
 from vehicle.airframe import Airframe
 from vehicle.jit import jitable
-from vehicle.jit_math import py_max, wrap_pi
+from vehicle.frames import body_rates_to_euler_rates, wrap_pi
+from vehicle.jit_math import py_max
 from vehicle.types import ControlOutput, MotorCommand
 
 
@@ -124,16 +125,7 @@ def backstepping(S, P, pd, vd, roll, pitch, yaw, gp, gq, gr, lim, dt):
 
     Returns (U1, τx, τy, τz, ε̂, ε̂2, ρ̂2, η̂2, μ̂2); S is not modified.
     """
-    # vehicle.frames.body_rates_to_euler_rates (inverse of thesis eq. 3-5)
-    sf = math.sin(roll)
-    cf = math.cos(roll)
-    ct = math.cos(pitch)
-    if abs(ct) < 1e-6:
-        ct = math.copysign(1e-6, ct)
-    tt = math.sin(pitch) / ct
-    droll = gp + (gq * sf + gr * cf) * tt
-    dpitch = gq * cf - gr * sf
-    dyaw = (gq * sf + gr * cf) / ct
+    droll, dpitch, dyaw = body_rates_to_euler_rates((roll, pitch, yaw), (gp, gq, gr))  # 3-5
     ix = P[P_IX]
     iy = P[P_IY]
     iz = P[P_IZ]
