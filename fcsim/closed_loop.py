@@ -225,20 +225,11 @@ class PositionTick:
         if not self._started:            # initial_memory(sample)
             laws.init_state(state, pd, roll, pitch, yaw)
             self._started = True
-        sp = self.setpoint(sample.time_s)
-        pos = sp.pos_ned_m
-        if pos is None:
-            spn = spe = spd = 0.0
-        else:
-            spn, spe, spd = pos
-        svn, sve, svd = sp.vel_ned_m_s
-        san, sae, sad = sp.acc_ned_m_s2
-        sy = sp.yaw_rad
         lim = 0 if limits is NO_LIMITS else limits_code(limits)
         return self.fly_position(state, self.params, self.mixer_params, pn, pe, pd, vn, ve, vd,
-                                 roll, pitch, yaw, gp, gq, gr, pos is not None, spn, spe, spd,
-                                 svn, sve, svd, san, sae, sad, sy is not None,
-                                 0.0 if sy is None else sy, self.speed_m_s, self.descent_m_s, lim)
+                                 roll, pitch, yaw, gp, gq, gr,
+                                 *laws.setpoint_args(self.setpoint(sample.time_s)),
+                                 self.speed_m_s, self.descent_m_s, lim)
 
     def mix_step(self, sample: SensorSample, limits: MixerLimits
                  ) -> tuple[MotorCommand, float, float, float, float]:

@@ -156,8 +156,12 @@ def run_sitl(store: ParamStore, airframe: Airframe, plant: str, frame: str,
             click.echo(f"fc-sim: control-law kernels compiled in {seconds:.0f} s (first run "
                        "after an install; numba caches them for the next runs); flying on "
                        "them from the next tick", err=True)
+    # the compiled laws load in a thread from now on, while the plant process starts and the
+    # ground links open. Paced (speedup > 0), the first ticks fly on the python path of the
+    # same code meanwhile, so the vehicle answers at once; as fast as possible (speedup 0)
+    # the loop waits for them (throughput is what counts there), and so does the plant
+    defer = speedup > 0
     cold = fc_backend == "numba" and not kernel_cache_warm()
-    # the compiled laws load in a thread while the first ticks fly on the python path
     fc = FlightController(store, airframe, frame_by_name(frame), rate_hz, backend=fc_backend,
                           defer_compile=True, on_compiled=compiled)
     if param_storage is not None:
@@ -214,7 +218,8 @@ def run_sitl(store: ParamStore, airframe: Airframe, plant: str, frame: str,
             # the child plant exits by itself 3 s after the FC stops sending (over shm at
             # once when the FC exits, even killed)
             args = ["--model", plant, "--frame", frame, "--idle-timeout", "3",
-                    "--backend", plant_backend if plant == "rigid_body" else "python"]
+                    "--backend", plant_backend if plant == "rigid_body" else "python",
+                    "--defer-compile" if defer else "--no-defer-compile"]
             if plant_airframe_file or airframe_file:
                 args += ["--airframe", plant_airframe_file or airframe_file]
             if link == "shm":
@@ -247,8 +252,11 @@ def run_sitl(store: ParamStore, airframe: Airframe, plant: str, frame: str,
                       if proc is not None else f"controller airframe mass {airframe.mass_kg:g} "
                       "kg (the plant at the address flies its own)"), err=True)
         if cold:
-            click.echo("fc-sim: compiling the numba kernels for the first time (about 20 s); "
-                       "flying on the python path of the same code meanwhile", err=True)
+            click.echo("fc-sim: compiling the numba kernels for the first time (about 20 s)"
+                       + ("; flying on the python path of the same code meanwhile" if defer
+                          else ""), err=True)
+        if not defer:
+            fc.wait_compiled()
         try:
             timing = loop.run(duration_s)
         except PlantLostError as exc:

@@ -253,11 +253,12 @@ def parse_bind(text: str) -> tuple[str, int]:
 
 def make_plant(model: str, airframe: Airframe, frame: str, substeps: int,
                initial_alt_m: float | None, battery: BatteryParams | None = DEFAULT_BATTERY,
-               backend: str = "python") -> Plant:
+               backend: str = "python", defer_compile: bool = True) -> Plant:
     """The plant the server steps: at rest on the ground, or airborne at hover speed.
 
     battery: the pack's parameters (None: no battery monitor, the STATE battery fields are NaN).
-    backend: ``Plant``'s backend ("auto", "python", "numba").
+    backend: ``Plant``'s backend ("auto", "python", "numba"); defer_compile: with numba,
+    answer on the python path while the compiled kernel loads (``Plant``).
     """
     initial = None
     if initial_alt_m is not None:
@@ -267,7 +268,8 @@ def make_plant(model: str, airframe: Airframe, frame: str, substeps: int,
     # numba: answer from the first request on the python path of the same kernels while
     # the compiled one loads (the states are the same bit for bit)
     return Plant(model, airframe, frame_by_name(frame), substeps=substeps, initial=initial,
-                 battery=battery, backend=backend, defer_compile=model == "rigid_body")
+                 battery=battery, backend=backend,
+                 defer_compile=defer_compile and model == "rigid_body")
 
 
 def battery_params(airframe_file: str | None, cells: int | None, capacity_mah: float | None,
@@ -301,6 +303,11 @@ def battery_params(airframe_file: str | None, cells: int | None, capacity_mah: f
               help="RK4 sub-steps per SERVO.")
 @click.option("--backend", type=click.Choice(BACKENDS), default="python", show_default=True,
               help="Rigid-body integrator: compiled (numba), plain Python, or numba if installed.")
+@click.option("--defer-compile/--no-defer-compile", "defer_compile", default=True,
+              show_default=True,
+              help="With --backend numba: answer on the python path of the same kernels while "
+                   "the compiled one loads (fc-sim turns it off at --speedup 0, where "
+                   "throughput counts more than the first answer).")
 @click.option("--noise", is_flag=True, default=False, help="Add Gaussian sensor noise.")
 @click.option("--noise-seed", type=int, default=0, show_default=True)
 @click.option("--idle-timeout", "idle_timeout_s", type=click.FloatRange(min=0.0, min_open=True),
@@ -322,7 +329,7 @@ def main(bind: str, model: str, airframe_file: str | None, frame: str, substeps:
          battery_cells: int | None = None, battery_capacity_mah: float | None = None,
          battery_soc: float | None = None, no_battery: bool = False,
          backend: str = "python", shm_path: str | None = None, shm_spin_us: float = 200.0,
-         shm_spin_yield: bool = False) -> None:
+         shm_spin_yield: bool = False, defer_compile: bool = True) -> None:
     """Run the plant as a lockstep server over UDP or shared memory (spec: docs/plant_link.md)."""
     try:
         if shm_path is not None and bind is not None:
@@ -333,7 +340,8 @@ def main(bind: str, model: str, airframe_file: str | None, frame: str, substeps:
             raise ValueError("--initial-alt must be finite")
         battery = battery_params(airframe_file, battery_cells, battery_capacity_mah, battery_soc,
                                  no_battery)
-        plant = make_plant(model, airframe, frame, substeps, initial_alt_m, battery, backend)
+        plant = make_plant(model, airframe, frame, substeps, initial_alt_m, battery, backend,
+                           defer_compile)
     except (ValueError, OSError, ImportError) as exc:
         raise click.UsageError(str(exc)) from None
     lockstep = Lockstep(plant, DEFAULT_NOISE if noise else NO_NOISE, random.Random(noise_seed))

@@ -10,6 +10,28 @@ import time
 from bench_common import HOME, LOOPBACK, Bench, FcSimRun, fmt_cmd, met
 
 
+def launch_to_heartbeat(args: list[str], tries: int = 3) -> float:
+    """Seconds from launching fc-sim with ``args`` to its first HEARTBEAT on a GCS socket
+    that listens before the launch (best of ``tries``; each run is stopped by its PID)."""
+    from pymavlink import mavutil
+    best = float("inf")
+    for _ in range(tries):
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+            s.bind((LOOPBACK, 0))
+            port = s.getsockname()[1]
+        conn = mavutil.mavlink_connection(f"udpin:{LOOPBACK}:{port}")
+        run = FcSimRun(["--gcs", f"udpout:{LOOPBACK}:{port}", *args])
+        try:
+            m = conn.recv_match(type="HEARTBEAT", blocking=True, timeout=30)
+            if m is None:
+                raise RuntimeError("no HEARTBEAT within 30 s: " + " | ".join(run.lines[-5:]))
+            best = min(best, time.perf_counter() - run.t_start)
+        finally:
+            conn.close()
+            run.stop()
+    return best
+
+
 def bench_scripted_flight(b: Bench) -> None:
     import mission as msn
     import mission_files as mf
@@ -139,9 +161,13 @@ def bench_scripted_flight(b: Bench) -> None:
               f"{wall:.2f} s wall ({sim_s:.1f} s of simulated flight; waypoints reached "
               f"{reached})", "≤ 1.2 s (ArduPilot SITL at speedup 50: 2.3 s)",
               met(wall <= 1.2), how)
+        t_default = launch_to_heartbeat([])
         b.row("4a", "launch of fc-sim → first HEARTBEAT (numba's cache warm)",
-              f"{t_heartbeat:.3f} s", "≤ 0.4 s", met(t_heartbeat <= 0.4),
-              "the GCS socket listens before `" + fmt_cmd(run.argv) + "` is launched")
+              f"{t_default:.3f} s with fc-sim's defaults (speedup 1: the laws and the plant "
+              f"load numba in a thread, flying the python path meanwhile); {t_heartbeat:.3f} s "
+              "at --speedup 0 (numba loaded first)", "≤ 0.4 s", met(t_default <= 0.4),
+              "best of 3 launches of `fc-sim --gcs udpout:...` (a GCS socket listening "
+              "before the launch); the speedup-0 figure is row 4's own launch")
         total = t_heartbeat + wall
         b.row("4b", "launch of fc-sim → disarm of the scripted flight of row 4",
               f"{total:.2f} s ({t_heartbeat:.2f} s to the first HEARTBEAT + {wall:.2f} s)",

@@ -25,7 +25,7 @@ from fc.laws.estimates import AdaptiveEstimates
 from fc.laws.layout import N_STATE, S_EPS1, S_TGT
 from fc.laws.pid import PidMemory, pid_step
 from fc.laws.position import PositionMemory
-from fc.laws.tick import backstepping, pack_params, position_laws, shape
+from fc.laws.tick import backstepping, pack_params, position_laws, setpoint_args, shape
 from fc.params import ControllerGains
 from mixer.mix import limits_code
 from vehicle.airframe import Airframe
@@ -141,15 +141,9 @@ def position_control_step(sample: SensorSample, sp: PositionSetpoint, mem: Fligh
     vn, ve, vd = sample.vel_ned_m_s
     roll, pitch, yaw = sample.euler_rad
     gp, gq, gr = sample.gyro_b_rad_s
-    pos = sp.pos_ned_m
-    spn, spe, spd = (0.0, 0.0, 0.0) if pos is None else pos
-    svn, sve, svd = sp.vel_ned_m_s
-    san, sae, sad = sp.acc_ned_m_s2
-    sy = sp.yaw_rad
     pg = gains.position
     thrust, tx, ty, tz = position_laws(
-        S, P, pn, pe, pd, vn, ve, vd, roll, pitch, yaw, gp, gq, gr, pos is not None, spn, spe,
-        spd, svn, sve, svd, san, sae, sad, sy is not None, 0.0 if sy is None else sy,
+        S, P, pn, pe, pd, vn, ve, vd, roll, pitch, yaw, gp, gq, gr, *setpoint_args(sp),
         pg.max_speed_xy_m_s, pg.descent_max_m_s, limits_code(limits))
     target = AttitudeAltitudeTarget(*(Reference(*S[S_TGT + 3 * j:S_TGT + 3 * j + 3])
                                       for j in range(4)))

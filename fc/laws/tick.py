@@ -62,6 +62,18 @@ def new_state() -> np.ndarray:
     return np.zeros(N_STATE, dtype=np.float64)
 
 
+def setpoint_args(sp) -> tuple:
+    """A PositionSetpoint as ``fly_position``'s setpoint arguments: (has_pos, spn, spe,
+    spd, svn, sve, svd, san, sae, sad, has_yaw, syaw); a None field is a False flag."""
+    pos = sp.pos_ned_m
+    spn, spe, spd = (0.0, 0.0, 0.0) if pos is None else pos
+    svn, sve, svd = sp.vel_ned_m_s
+    san, sae, sad = sp.acc_ned_m_s2
+    sy = sp.yaw_rad
+    return (pos is not None, spn, spe, spd, svn, sve, svd, san, sae, sad, sy is not None,
+            0.0 if sy is None else sy)
+
+
 def _slot_setters(cls, names: tuple[str, ...]):
     """The slot descriptors' setters of the frozen slotted dataclass ``cls``, or None if
     its fields are no longer exactly ``names`` (as slots) or it has a __post_init__."""

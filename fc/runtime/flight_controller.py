@@ -294,28 +294,20 @@ class FlightController:
         gp, gq, gr = sample.gyro_b_rad_s
         lim = 0 if limits is NO_LIMITS else limits_code(limits)
         if isinstance(demand, FlyPosition):
-            sp = demand.setpoint
-            pos = sp.pos_ned_m
-            if pos is None:
-                spn = spe = spd = 0.0
-            else:
-                spn, spe, spd = pos
-            svn, sve, svd = sp.vel_ned_m_s
-            san, sae, sad = sp.acc_ned_m_s2
-            sy = sp.yaw_rad
             descent = demand.descent_m_s
             if descent is None:
                 descent = self._base_gains.position.descent_max_m_s
-            r = self._fly_position(state, self._params_arr, self._mixer_arr, pn, pe, pd, vn, ve, vd, roll, pitch,
-                                 yaw, gp, gq, gr, pos is not None, spn, spe, spd, svn, sve, svd,
-                                 san, sae, sad, sy is not None, 0.0 if sy is None else sy,
-                                 demand.speed_m_s, descent, lim)
+            r = self._fly_position(state, self._params_arr, self._mixer_arr, pn, pe, pd, vn, ve,
+                                   vd, roll, pitch, yaw, gp, gq, gr,
+                                   *laws.setpoint_args(demand.setpoint), demand.speed_m_s,
+                                   descent, lim)
         else:
             alt, tf = demand.alt_m, demand.thrust_frac
-            r = self._fly_attitude_k(state, self._params_arr, self._mixer_arr, pn, pe, pd, vn, ve, vd, roll, pitch,
-                                 yaw, gp, gq, gr, demand.roll_rad, demand.pitch_rad,
-                                 demand.yaw_rad, alt is not None, 0.0 if alt is None else alt,
-                                 tf is not None, 0.0 if tf is None else tf, lim)
+            r = self._fly_attitude_k(state, self._params_arr, self._mixer_arr, pn, pe, pd, vn, ve,
+                                     vd, roll, pitch, yaw, gp, gq, gr, demand.roll_rad,
+                                     demand.pitch_rad, demand.yaw_rad, alt is not None,
+                                     0.0 if alt is None else alt, tf is not None,
+                                     0.0 if tf is None else tf, lim)
         t = sample.time_s
         if r[0]:  # the ideal actuator: not the kernel's case, the Python mixer
             cmd = self.mixer.mix(ControlOutput(t, r[9], (r[10], r[11], r[12])))
