@@ -166,4 +166,7 @@ if __name__ == "__main__":
     ap.add_argument("--sim-s", type=float, default=20.0)
     a = ap.parse_args()
     sys.path.insert(0, a.tree)
+    import fc                            # the tree's, not an installed copy of another
+    if not Path(fc.__file__).resolve().is_relative_to(Path(a.tree).resolve()):
+        sys.exit(f"bench_compare: {a.tree} holds no fc package (found {fc.__file__})")
     print(json.dumps(measure(a.measure, a.sim_s)))
