@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import os
 import signal
+import threading
 import time
 
 import click
@@ -110,6 +111,19 @@ def _start_shm_plant(args: list[str], spin_yield: bool, plant_cpu: int | None
         raise
 
 
+def _stop_started_plant(starter, started: dict) -> None:
+    """After a failure before the loop: wait for the plant's start, then stop it by its PID."""
+    if starter is None:
+        return
+    starter.join()
+    port, proc = started.get("port"), started.get("proc")
+    if port is not None:
+        port.close()
+    if proc is not None:
+        proc.terminate()
+        plant_process.stop(proc)
+
+
 def _close_ground(bridge, tlog, flog) -> None:
     """Close what run_sitl opened before the plant: the bridge (which closes its tlog),
     else a tlog of its own, and the flight log; None for what was not opened."""
@@ -175,8 +189,31 @@ def run_sitl(store: ParamStore, airframe: Airframe, plant: str, frame: str,
     spin_yield = affinity != "split"
     if fc_cpu is not None:
         os.sched_setaffinity(0, {fc_cpu})
-    # the ground side and the logs first: an endpoint or a path that cannot be opened is
-    # a clear error before any plant process exists
+    # the plant process starts in a thread (its start-up overlaps the ground side's); an
+    # endpoint or a path that cannot be opened is then a clear error, and the plant is
+    # stopped by its PID before fc-sim exits
+    started: dict = {}
+    starter = None
+    if plant_addr is None:
+        # the child plant exits by itself 3 s after the FC stops sending (over shm at
+        # once when the FC exits, even killed)
+        args = ["--model", plant, "--frame", frame, "--idle-timeout", "3",
+                "--backend", plant_backend if plant == "rigid_body" else "python",
+                "--defer-compile" if defer else "--no-defer-compile"]
+        if plant_airframe_file or airframe_file:
+            args += ["--airframe", plant_airframe_file or airframe_file]
+
+        def start_plant() -> None:
+            try:
+                if link == "shm":
+                    started["port"], started["proc"] = _start_shm_plant(args, spin_yield,
+                                                                        plant_cpu)
+                else:
+                    started["proc"], started["addr"] = plant_process.start(*args, cpu=plant_cpu)
+            except BaseException as exc:  # noqa: BLE001 - raised again in the main thread
+                started["error"] = exc
+        starter = threading.Thread(target=start_plant, daemon=True, name="plant-start")
+        starter.start()
     links: list = []
     bridge = tlog = flog = None
     try:
@@ -210,23 +247,20 @@ def run_sitl(store: ParamStore, airframe: Airframe, plant: str, frame: str,
                                            f"{exc}") from None
     except BaseException:
         _close_ground(bridge, tlog, flog)
+        _stop_started_plant(starter, started)
         raise
     port = None
     code, timing = 0, None
     try:
-        if plant_addr is None:
-            # the child plant exits by itself 3 s after the FC stops sending (over shm at
-            # once when the FC exits, even killed)
-            args = ["--model", plant, "--frame", frame, "--idle-timeout", "3",
-                    "--backend", plant_backend if plant == "rigid_body" else "python",
-                    "--defer-compile" if defer else "--no-defer-compile"]
-            if plant_airframe_file or airframe_file:
-                args += ["--airframe", plant_airframe_file or airframe_file]
+        if starter is not None:
+            starter.join()
+            proc, port = started.get("proc"), started.get("port")
+            if "error" in started:
+                raise started["error"]
             if link == "shm":
-                port, proc = _start_shm_plant(args, spin_yield, plant_cpu)
                 where = f"over shm {port.channel.path}"
             else:
-                proc, plant_addr = plant_process.start(*args, cpu=plant_cpu)
+                plant_addr = started["addr"]
         if link == "udp":
             port = UdpPlantPort(plant_addr)
             where = f"at {plant_addr[0]}:{plant_addr[1]}"
