@@ -40,14 +40,13 @@ writing the datagram's values in place.
 from __future__ import annotations
 
 import math
-import threading
 from typing import Sequence
 
 import numpy as np
 
 from vehicle.airframe import THESIS_AIRFRAME, Airframe
 from vehicle.geometry import PLUS, FrameGeometry
-from vehicle.jit import compiled, numba_importable
+from vehicle.jit import background_loader, compiled, numba_importable
 from vehicle.plant_link import (STATE_FLAGS_OFFSET, STATE_VALUE_COUNT, STATE_VALUES_OFFSET,
                                 encode_state_values, set_frame, state_from_values,
                                 state_template)
@@ -141,8 +140,8 @@ class Plant:
             self.backend = resolve_backend(backend)
             self._numba = self.backend == "numba" and not defer_compile
             if self.backend == "numba" and defer_compile:   # Python until the kernel is loaded
-                self._loader = threading.Thread(target=self._load_compiled, args=(packed,),
-                                                daemon=True, name="plant-kernel")
+                self._loader = background_loader(lambda: self._load_compiled(packed),
+                                                 "plant-kernel")
             if self._numba:
                 self._tick = compiled(K.plant_tick)
                 self._jit_params = packed

@@ -15,13 +15,16 @@ as functions in ``vehicle.jit_math``), they agree to the bit.
 numba's on-disk cache is keyed on the file of the compiled entry point only and does
 not notice an edit in a callee elsewhere. The cache therefore lives in a folder named
 after a hash of every source file that holds a ``@jitable`` function
-(``~/.cache/fcsim-numba/<hash>``, or under ``NUMBA_CACHE_DIR`` if that is set): an edit
-anywhere in the kernels starts a fresh cache instead of loading stale machine code.
+(``~/.cache/fcsim-numba/<hash>``, or under ``NUMBA_CACHE_DIR`` if that is set; the hash
+covers the checkout's path too, as numba's entries do): an edit anywhere in the kernels
+starts a fresh cache instead of loading stale machine code.
 """
 from __future__ import annotations
 
 import hashlib
 import os
+import sys
+import threading
 from pathlib import Path
 
 _JITABLE: dict[object, str] = {}           # function -> numba inline option
@@ -65,7 +68,7 @@ def cache_dir() -> Path:
     """numba's cache folder for the kernels as they are now (see the module doc)."""
     global _cache_dir
     if _cache_dir is None:
-        h = hashlib.sha256()
+        h = hashlib.sha256(str(_ROOT).encode())   # numba keys its entries by source path too
         for path in kernel_sources():
             h.update(path.relative_to(_ROOT).as_posix().encode())
             h.update(path.read_bytes())
@@ -73,6 +76,24 @@ def cache_dir() -> Path:
             os.environ.get("XDG_CACHE_HOME") or os.path.expanduser("~/.cache"), "fcsim-numba")
         _cache_dir = Path(base) / h.hexdigest()[:16]
     return _cache_dir
+
+
+LOAD_SWITCH_INTERVAL_S = 0.0002   # the interpreter's thread switch interval during a load
+
+
+def background_loader(target, name: str) -> threading.Thread:
+    """A daemon thread (not started) that runs ``target`` (a kernel load) with the
+    interpreter's switch interval shortened to LOAD_SWITCH_INTERVAL_S, so the thread that
+    paces the loop gets the GIL back within a fraction of a tick instead of after the
+    default 5 ms; the interval is restored when the load ends."""
+    def run() -> None:
+        old = sys.getswitchinterval()
+        sys.setswitchinterval(min(old, LOAD_SWITCH_INTERVAL_S))
+        try:
+            target()
+        finally:
+            sys.setswitchinterval(old)
+    return threading.Thread(target=run, daemon=True, name=name)
 
 
 def kernel_cache_warm() -> bool:

@@ -14,7 +14,6 @@ construction. ``memory`` (a FlightMemory) is built from the state array when rea
 from __future__ import annotations
 
 import math
-import threading
 from typing import Callable
 
 import numpy as np
@@ -33,6 +32,7 @@ from mixer import Mixer
 from mixer.mix import limits_code
 from vehicle.airframe import Airframe
 from vehicle.geometry import PLUS, FrameGeometry
+from vehicle.jit import background_loader
 from vehicle.types import ControlOutput, MotorCommand, NO_LIMITS, SensorSample, Vec4, ZERO3
 
 
@@ -103,8 +103,7 @@ class FlightController:
         self._on_compiled = on_compiled
         if self.backend == "numba":
             if defer_compile:
-                self._loader = threading.Thread(target=self._load_compiled, daemon=True,
-                                                name="fc-kernels")
+                self._loader = background_loader(self._load_compiled, "fc-kernels")
                 self._loader.start()
             else:
                 self._load_compiled()
