@@ -192,7 +192,7 @@ def main(rate_hz, speedup, plant, frame, parm_file, params, airframe_file, home_
     if sysid is not None:
         store.set("SYSID_THISMAV", sysid)
     endpoints = list(gcs) if gcs else ([] if scenario else [DEFAULT_GCS])
-    from mavlink_bridge.dialect import check_endpoint
+    from mavlink_bridge.endpoints import check_endpoint
     for ep in endpoints:
         try:
             check_endpoint(ep)
@@ -208,14 +208,30 @@ def main(rate_hz, speedup, plant, frame, parm_file, params, airframe_file, home_
     if tlog_path is None and log_dir:
         import os
         tlog_path = os.path.join(log_dir, "flight.tlog")
-    from fcsim.sitl_run import run_sitl
-    sys.exit(run_sitl(store, airframe, plant, frame, airframe_file, rate_hz, speedup, home,
-                      endpoints, duration_s, log_dir, addr, scenario,
-                      param_storage=storage, signing_key=signing_key, tlog_path=tlog_path,
-                      plant_backend=plant_backend, plant_link=plant_link,
-                      cpu_affinity=cpu_affinity, fc_backend=fc_backend,
-                      plant_airframe_file=plant_airframe_file,
-                      plant_airframe=plant_airframe))
+    # on the air at once (boot HEARTBEATs, as ArduPilot while it initialises) and the plant
+    # starting, before the flight controller's modules load (fcsim/startup.py)
+    from fcsim.startup import PlantStart, open_ground
+    ground = open_ground(endpoints, int(store.get("SYSID_THISMAV")), signing_key, tlog_path,
+                         log_dir)
+    plant_start = None
+    try:
+        plant_start = PlantStart(plant, frame, plant_backend, True,
+                                 plant_airframe_file or airframe_file, addr, plant_link,
+                                 cpu_affinity, speedup)
+        from fcsim.sitl_run import run_sitl
+    except BaseException:
+        ground.close()
+        if plant_start is not None:
+            plant_start.abort()
+        raise
+    code = run_sitl(store, airframe, plant, frame, airframe_file, rate_hz, speedup, home,
+                    endpoints, duration_s, log_dir, addr, scenario,
+                    param_storage=storage, signing_key=signing_key, tlog_path=tlog_path,
+                    plant_backend=plant_backend, plant_link=plant_link,
+                    cpu_affinity=cpu_affinity, fc_backend=fc_backend,
+                    plant_airframe_file=plant_airframe_file,
+                    plant_airframe=plant_airframe, ground=ground, plant_start=plant_start)
+    sys.exit(code)
 
 
 def _in_process_demo(store: ParamStore, airframe, plant: str, frame: str, rate_hz: float,

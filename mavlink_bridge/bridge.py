@@ -104,7 +104,8 @@ class MavlinkBridge(LinkIO, TelemetrySender, Routing, MessageHandlers):
                  mission_timeout_s: float = 8.0,
                  mission_clock: Callable[[], float] = time.monotonic,
                  signing_key: bytes | None = None, tlog=None,
-                 poll_interval_s: float = POLL_INTERVAL_S) -> None:
+                 poll_interval_s: float = POLL_INTERVAL_S,
+                 connections: list | None = None) -> None:
         if not 1 <= sysid <= 255 or not 1 <= compid <= 255:
             raise ValueError("sysid and compid must be 1..255")
         self.sysid = sysid
@@ -141,17 +142,25 @@ class MavlinkBridge(LinkIO, TelemetrySender, Routing, MessageHandlers):
                                       retry_s=mission_retry_s, timeout_s=mission_timeout_s,
                                       clock=mission_clock, stats=self.stats, params=params)
         try:
+            if connections is not None and len(connections) != len(endpoints):
+                raise ValueError("one open connection per endpoint")
             for i, ep in enumerate(endpoints):
-                conn = connect(ep, sysid, compid)
+                # opened already (mavlink_bridge.boot.BootLinks, fc-sim), or opened here
+                conn = connections[i] if connections is not None else connect(ep, sysid, compid)
                 link = _Link(ep, conn, StreamScheduler(link_rates(params, i)),
                              budget=budget_for(split_serial(ep)[1]),
                              datagram=isinstance(conn, mavutil.mavudp), link_id=i + 1)
                 if self.verifier is not None:
+                    # never below what a boot HEARTBEAT on this link was signed with
+                    self.verifier.timestamp = max(self.verifier.timestamp,
+                                                  conn.mav.signing.timestamp)
                     sg.setup_outgoing(conn.mav, self.verifier.key, link.link_id,
                                       self.verifier.local_timestamp())
                 self._links.append(link)
         except Exception:
             self.close()
+            for conn in (connections or [])[len(self._links):]:   # handed over: ours to close
+                conn.close()
             raise
         self._dispatch_table = {
             "HEARTBEAT": self._on_heartbeat,

@@ -63,6 +63,9 @@ def bench_scripted_flight(b: Bench) -> None:
         track = link._track
 
         def track_boot(msg):   # simulation time (time_boot_ms) of every message from the vehicle
+            if "ready" not in boot and msg.get_type() == "HEARTBEAT" \
+                    and msg.system_status != ml.MAV_STATE_BOOT:
+                boot["ready"] = time.perf_counter() - run.t_start   # the bridge is up
             tb = getattr(msg, "time_boot_ms", None)
             if tb is not None:
                 boot.setdefault("first", tb)
@@ -163,9 +166,10 @@ def bench_scripted_flight(b: Bench) -> None:
               met(wall <= 1.2), how)
         t_default = launch_to_heartbeat([])
         b.row("4a", "launch of fc-sim → first HEARTBEAT (numba's cache warm)",
-              f"{t_default:.3f} s with fc-sim's defaults (speedup 1: the laws and the plant "
-              f"load numba in a thread, flying the python path meanwhile); {t_heartbeat:.3f} s "
-              "at --speedup 0 (numba loaded first)", "≤ 0.4 s", met(t_default <= 0.4),
+              f"{t_default:.3f} s with fc-sim's defaults; {t_heartbeat:.3f} s at --speedup 0 "
+              "(both: HEARTBEAT with MAV_STATE_BOOT from the links fc-sim opens before it "
+              "loads the flight controller, as ArduPilot while it initialises)", "≤ 0.4 s",
+              met(max(t_default, t_heartbeat) <= 0.4),
               "best of 3 launches of `fc-sim --gcs udpout:...` (a GCS socket listening "
               "before the launch); the speedup-0 figure is row 4's own launch")
         total = t_heartbeat + wall
@@ -173,6 +177,13 @@ def bench_scripted_flight(b: Bench) -> None:
               f"{total:.2f} s ({t_heartbeat:.2f} s to the first HEARTBEAT + {wall:.2f} s)",
               "≤ 1.2 s (ArduPilot SITL, the same script: 2.3 s)", met(total <= 1.2), how)
         b.notes.append("Scripted flight (row 4), wall time per step: " + "; ".join(steps) + ".")
+        if "ready" in boot:
+            b.notes.append(
+                f"Launch of row 4b: first HEARTBEAT (BOOT) {t_heartbeat:.2f} s after the launch; "
+                f"the vehicle's own state (first HEARTBEAT not BOOT: the flight controller built, "
+                f"its compiled laws loaded, the plant up, the loop running) {boot['ready']:.2f} s; "
+                f"the script's parameter download waits for that, then flies "
+                f"{total - boot['ready']:.2f} s.")
     except Exception as exc:  # noqa: BLE001 - a failed flight is reported, not fatal
         b.errors.append(f"4: {exc}")
         for key, what in (("4", "scripted flight at full speed, first connection → disarm"),

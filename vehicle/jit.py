@@ -110,6 +110,37 @@ def _register_all(numba) -> None:
             _REGISTERED.add(f)
 
 
+_TARGET_READY = False
+BLAS_PROBE = "scipy.linalg.cython_blas"
+
+
+def _init_numba_target() -> None:
+    """Initialise numba's CPU target (its typing and lowering registries) once.
+
+    The first initialisation imports ``numba.np.arraymath``, whose module-level BLAS probe
+    (``_check_blas``) imports ``scipy.linalg``: 0.3 s of a 0.4 s kernel load from the
+    cache, measured, for nothing the kernels use (they are scalar code; the probe only
+    picks ``np.correlate``'s inner product). When scipy.linalg is not loaded yet the probe
+    is answered "no BLAS" (the module is marked absent for the duration of the
+    initialisation, then unmarked, so scipy imports normally afterwards); numba's own
+    ``np.linalg`` and ``np.dot`` check for scipy again when a kernel uses them.
+    """
+    global _TARGET_READY
+    if _TARGET_READY:
+        return
+    from numba.core.registry import cpu_target
+    blocked = "scipy.linalg" not in sys.modules and BLAS_PROBE not in sys.modules
+    if blocked:
+        sys.modules[BLAS_PROBE] = None      # import of it raises ImportError at once
+    try:
+        cpu_target.typing_context.refresh()
+        cpu_target.target_context.refresh()
+    finally:
+        if blocked and sys.modules.get(BLAS_PROBE, 0) is None:
+            del sys.modules[BLAS_PROBE]
+    _TARGET_READY = True
+
+
 def compiled(fn):
     """The numba dispatcher of entry point ``fn`` (compiled, or loaded from the cache, at
     its first call). ImportError without numba."""
@@ -117,6 +148,7 @@ def compiled(fn):
     if got is not None:
         return got
     import numba
+    _init_numba_target()
     _register_all(numba)
     numba.config.CACHE_DIR = str(cache_dir())
     got = numba.njit(cache=True, fastmath=False)(fn)

@@ -275,17 +275,28 @@ def test_default_store_path(monkeypatch, tmp_path):
         tmp_path / "home" / ".local" / "state" / "fc-sim" / "sysid1.parm"
 
 
-# --- the command line (run_sitl replaced, so nothing is started) -----------------------
+# --- the command line (start-up and run_sitl replaced, so nothing is started) ----------
+
+class _NoPlant:
+    def __init__(self, *_a, **_k):
+        pass
+
+    def abort(self):
+        pass
+
 
 @pytest.fixture
 def captured(monkeypatch):
     import fcsim.sitl_run
+    import fcsim.startup
     got = {}
 
     def fake_run_sitl(store, *args, param_storage=None, **kwargs):
         got["store"], got["storage"] = store, param_storage
         return 0
     monkeypatch.setattr(fcsim.sitl_run, "run_sitl", fake_run_sitl)
+    monkeypatch.setattr(fcsim.startup, "open_ground", lambda *a, **k: fcsim.startup.Ground())
+    monkeypatch.setattr(fcsim.startup, "PlantStart", _NoPlant)
     return got
 
 

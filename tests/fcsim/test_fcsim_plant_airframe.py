@@ -7,7 +7,7 @@ import re
 import pytest
 from click.testing import CliRunner
 
-import fcsim.sitl_run as sitl_run
+import fcsim.startup as startup
 from fcsim.cli import main
 
 
@@ -26,12 +26,12 @@ def test_the_plant_process_gets_the_plant_airframe(monkeypatch, light, tmp_path)
     """The plant is started with --airframe <plant file>; the controller keeps Table 3-1
     (the banner says both); a scenario flight takes off and hovers on it."""
     seen = []
-    real = sitl_run._start_shm_plant
+    real = startup._start_shm_plant
 
     def start(args, *a, **k):
         seen.append(list(args))
         return real(args, *a, **k)
-    monkeypatch.setattr(sitl_run, "_start_shm_plant", start)
+    monkeypatch.setattr(startup, "_start_shm_plant", start)
     scen = tmp_path / "s.json"
     scen.write_text(json.dumps([{"t": 0.1, "cmd": "mode", "mode": "GUIDED"},
                                 {"t": 0.2, "cmd": "arm"}, {"t": 0.3, "cmd": "takeoff", "alt": 3.0}]))
@@ -56,8 +56,8 @@ def test_the_plant_process_gets_the_plant_airframe(monkeypatch, light, tmp_path)
 ])
 def test_bad_plant_airframe_is_a_usage_error_before_anything_starts(monkeypatch, tmp_path, light,
                                                                     argv, hint):
-    monkeypatch.setattr(sitl_run.plant_process, "start", _never)
-    monkeypatch.setattr(sitl_run, "_start_shm_plant", _never)
+    monkeypatch.setattr(startup.plant_process, "start", _never)
+    monkeypatch.setattr(startup, "_start_shm_plant", _never)
     bad = tmp_path / "bad.toml"
     bad.write_text("[airframe]\nmass_kgs = 0.3\n")
     argv = [a.format(missing=tmp_path / "nope.toml", bad=bad, light=light) for a in argv]

@@ -38,23 +38,23 @@ def test_plant_addr_excludes_shm():
 
 
 def test_cpu_affinity_defaults_and_one_cpu(monkeypatch):
-    from fcsim import sitl_run
-    monkeypatch.setattr(sitl_run.os, "sched_getaffinity", lambda _pid: {2, 5})
-    monkeypatch.setattr(sitl_run, "idle_cpus", lambda cpus: 1.9)
-    assert sitl_run.choose_cpus(None, "shm") == (2, 5, "split")
-    assert sitl_run.choose_cpus(None, "shm", 1.0) == (None, None, "none")  # paced: unpinned
-    assert sitl_run.choose_cpus("split", "shm", 1.0) == (2, 5, "split")
-    assert sitl_run.choose_cpus(None, "udp") == (None, None, "none")
-    assert sitl_run.choose_cpus("same", "shm") == (2, 2, "same")
-    assert sitl_run.choose_cpus("split", "udp") == (2, 5, "split")
-    monkeypatch.setattr(sitl_run, "idle_cpus", lambda cpus: 1.0)  # another job keeps one busy
-    assert sitl_run.choose_cpus(None, "shm") == (None, None, "none")
-    assert sitl_run.choose_cpus("split", "shm") == (2, 5, "split")
-    monkeypatch.setattr(sitl_run.os, "sched_getaffinity", lambda _pid: {3})
-    assert sitl_run.choose_cpus("split", "shm") == (None, None, "none")  # needs 2 CPUs
+    from fcsim import startup
+    monkeypatch.setattr(startup.os, "sched_getaffinity", lambda _pid: {2, 5})
+    monkeypatch.setattr(startup, "idle_cpus", lambda cpus: 1.9)
+    assert startup.choose_cpus(None, "shm") == (2, 5, "split")
+    assert startup.choose_cpus(None, "shm", 1.0) == (None, None, "none")  # paced: unpinned
+    assert startup.choose_cpus("split", "shm", 1.0) == (2, 5, "split")
+    assert startup.choose_cpus(None, "udp") == (None, None, "none")
+    assert startup.choose_cpus("same", "shm") == (2, 2, "same")
+    assert startup.choose_cpus("split", "udp") == (2, 5, "split")
+    monkeypatch.setattr(startup, "idle_cpus", lambda cpus: 1.0)  # another job keeps one busy
+    assert startup.choose_cpus(None, "shm") == (None, None, "none")
+    assert startup.choose_cpus("split", "shm") == (2, 5, "split")
+    monkeypatch.setattr(startup.os, "sched_getaffinity", lambda _pid: {3})
+    assert startup.choose_cpus("split", "shm") == (None, None, "none")  # needs 2 CPUs
 
 
 def test_idle_cpus_reads_proc_stat():
-    from fcsim.sitl_run import idle_cpus
+    from fcsim.startup import idle_cpus
     cpus = sorted(os.sched_getaffinity(0))
     assert 0.0 <= idle_cpus(cpus, 0.02) <= len(cpus) + 1e-9

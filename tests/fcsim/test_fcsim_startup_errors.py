@@ -9,6 +9,7 @@ import pytest
 from click.testing import CliRunner
 
 import fcsim.sitl_run as sitl_run
+import fcsim.startup as startup
 from fcsim.cli import main
 
 
@@ -19,8 +20,8 @@ def _never(*_a, **_k):
 
 @pytest.mark.parametrize("link", ["shm", "udp"])
 def test_unopenable_endpoint_fails_before_any_plant_is_started(monkeypatch, tmp_path, link):
-    monkeypatch.setattr(sitl_run.plant_process, "start", _never)
-    monkeypatch.setattr(sitl_run, "_start_shm_plant", _never)
+    monkeypatch.setattr(startup.plant_process, "start", _never)
+    monkeypatch.setattr(startup, "_start_shm_plant", _never)
     bound = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
     bound.bind(("127.0.0.1", 0))   # bound, not listening: connect is refused
     try:
@@ -38,16 +39,16 @@ def test_a_failure_after_the_plant_started_stops_it(monkeypatch):
     """Anything raised between the plant's start and the loop (here: the FlightLoop
     itself) closes the port and stops the plant process: none is left running."""
     started = []
-    real_start = sitl_run._start_shm_plant
+    real_start = startup._start_shm_plant
 
     def start(*a, **k):
-        port, proc = real_start(*a, **k)
+        channel, proc = real_start(*a, **k)
         started.append(proc)
-        return port, proc
+        return channel, proc
 
     def broken_loop(*_a, **_k):
         raise RuntimeError("no loop today")
-    monkeypatch.setattr(sitl_run, "_start_shm_plant", start)
+    monkeypatch.setattr(startup, "_start_shm_plant", start)
     monkeypatch.setattr(sitl_run, "FlightLoop", broken_loop)
     r = CliRunner().invoke(main, ["--no-param-store", "--duration", "1", "--plant-link", "shm",
                                   "--gcs", "udpout:127.0.0.1:14599"])

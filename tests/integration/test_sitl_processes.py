@@ -117,3 +117,34 @@ def test_endpoint_that_cannot_be_opened_is_a_clear_error_before_any_plant_starts
         assert "Traceback" not in r.stderr
         assert "plant" not in r.stderr  # refused before a plant process was started
     bound.close()
+
+
+def test_on_the_air_while_it_boots_and_nothing_sent_meanwhile_is_lost():
+    """The first HEARTBEAT comes while fc-sim still loads (MAV_STATE_BOOT, as ArduPilot
+    while it initialises); a PARAM_REQUEST_LIST sent at once on it is answered in full
+    (no re-request) once the bridge runs, and the vehicle then reports STANDBY."""
+    port = free_udp_port()
+    conn = client(port)
+    proc = subprocess.Popen([sys.executable, "-m", "fcsim.cli", "--no-param-store", "--speedup",
+                             "0", "--gcs", f"udpout:127.0.0.1:{port}"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    try:
+        hb = conn.recv_match(type="HEARTBEAT", blocking=True, timeout=60)
+        assert hb is not None and hb.system_status == MAV.MAV_STATE_BOOT
+        conn.mav.param_request_list_send(1, 1)
+        got, count = set(), None
+        deadline = time.time() + 60
+        while (count is None or len(got) < count) and time.time() < deadline:
+            msg = conn.recv_match(type="PARAM_VALUE", blocking=True, timeout=1.0)
+            if msg is not None:
+                count = msg.param_count
+                got.add(msg.param_index)
+        assert count is not None and count > 100 and got == set(range(count))
+        wait_for(conn, lambda m: m.system_status == MAV.MAV_STATE_STANDBY, "HEARTBEAT", 30)
+    finally:
+        conn.close()
+        proc.terminate()
+        err = proc.communicate(timeout=30)[1]
+        m = re.search(r"\(pid (\d+)\)", err)
+        if m and not _wait_gone(int(m.group(1)), 10):
+            os.kill(int(m.group(1)), signal.SIGKILL)
