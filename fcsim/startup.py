@@ -223,3 +223,19 @@ class PlantStart:
         if proc is not None:
             proc.terminate()
             plant_process.stop(proc)
+
+
+def start_shm_plant_port(args: list[str], spin_yield: bool = True,
+                         plant_cpu: int | None = None) -> tuple[object, object]:
+    """A plant process on a new shm channel and the FC's port to it: (``ShmPlantPort``,
+    process), for tools that wire a loop themselves (tools/bench_*.py); the caller stops
+    the process by its PID."""
+    from fc.runtime.shm_plant_port import ShmPlantPort
+    channel, proc = _start_shm_plant(args, spin_yield, plant_cpu)
+    try:
+        return ShmPlantPort(channel, proc.pid), proc
+    except BaseException:
+        channel.close()
+        proc.kill()
+        plant_process.stop(proc)
+        raise

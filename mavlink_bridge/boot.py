@@ -47,7 +47,7 @@ class BootLinks:
             for i, ep in enumerate(self.endpoints):
                 conn = connect(ep, sysid, compid)
                 self.connections.append(conn)
-                if signing_key is not None:    # signed from the first frame, link ids as the bridge's
+                if signing_key is not None:   # signed from the first frame; link ids: the bridge's
                     sg.setup_outgoing(conn.mav, signing_key, i + 1,
                                       sg.Verifier(signing_key).local_timestamp())
         except EndpointError:

@@ -56,9 +56,9 @@ def bench_profiles(b: Bench, sim_s: float) -> None:
                        "The compiled kernels show as single calls (`fly_position`, "
                        "`plant_tick`); everything else is the Python around them.", rows))
 
-    from fcsim.sitl_run import _start_shm_plant
-    port, proc = _start_shm_plant(["--model", "rigid_body", "--frame", "plus", "--idle-timeout",
-                                   "3", "--backend", FAST], True, None)
+    from fcsim.startup import start_shm_plant_port
+    port, proc = start_shm_plant_port(["--model", "rigid_body", "--frame", "plus", "--idle-timeout",
+                                       "3", "--backend", FAST], True, None)
     fc = FlightController(ParamStore(), THESIS_AIRFRAME, PLUS, RATE_HZ, backend=FAST)
     scen = ScenarioLink(load_scenario(write_scenario(b)), fc.commander.handle)
     loop = FlightLoop(fc, port, [scen], speedup=0)

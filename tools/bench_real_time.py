@@ -17,9 +17,9 @@ from vehicle.geometry import PLUS
 
 
 def bench_real_time(b: Bench, sim_s: float) -> None:
-    from fcsim.sitl_run import _start_shm_plant
-    port, proc = _start_shm_plant(["--model", "rigid_body", "--frame", "plus", "--idle-timeout",
-                                   "3", "--backend", FAST], True, None)
+    from fcsim.startup import start_shm_plant_port
+    port, proc = start_shm_plant_port(["--model", "rigid_body", "--frame", "plus", "--idle-timeout",
+                                       "3", "--backend", FAST], True, None)
     fc = FlightController(ParamStore(), THESIS_AIRFRAME, PLUS, RATE_HZ, backend=FAST)
     scen = ScenarioLink(load_scenario(write_scenario(b)), fc.commander.handle)
     marks: list[tuple[float, float]] = []     # (wall perf_counter, sim time) of every tick

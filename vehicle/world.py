@@ -1,0 +1,52 @@
+"""The simulated world's parameters, shared by the flight controller and the plant.
+
+ArduPilot keeps its SITL's ``SIM_*`` parameters in the vehicle's own parameter table, so
+a ground station or a test script sets the wind with PARAM_SET like any parameter. fc-sim
+does the same: ``fc.params`` lists these specs (names, units, ranges and defaults as
+ArduPilot SITL's), the flight controller never reads them, and the loop hands every
+change to the plant over the plant link's WORLD datagram (``vehicle.plant_link``), whose
+values are in ``WORLD_PARAMS`` order. The plant's models (``sitl.wind``) say what each
+one does.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True, slots=True)
+class WorldParam:
+    """One SIM_* parameter: ArduPilot's name, default and unit; a range of our choosing
+    where ArduPilot gives none; ``integer``: an AP_Int8 in ArduPilot."""
+
+    name: str
+    default: float
+    minimum: float
+    maximum: float
+    unit: str
+    description: str
+    integer: bool = False
+
+
+WORLD_SPECS = (
+    WorldParam("SIM_WIND_SPD", 0.0, 0.0, 50.0, "m/s", "simulated wind speed"),
+    WorldParam("SIM_WIND_DIR", 180.0, -360.0, 360.0, "deg",
+               "direction the simulated wind comes from (true)"),
+    WorldParam("SIM_WIND_DIR_Z", 0.0, -90.0, 90.0, "deg",
+               "simulated wind's vertical direction: 0 horizontal, 90 pure updraft"),
+    WorldParam("SIM_WIND_TURB", 0.0, 0.0, 20.0, "m/s",
+               "simulated turbulence intensity (Dryden, sigma of the horizontal gusts)"),
+    WorldParam("SIM_WIND_TC", 5.0, 0.0, 100.0, "s",
+               "time over which a change of the simulated wind takes effect"),
+    WorldParam("SIM_WIND_T", 0, 0, 2, "-",
+               "simulated wind profile below SIM_WIND_T_ALT: 0 square law, 1 none, "
+               "2 linear (SIM_WIND_T_COEF)", True),
+    WorldParam("SIM_WIND_T_ALT", 60.0, 1.0, 10000.0, "m",
+               "altitude at which the simulated wind reaches full strength"),
+    WorldParam("SIM_WIND_T_COEF", 0.01, -1.0, 1.0, "1/s",
+               "linear wind profile: speed changes by (altitude - SIM_WIND_T_ALT) x this"),
+)
+WORLD_PARAMS = tuple(s.name for s in WORLD_SPECS)
+WORLD_DEFAULTS = tuple(float(s.default) for s in WORLD_SPECS)
+N_WORLD = len(WORLD_SPECS)
+# offsets of the values in a WORLD datagram and in the plant's packed world block
+WP_SPD, WP_DIR, WP_DIR_Z, WP_TURB, WP_TC, WP_TYPE, WP_T_ALT, WP_T_COEF = range(N_WORLD)
