@@ -215,7 +215,7 @@ def main(rate_hz, speedup, plant, frame, parm_file, params, airframe_file, home_
                          log_dir)
     plant_start = None
     try:
-        plant_start = PlantStart(plant, frame, plant_backend, True,
+        plant_start = PlantStart(plant, frame, plant_backend, speedup > 0,
                                  plant_airframe_file or airframe_file, addr, plant_link,
                                  cpu_affinity, speedup)
         from fcsim.sitl_run import run_sitl

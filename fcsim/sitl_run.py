@@ -69,9 +69,9 @@ def run_sitl(store: ParamStore, airframe: Airframe, plant: str, frame: str,
     # the compiled laws load in a thread from now on, while the plant process starts. Paced
     # (speedup > 0), the first ticks fly on the python path of the same code meanwhile, so
     # the vehicle answers at once; as fast as possible (speedup 0) the loop waits for them:
-    # measured, the python path there only slows the load it competes with for the GIL.
-    # The plant always steps on its python path while its kernel loads (it starts sooner;
-    # at speedup 0 it has loaded before the FC's laws have)
+    # measured, the python path there only slows the load it competes with for the GIL,
+    # and so for the plant (pinned to one CPU with a spinning link, a plant still loading
+    # halved the lockstep rate: docs/benchmarks.md, 2026-12-17)
     defer = speedup > 0
     cold = fc_backend == "numba" and not kernel_cache_warm()
     if ground is None:
@@ -79,7 +79,7 @@ def run_sitl(store: ParamStore, airframe: Airframe, plant: str, frame: str,
                              tlog_path, log_dir)
     if plant_start is None:
         try:
-            plant_start = PlantStart(plant, frame, plant_backend, True,
+            plant_start = PlantStart(plant, frame, plant_backend, defer,
                                      plant_airframe_file or airframe_file, plant_addr,
                                      plant_link, cpu_affinity, speedup)
         except BaseException:

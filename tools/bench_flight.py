@@ -54,8 +54,17 @@ def bench_scripted_flight(b: Bench) -> None:
         except Exception as exc:  # noqa: BLE001 - say why fc-sim did not come up
             raise RuntimeError(f"fc-sim did not start ({exc}): " + " | ".join(run.lines[-5:]))
         t_heartbeat = time.perf_counter() - run.t_start
+        # "first connection" is the vehicle's own first HEARTBEAT (not MAV_STATE_BOOT): the
+        # flight controller up, as the first HEARTBEAT was before fc-sim announced its boot
+        deadline = time.monotonic() + 60
+        while True:
+            hb = link.m.recv_match(type="HEARTBEAT", blocking=True, timeout=1.0)
+            if hb is not None and hb.system_status != ml.MAV_STATE_BOOT:
+                break
+            if time.monotonic() > deadline:
+                raise RuntimeError("the vehicle never left MAV_STATE_BOOT")
         t0 = time.perf_counter()
-        boot = {}
+        boot = {"ready": t0 - run.t_start}
 
         def mark(name):
             phases.append((name, time.perf_counter()))
@@ -63,9 +72,6 @@ def bench_scripted_flight(b: Bench) -> None:
         track = link._track
 
         def track_boot(msg):   # simulation time (time_boot_ms) of every message from the vehicle
-            if "ready" not in boot and msg.get_type() == "HEARTBEAT" \
-                    and msg.system_status != ml.MAV_STATE_BOOT:
-                boot["ready"] = time.perf_counter() - run.t_start   # the bridge is up
             tb = getattr(msg, "time_boot_ms", None)
             if tb is not None:
                 boot.setdefault("first", tb)
@@ -160,10 +166,13 @@ def bench_scripted_flight(b: Bench) -> None:
         for name, t in phases:
             steps.append(f"{name} {(t - prev) * 1e3:.0f} ms")
             prev = t
-        b.row("4", "scripted flight at full speed, first connection → disarm",
+        b.row("4", "scripted flight at full speed, first connection (the vehicle's first "
+              "HEARTBEAT after its boot) → disarm",
               f"{wall:.2f} s wall ({sim_s:.1f} s of simulated flight; waypoints reached "
               f"{reached})", "≤ 1.2 s (ArduPilot SITL at speedup 50: 2.3 s)",
               met(wall <= 1.2), how)
+        link.close()
+        run.stop()           # row 4's vehicle would keep two CPUs busy during row 4a
         t_default = launch_to_heartbeat([])
         b.row("4a", "launch of fc-sim → first HEARTBEAT (numba's cache warm)",
               f"{t_default:.3f} s with fc-sim's defaults; {t_heartbeat:.3f} s at --speedup 0 "
@@ -172,21 +181,21 @@ def bench_scripted_flight(b: Bench) -> None:
               met(max(t_default, t_heartbeat) <= 0.4),
               "best of 3 launches of `fc-sim --gcs udpout:...` (a GCS socket listening "
               "before the launch); the speedup-0 figure is row 4's own launch")
-        total = t_heartbeat + wall
+        total = boot["ready"] + wall
         b.row("4b", "launch of fc-sim → disarm of the scripted flight of row 4",
-              f"{total:.2f} s ({t_heartbeat:.2f} s to the first HEARTBEAT + {wall:.2f} s)",
+              f"{total:.2f} s ({boot['ready']:.2f} s to the vehicle's first HEARTBEAT after its "
+              f"boot + {wall:.2f} s; the boot HEARTBEAT came at {t_heartbeat:.2f} s)",
               "≤ 1.2 s (ArduPilot SITL, the same script: 2.3 s)", met(total <= 1.2), how)
         b.notes.append("Scripted flight (row 4), wall time per step: " + "; ".join(steps) + ".")
-        if "ready" in boot:
-            b.notes.append(
-                f"Launch of row 4b: first HEARTBEAT (BOOT) {t_heartbeat:.2f} s after the launch; "
-                f"the vehicle's own state (first HEARTBEAT not BOOT: the flight controller built, "
-                f"its compiled laws loaded, the plant up, the loop running) {boot['ready']:.2f} s; "
-                f"the script's parameter download waits for that, then flies "
-                f"{total - boot['ready']:.2f} s.")
+        b.notes.append(
+            f"Launch of row 4b: first HEARTBEAT (BOOT) {t_heartbeat:.2f} s after the launch; "
+            f"the vehicle's own state (first HEARTBEAT not BOOT: the flight controller built, "
+            f"its compiled laws loaded, the plant up, the loop running) {boot['ready']:.2f} s; "
+            f"row 4 counts from there ({wall:.2f} s).")
     except Exception as exc:  # noqa: BLE001 - a failed flight is reported, not fatal
         b.errors.append(f"4: {exc}")
-        for key, what in (("4", "scripted flight at full speed, first connection → disarm"),
+        for key, what in (("4", "scripted flight at full speed, first connection (the vehicle's "
+                                "first HEARTBEAT after its boot) → disarm"),
                           ("4a", "launch of fc-sim → first HEARTBEAT (numba's cache warm)"),
                           ("4b", "launch of fc-sim → disarm of the scripted flight of row 4")):
             b.row(key, what, f"error: {exc}", "", "error", how)
