@@ -16,6 +16,7 @@ from fc.laws.altitude import AltitudeGains
 from fc.laws.attitude import AngleGains
 from fc.safety.hover import HOVER_MAX, HOVER_MIN
 from vehicle.airframe import THESIS_AIRFRAME, Airframe
+from vehicle.world import WORLD_SPECS
 
 
 def hover_prior(airframe: Airframe) -> float:
@@ -142,6 +143,10 @@ STREAM_LINKS = 7        # SR0..SR6
 PARAM_SPECS += tuple(
     ParamSpec(f"SR{n}_{group}", hz, 0, 400, "Hz", f"link {n}: {group} stream rate", I16)
     for n in range(STREAM_LINKS) for group, hz in STREAM_RATE_DEFAULTS_HZ)
+# the simulated world's SIM_* parameters (ArduPilot SITL's): the plant's, handed to it over
+# the plant link; the flight controller never reads them (vehicle/world.py)
+PARAM_SPECS += tuple(ParamSpec(w.name, w.default, w.minimum, w.maximum, w.unit, w.description,
+                               w.int_bits) for w in WORLD_SPECS)
 SPEC_BY_NAME: dict[str, ParamSpec] = {s.name: s for s in PARAM_SPECS}
 
 

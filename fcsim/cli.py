@@ -14,7 +14,7 @@ import time
 import click
 
 from fc.params import ParamError, ParamStore, controller_gains
-from vehicle.airframe import load_airframe
+from vehicle.airframe import DEFAULT_PLANT_AIRFRAME_FILE, load_airframe
 from vehicle.geometry import FRAMES, frame_by_name
 
 DEFAULT_HOME = (-35.363261, 149.165230, 584.0)  # ArduPilot SITL's default (CMAC), deg, deg, m AMSL
@@ -84,7 +84,8 @@ def _parse_addr(text: str) -> tuple[str, int]:
               type=click.Path(exists=True, dir_okay=False), default=None,
               help="Airframe TOML the plant flies, while the controller keeps --airframe's "
                    "(model mismatch; per-rotor rotor_kp_scale/rotor_kd_scale allowed) "
-                   "[default: the --airframe file].")
+                   "[default: the --airframe file; without one, Table 3-1 with rotor drag, "
+                   "vehicle/airframe_thesis_rotor_drag.toml].")
 @click.option("--home", "home_text", default=",".join(map(str, DEFAULT_HOME)), show_default=True,
               metavar="LAT,LON,ALT", help="Home / local origin, deg, deg, m AMSL.")
 @click.option("--gcs", "gcs", multiple=True, metavar="CONNECTION",
@@ -129,6 +130,8 @@ def main(rate_hz, speedup, plant, frame, parm_file, params, airframe_file, home_
             f"{airframe_file}: rotor_kp_scale/rotor_kd_scale describe a plant, not the "
             "controller's model: pass this file with --plant-airframe", param_hint="--airframe")
     plant_airframe = airframe
+    if plant_airframe_file is None and airframe_file is None and not plant_addr:
+        plant_airframe_file = str(DEFAULT_PLANT_AIRFRAME_FILE)   # the vehicle is not the model
     if plant_airframe_file:
         if plant_addr:
             raise click.BadParameter("a plant started elsewhere (--plant-addr) flies its own "

@@ -59,6 +59,10 @@ class InProcessPlantPort:
             self.frame = frame
         return self._sample()
 
+    def set_world(self, values) -> None:
+        """The world's SIM_* parameters, straight into the plant (``Plant.set_world``)."""
+        self.plant.set_world(values)
+
     def bye(self) -> None:
         pass
 

@@ -51,6 +51,7 @@ from vehicle.plant_link import (STATE_FLAGS_OFFSET, STATE_VALUE_COUNT, STATE_VAL
                                 encode_state_values, set_frame, state_from_values,
                                 state_template)
 from vehicle.types import Vec3, VehicleState
+from vehicle.world import WORLD_DEFAULTS
 
 from sitl import plant_kernel as K
 from sitl.battery import (DEFAULT_BATTERY, Battery, BatteryParams, BatteryReading,
@@ -58,6 +59,7 @@ from sitl.battery import (DEFAULT_BATTERY, Battery, BatteryParams, BatteryReadin
 from sitl.integrator import rk4_step
 from sitl.models import rigid_body, thesis
 from sitl.sensors import observation as _observation
+from sitl.world_inputs import WorldInputs
 from sitl.uncertainty import Uncertainty
 
 MODELS = ("rigid_body", "thesis")
@@ -77,7 +79,7 @@ def resolve_backend(backend: str, owner: str = "Plant") -> str:
     return "python"
 
 
-class Plant:
+class Plant(WorldInputs):
     """A quadrotor plant advanced by fixed RK4 steps under a zero-order-held command.
 
     model: ``"rigid_body"`` or ``"thesis"``.
@@ -113,7 +115,7 @@ class Plant:
                  full_terms: bool = False, ideal_actuator: bool = False, substeps: int = 1,
                  initial: VehicleState | None = None,
                  battery: BatteryParams | None = DEFAULT_BATTERY, backend: str = "python",
-                 defer_compile: bool = False) -> None:
+                 defer_compile: bool = False, seed: int = 0) -> None:
         if model not in MODELS:
             raise ValueError(f"unknown plant model {model!r}; known: {MODELS}")
         if backend not in BACKENDS:
@@ -124,6 +126,8 @@ class Plant:
             raise ValueError(f"substeps must be an integer >= 1, got {substeps!r}")
         airframe.validate()
         self.model = model
+        self.seed = int(seed)       # the wind's turbulence generator (sitl.wind)
+        self.world = WORLD_DEFAULTS  # the SIM_* parameters (set_world)
         self.airframe = airframe
         self.geometry = geometry
         self.ideal_actuator = bool(ideal_actuator)
@@ -207,6 +211,9 @@ class Plant:
             w[K.W_CMD:K.W_CMD + 4] = rotors
             w[K.W_T] = self._t
             w[K.W_GROUND] = 1.0 if self._on_ground else 0.0
+            K.init_wind(w, self.seed)     # calm air, the generator from its seed
+            p = self._jit_params
+            p[K.P_WIND] = p[K.P_WIND + 1] = p[K.P_WIND + 2] = 0.0
         else:
             self._cmd = rotors
             self._xs = thesis.from_vehicle_state(state)

@@ -16,18 +16,19 @@ Pieces (thesis ch. 3; the model itself is ``sitl.models.rigid_body``):
   ``rigid_body.derivative``) under the held command, the quaternion renormalised and
   (no lag) the rotor states set to the command before each, the ground contact
   (``ground_contact``, ``docs/plant.md``) after each;
-* ``plant_step``: a whole ``Plant.advance``: commands, sub-steps, clock, battery
-  (``sitl.battery.battery_step``);
+* ``plant_step``: a whole ``Plant.advance``: commands, the wind over the step
+  (``sitl.wind.wind_step``, held at ``P_WIND`` for the sub-steps), sub-steps, clock,
+  battery (``sitl.battery.battery_step``);
 * ``observe``: the 35 values of a plant-link STATE datagram (true state, noise-free
   sensor sample with the battery reading) and the true acceleration;
 * ``plant_tick`` = ``plant_step`` + ``observe``: the numba backend's one call per step
   (also called from the fused closed loop of ``fcsim``, compiled with it).
 
 Parameters travel as one packed float64 array built once (``pack_params``, ``P_*``):
-the model block of ``sitl.models.rigid_body`` first, then the plant's own values and
-the battery block of ``sitl.battery`` at ``P_BATTERY``. A plant's state lives in one
-work array (``W_*``: state, command, clock, ground flag, battery, acceleration, RK4
-scratch).
+the model block of ``sitl.models.rigid_body`` first, then the plant's own values, the
+battery block of ``sitl.battery`` at ``P_BATTERY`` and the world's SIM_* parameters
+(``vehicle.world``) at ``P_WORLD``. A plant's state lives in one work array (``W_*``:
+state, command, clock, ground flag, battery, acceleration, RK4 scratch, wind).
 """
 from __future__ import annotations
 
@@ -40,12 +41,14 @@ from vehicle.frames import euler_to_quat, quat_to_euler
 from vehicle.jit_math import py_max, py_min
 
 from sitl.sensors import specific_force
+from sitl.wind import N_WIND_STATE, WS_AIR, WS_RNG, WS_SPD, seed_state, wind_step
+from vehicle.world import N_WORLD, WORLD_DEFAULTS, WP_SPD, WP_TURB
 from sitl.battery import (B_AV, B_BKD, B_CAP, B_CELLS, B_EFF, B_KD, B_RES, B_SOC0,
                           N_BATTERY, ST_OVERFLOW, ST_ZERO_DIV, battery_step, pack_battery)
 from sitl.models.rigid_body import (N_MODEL, P_AKP, P_G, P_INV_TAU, P_IX, P_IXI, P_IY,
                                     P_IYI, P_IZ, P_IZI, P_KAX, P_KAY, P_KAZ, P_KFX, P_KFY,
-                                    P_KFZ, P_KP_M, P_ROT, STATE_SIZE, RigidBodyParams,
-                                    derivative, normalize)
+                                    P_KFZ, P_KP_M, P_ROT, P_WIND, STATE_SIZE,
+                                    RigidBodyParams, derivative, normalize)
 
 # packed parameters: the model block (sitl.models.rigid_body, P_KP_M..P_ROT), then
 P_KP, P_WEIGHT, P_GROUND = N_MODEL, N_MODEL + 1, N_MODEL + 2  # Kp, weight (N), contact on/off
@@ -56,7 +59,8 @@ P_CELLS, P_CAP, P_SOC0, P_RES = P_BATTERY + B_CELLS, P_BATTERY + B_CAP, \
     P_BATTERY + B_SOC0, P_BATTERY + B_RES
 P_EFF, P_AV, P_KD, P_BKD = P_BATTERY + B_EFF, P_BATTERY + B_AV, P_BATTERY + B_KD, \
     P_BATTERY + B_BKD
-N_PARAMS = P_BATTERY + N_BATTERY
+P_WORLD = P_BATTERY + N_BATTERY         # the SIM_* block (vehicle.world, WP_* layout)
+N_PARAMS = P_WORLD + N_WORLD
 
 # the work array of one plant (float64)
 W_X = 0                  # the 17 states
@@ -67,7 +71,8 @@ W_USED, W_VOLT, W_AMP = 23, 24, 25   # battery state (sitl.battery S_*): mAh use
 W_ACC = 26               # true acceleration in NED (Plant.accel_ned_m_s2), 3
 W_SCRATCH = 29           # substeps' scratch: k1, k2, k3, k4, trial state (5 x 17)
 SCRATCH_SIZE = 5 * STATE_SIZE
-W_SIZE = W_SCRATCH + SCRATCH_SIZE
+W_WIND = W_SCRATCH + SCRATCH_SIZE   # the wind's state (sitl.wind, WS_*)
+W_SIZE = W_WIND + N_WIND_STATE
 
 # observe's output: the 35 float64 of a STATE datagram (vehicle.plant_link): time, pos,
 # vel, euler, rates, rotors (the true state), then the noise-free sensor sample: pos,
@@ -82,9 +87,9 @@ __all__ = [  # the kernels, the layouts (the model's P_* re-exported) and pack_p
     "P_CAP", "P_CELLS", "P_EFF", "P_G", "P_GROUND", "P_HI", "P_IDEAL", "P_INV_TAU", "P_IX",
     "P_IXI", "P_IY", "P_IYI", "P_IZ", "P_IZI", "P_KAX", "P_KAY", "P_KAZ", "P_KD", "P_KFX",
     "P_KFY", "P_KFZ", "P_KP", "P_KP_M", "P_LO", "P_RES", "P_ROT", "P_SOC0", "P_SUBSTEPS",
-    "P_WEIGHT", "SCRATCH_SIZE", "STATE_SIZE", "ST_ON_GROUND", "ST_OVERFLOW", "ST_ZERO_DIV",
+    "P_WEIGHT", "P_WIND", "P_WORLD", "SCRATCH_SIZE", "STATE_SIZE", "ST_ON_GROUND", "ST_OVERFLOW", "ST_ZERO_DIV",
     "W_ACC", "W_AMP", "W_CMD", "W_GROUND", "W_SCRATCH", "W_SIZE", "W_T", "W_USED",
-    "W_VOLT", "W_X", "ground_contact", "observe", "pack_params", "plant_step",
+    "W_VOLT", "W_WIND", "W_X", "ground_contact", "init_wind", "observe", "pack_params", "plant_step",
     "plant_tick", "put_on_ground", "sanitize", "substeps"]
 
 
@@ -108,7 +113,15 @@ def pack_params(params: RigidBodyParams, ground: bool = True, ideal_actuator: bo
         out[P_BAT] = 1.0
         out[P_BATTERY:P_BATTERY + N_BATTERY] = pack_battery(battery, a.kd_nm_s2_rad2,
                                                             a.rotor_kd_scale)
+    out[P_WORLD:P_WORLD + N_WORLD] = WORLD_DEFAULTS
     return out
+
+
+def init_wind(w, seed: int) -> None:
+    """Calm air in the work array w (the wind's state zeroed) and its generator seeded."""
+    for j in range(N_WIND_STATE):
+        w[W_WIND + j] = 0.0
+    w[W_WIND + WS_RNG] = seed_state(seed)
 
 
 @jitable(inline=True)
@@ -202,6 +215,15 @@ def plant_step(w, p, dt, c1, c2, c3, c4):
     w[W_CMD + 3] = sanitize(c4, lo, hi, ideal)
     ground = p[P_GROUND] != 0.0
     if dt > 0.0:
+        if p[P_WORLD + WP_SPD] != 0.0 or p[P_WORLD + WP_TURB] != 0.0 or w[W_WIND + WS_SPD] != 0.0:
+            wind_step(w, W_WIND, p, P_WORLD, w[W_T], dt, -w[W_X + 2], w[W_X + 3], w[W_X + 4],
+                      w[W_X + 5], w[W_GROUND] == 0.0)
+            p[P_WIND] = w[W_WIND + WS_AIR]
+            p[P_WIND + 1] = w[W_WIND + WS_AIR + 1]
+            p[P_WIND + 2] = w[W_WIND + WS_AIR + 2]
+        elif p[P_WIND] != 0.0 or p[P_WIND + 1] != 0.0 or p[P_WIND + 2] != 0.0:
+            p[P_WIND] = p[P_WIND + 1] = p[P_WIND + 2] = 0.0   # calm again
+            w[W_WIND + WS_AIR] = w[W_WIND + WS_AIR + 1] = w[W_WIND + WS_AIR + 2] = 0.0
         g = substeps(w, W_X, w, W_CMD, w, W_SCRATCH, dt, int(p[P_SUBSTEPS]), p, ground)
         if ground:
             w[W_GROUND] = 1.0 if g else 0.0

@@ -25,7 +25,8 @@ import click
 from vehicle.airframe import THESIS_AIRFRAME, Airframe, load_airframe
 from vehicle.geometry import FRAMES, frame_by_name
 from vehicle.plant_link import (MAGIC, MAX_DATAGRAM, MSG_SERVO, SERVO_SIZE, VERSION, ByeFrame,
-                                HelloFrame, LinkError, ServoFrame, decode, encode_state_values)
+                                HelloFrame, LinkError, ServoFrame, WorldFrame, decode,
+                                encode_state_values)
 from vehicle.types import VehicleState
 
 from sitl.battery import DEFAULT_BATTERY, BatteryParams, load_battery
@@ -56,6 +57,7 @@ class LinkCounters:
     unexpected: int = 0    # well-formed but not for the plant (a STATE): dropped
     plant_errors: int = 0  # steps the plant refused (ValueError/ArithmeticError): dropped
     hellos: int = 0        # HELLO answered
+    worlds: int = 0        # WORLD applied (and answered)
 
     def line(self) -> str:
         return " ".join(f"{f.name}={getattr(self, f.name)}" for f in fields(self))
@@ -128,6 +130,10 @@ class Lockstep:
             return self.cached_state, False
         if type(msg) is ByeFrame:
             return None, True
+        if type(msg) is WorldFrame:     # the codec checked it: N_WORLD finite values
+            self.plant.set_world(msg.values)
+            c.worlds += 1
+            return self.cached_state, False
         c.unexpected += 1
         return None, False
 
@@ -253,7 +259,7 @@ def parse_bind(text: str) -> tuple[str, int]:
 
 def make_plant(model: str, airframe: Airframe, frame: str, substeps: int,
                initial_alt_m: float | None, battery: BatteryParams | None = DEFAULT_BATTERY,
-               backend: str = "python", defer_compile: bool = True) -> Plant:
+               backend: str = "python", defer_compile: bool = True, seed: int = 0) -> Plant:
     """The plant the server steps: at rest on the ground, or airborne at hover speed.
 
     battery: the pack's parameters (None: no battery monitor, the STATE battery fields are NaN).
@@ -269,7 +275,7 @@ def make_plant(model: str, airframe: Airframe, frame: str, substeps: int,
     # the compiled one loads (the states are the same bit for bit)
     return Plant(model, airframe, frame_by_name(frame), substeps=substeps, initial=initial,
                  battery=battery, backend=backend,
-                 defer_compile=defer_compile and model == "rigid_body")
+                 defer_compile=defer_compile and model == "rigid_body", seed=seed)
 
 
 def battery_params(airframe_file: str | None, cells: int | None, capacity_mah: float | None,
@@ -310,6 +316,8 @@ def battery_params(airframe_file: str | None, cells: int | None, capacity_mah: f
                    "throughput counts more than the first answer).")
 @click.option("--noise", is_flag=True, default=False, help="Add Gaussian sensor noise.")
 @click.option("--noise-seed", type=int, default=0, show_default=True)
+@click.option("--seed", "seed", type=int, default=0, show_default=True,
+              help="Seed of the world's random processes (the wind's turbulence).")
 @click.option("--idle-timeout", "idle_timeout_s", type=click.FloatRange(min=0.0, min_open=True),
               default=10.0, show_default=True,
               help="Exit after this many seconds without a datagram "
@@ -329,7 +337,7 @@ def main(bind: str, model: str, airframe_file: str | None, frame: str, substeps:
          battery_cells: int | None = None, battery_capacity_mah: float | None = None,
          battery_soc: float | None = None, no_battery: bool = False,
          backend: str = "python", shm_path: str | None = None, shm_spin_us: float = 200.0,
-         shm_spin_yield: bool = False, defer_compile: bool = True) -> None:
+         shm_spin_yield: bool = False, defer_compile: bool = True, seed: int = 0) -> None:
     """Run the plant as a lockstep server over UDP or shared memory (spec: docs/plant_link.md)."""
     try:
         if shm_path is not None and bind is not None:
@@ -341,7 +349,7 @@ def main(bind: str, model: str, airframe_file: str | None, frame: str, substeps:
         battery = battery_params(airframe_file, battery_cells, battery_capacity_mah, battery_soc,
                                  no_battery)
         plant = make_plant(model, airframe, frame, substeps, initial_alt_m, battery, backend,
-                           defer_compile)
+                           defer_compile, seed)
     except (ValueError, OSError, ImportError) as exc:
         raise click.UsageError(str(exc)) from None
     lockstep = Lockstep(plant, DEFAULT_NOISE if noise else NO_NOISE, random.Random(noise_seed))

@@ -15,6 +15,9 @@ from dataclasses import dataclass, fields, replace
 from pathlib import Path
 
 DEFAULT_AIRFRAME_FILE = Path(__file__).with_name("airframe_thesis.toml")
+# what fc-sim's plant flies when no airframe is named: Table 3-1 with the rotor drag it
+# leaves out (docs/plant.md, "Wind, turbulence and drag"); the controller keeps Table 3-1
+DEFAULT_PLANT_AIRFRAME_FILE = Path(__file__).with_name("airframe_thesis_rotor_drag.toml")
 
 
 @dataclass(frozen=True, slots=True)
@@ -39,6 +42,11 @@ class Airframe:
     omega_min_rad_s: float = 0.0           # lowest rotor speed the ESC holds while armed, rad/s
     omega_max_rad_s: float = 400.0         # highest rotor speed, rad/s (thrust/weight = 4)
     motor_tau_s: float = 0.02              # first-order motor time constant, s
+    # rotor (momentum) drag: F = -k_rd·Σ|ω_i|·(air velocity across the discs), N per
+    # (m/s)·(rad/s) = kg/rad, at the rotor plane rotor_height_m above the centre of mass
+    # (sitl.models.rigid_body); Table 3-1 has none (0)
+    rotor_drag_kg_rad: float = 0.0
+    rotor_height_m: float = 0.0
     # per-rotor factors on Kp and Kd (motor order 1..4): a plant property, e.g. a weak
     # motor or a worn prop; the controller's model has none (its mixer refuses them)
     rotor_kp_scale: tuple[float, float, float, float] = (1.0, 1.0, 1.0, 1.0)

@@ -51,15 +51,20 @@ _PACKAGES = ("vehicle", "mixer", "fc", "sitl", "fcsim")
 _cache_dir: Path | None = None
 
 
+CONSTANTS_MARK = "# numba: kernel constants"
+
+
 def kernel_sources() -> list[Path]:
-    """Every project source file that holds a @jitable function (found by reading them, so
-    the answer does not depend on what was imported). A function handed to ``compiled``
+    """Every project source file that holds a @jitable function, or whose constants the
+    kernels use (it carries the line CONSTANTS_MARK: numba bakes a global's value into the
+    machine code, so an edit there must start a fresh cache too); found by reading them,
+    so the answer does not depend on what was imported. A function handed to ``compiled``
     is marked @jitable too, so its file is among them."""
     out = []
     for pkg in _PACKAGES:
         for path in sorted((_ROOT / pkg).rglob("*.py")):
             text = path.read_text(encoding="utf-8")
-            if "@jitable" in text:
+            if "@jitable" in text or CONSTANTS_MARK in text:
                 out.append(path)
     return out
 

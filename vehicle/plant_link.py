@@ -14,6 +14,11 @@ Version 2 added the battery fields to STATE; a datagram of any other version
 (e.g. a version-1 peer) is rejected with LinkError("version mismatch ...").
     HELLO   header                                                              (16 bytes)
     BYE     header                                                              (16 bytes)
+    WORLD   header + the simulated world's parameters, N_WORLD×f64 in
+            ``vehicle.world.WORLD_PARAMS`` order (SIM_WIND_*)                   (80 bytes)
+
+Version 3 added WORLD (FC -> plant, answered like HELLO with the current STATE once
+applied); a version-2 peer is rejected at its first datagram.
 
 Frames: NED world, FRD body, ZYX Euler angles (``vehicle.types``). Rotor speeds in
 rad/s in the motor order of ``vehicle.geometry``.
@@ -25,24 +30,28 @@ import struct
 from dataclasses import dataclass, fields
 
 from vehicle.types import SensorSample, Vec4, VehicleState
+from vehicle.world import N_WORLD
 
 MAGIC = 0x51445354          # b"TSDQ" little-endian: "QDST", quadrotor state
-VERSION = 2                 # 2: STATE carries the battery monitor (v1 had none)
+VERSION = 3                 # 2: STATE carries the battery monitor (v1 had none); 3: WORLD
 
 MSG_SERVO = 1               # FC -> plant
 MSG_STATE = 2               # plant -> FC
 MSG_HELLO = 3               # FC -> plant
 MSG_BYE = 5                 # FC -> plant (4 is reserved)
+MSG_WORLD = 6               # FC -> plant
 
 STATE_FLAG_ON_GROUND = 0x1  # STATE flags bit 0
 
 _HEADER = struct.Struct("<IHHQ")
 _SERVO = struct.Struct("<IHHQ5dI")
 _STATE = struct.Struct("<IHHQ35dI")
+_WORLD = struct.Struct(f"<IHHQ{N_WORLD}d")
 
 HEADER_SIZE = _HEADER.size  # 16
 SERVO_SIZE = _SERVO.size    # 60
 STATE_SIZE = _STATE.size    # 300
+WORLD_SIZE = _WORLD.size    # 80
 MAX_DATAGRAM = 512          # receive buffer large enough for every message
 
 _HELLO_BYTES = _HEADER.pack(MAGIC, VERSION, MSG_HELLO, 0)
@@ -228,7 +237,24 @@ class ByeFrame:
     frame: int = 0
 
 
-Frame = ServoFrame | StateFrame | HelloFrame | ByeFrame
+@dataclass(frozen=True, slots=True)
+class WorldFrame:
+    """WORLD: set the simulated world's parameters (``vehicle.world.WORLD_PARAMS`` order);
+    the plant applies them before its next step and answers with its current STATE."""
+
+    values: tuple
+    frame: int = 0
+
+
+Frame = ServoFrame | StateFrame | HelloFrame | ByeFrame | WorldFrame
+
+
+def encode_world(values) -> bytes:
+    """WORLD datagram of the N_WORLD world parameters (finite; LinkError otherwise)."""
+    values = tuple(float(v) for v in values)
+    if len(values) != N_WORLD or not all(map(_isfinite, values)):
+        raise LinkError(f"WORLD needs {N_WORLD} finite values, got {values!r}")
+    return _WORLD.pack(MAGIC, VERSION, MSG_WORLD, 0, *values)
 
 
 def encode_servo(frame: int, dt_s: float, omega: tuple[float, float, float, float]) -> bytes:
@@ -322,6 +348,12 @@ def decode(data: bytes) -> Frame:
     if msg_type == MSG_BYE:
         _check_size(n, HEADER_SIZE, "BYE")
         return ByeFrame(frame)
+    if msg_type == MSG_WORLD:
+        _check_size(n, WORLD_SIZE, "WORLD")
+        values = _WORLD.unpack(data)[4:]
+        if not all(map(_isfinite, values)):
+            raise LinkError("WORLD carries a non-finite value")
+        return WorldFrame(values, frame)
     raise LinkError(f"unknown message type {msg_type}")
 
 

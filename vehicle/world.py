@@ -10,13 +10,16 @@ one does.
 """
 from __future__ import annotations
 
+# numba: kernel constants (vehicle.jit hashes this file into the kernels' cache key)
+
 from dataclasses import dataclass
 
 
 @dataclass(frozen=True, slots=True)
 class WorldParam:
     """One SIM_* parameter: ArduPilot's name, default and unit; a range of our choosing
-    where ArduPilot gives none; ``integer``: an AP_Int8 in ArduPilot."""
+    where ArduPilot gives none; ``int_bits``: 8/16/32 for ArduPilot's AP_Int8/16/32,
+    0 for an AP_Float."""
 
     name: str
     default: float
@@ -24,7 +27,7 @@ class WorldParam:
     maximum: float
     unit: str
     description: str
-    integer: bool = False
+    int_bits: int = 0
 
 
 WORLD_SPECS = (
@@ -39,14 +42,26 @@ WORLD_SPECS = (
                "time over which a change of the simulated wind takes effect"),
     WorldParam("SIM_WIND_T", 0, 0, 2, "-",
                "simulated wind profile below SIM_WIND_T_ALT: 0 square law, 1 none, "
-               "2 linear (SIM_WIND_T_COEF)", True),
+               "2 linear (SIM_WIND_T_COEF)", 8),
     WorldParam("SIM_WIND_T_ALT", 60.0, 1.0, 10000.0, "m",
                "altitude at which the simulated wind reaches full strength"),
     WorldParam("SIM_WIND_T_COEF", 0.01, -1.0, 1.0, "1/s",
                "linear wind profile: speed changes by (altitude - SIM_WIND_T_ALT) x this"),
+    WorldParam("SIM_ENGINE_FAIL", 0, 0, 15, "-",
+               "mask of the motors (bit 0: motor 1) whose thrust SIM_ENGINE_MUL scales", 32),
+    WorldParam("SIM_ENGINE_MUL", 0.0, 0.0, 1.0, "-",
+               "thrust of the motors in SIM_ENGINE_FAIL is multiplied by this factor"),
 )
 WORLD_PARAMS = tuple(s.name for s in WORLD_SPECS)
 WORLD_DEFAULTS = tuple(float(s.default) for s in WORLD_SPECS)
 N_WORLD = len(WORLD_SPECS)
 # offsets of the values in a WORLD datagram and in the plant's packed world block
-WP_SPD, WP_DIR, WP_DIR_Z, WP_TURB, WP_TC, WP_TYPE, WP_T_ALT, WP_T_COEF = range(N_WORLD)
+(WP_SPD, WP_DIR, WP_DIR_Z, WP_TURB, WP_TC, WP_TYPE, WP_T_ALT, WP_T_COEF, WP_ENGINE_FAIL,
+ WP_ENGINE_MUL) = range(N_WORLD)
+
+
+def engine_scale(values, base=(1.0, 1.0, 1.0, 1.0)) -> tuple[float, float, float, float]:
+    """The per-rotor thrust factors a world's SIM_ENGINE_FAIL/SIM_ENGINE_MUL give, on top
+    of an airframe's own ``base`` (rotor_kp_scale)."""
+    mask, mul = int(values[WP_ENGINE_FAIL]), float(values[WP_ENGINE_MUL])
+    return tuple(a * mul if mask >> i & 1 else a for i, a in enumerate(base))

@@ -13,6 +13,8 @@
 """
 from __future__ import annotations
 
+# numba: kernel constants (vehicle.jit hashes this file into the kernels' cache key)
+
 # state S
 S_EPS1, S_EPS2, S_RHO, S_ETA, S_MU = 0, 1, 2, 3, 4
 S_ALT, S_ROLL, S_PITCH, S_YAW = 5, 8, 11, 14      # filter blocks: +0 value, +1 rate, +2 accel

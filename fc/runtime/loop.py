@@ -51,6 +51,7 @@ from typing import Callable, Protocol
 from fc.runtime.flight_controller import FlightController
 from fc.runtime.plant_port import PlantLostError, PlantPort
 from fc.status import FlightStatus, LoopTiming, StatusText
+from vehicle.world import WORLD_PARAMS
 
 SPIN_MARGIN_S = 0.001
 STATUS_EVERY = 5        # ticks between two telemetry snapshots (100 Hz at 500 Hz)
@@ -156,6 +157,8 @@ class FlightLoop:
         self._gcs_wall: float | None = None
         self._wired: list | None = None
         self._next_frame = [0]   # the frame the split exchange's publish sends next
+        self._world_version = -1         # ParamStore.version the world was last looked at
+        self._world_sent: tuple | None = None   # the SIM_* values the plant has
 
     def _wire(self) -> None:
         """Sort the links once: which take the snapshot lazily, which hear GCS heartbeats,
@@ -235,10 +238,12 @@ class FlightLoop:
         self._wire()
         port = self.port
         frame, _state, sample = port.hello()
+        self._push_world()      # the SIM_* parameters as the store has them at start
         sim_t = sample.time_s
         t_end = None if duration_s is None else sim_t + duration_s
         t_stop = None if t_end is None else t_end - 0.5 * dt
         fc = self.fc
+        store = fc.params
         commander = fc.commander
         cmd = fc.tick(sample)
         paced = self.speedup > 0
@@ -292,6 +297,8 @@ class FlightLoop:
                     else:
                         frame += 1
                         state, sample = port.exchange(frame, dt, cmd.omega_rad_s)
+                    if store.version != self._world_version:   # nothing outstanding now
+                        self._push_world()
                 except PlantLostError:
                     self.plant_ok = False
                     lost_since, lost_sim_t = clock(), sim_t
@@ -329,3 +336,16 @@ class FlightLoop:
 
     def stop(self) -> None:
         self.stop_requested = True
+
+    def _push_world(self) -> None:
+        """Hand the plant the world's SIM_* parameters (``vehicle.world``) when a PARAM_SET
+        changed them: a WORLD round trip between two steps (nothing is outstanding then),
+        so they act from the next step. The flight controller itself never reads them."""
+        store = self.fc.params
+        self._world_version = store.version
+        values = tuple(store.get(name) for name in WORLD_PARAMS)
+        if values != self._world_sent:
+            set_world = getattr(self.port, "set_world", None)
+            if set_world is not None:
+                set_world(values)
+            self._world_sent = values

@@ -23,7 +23,7 @@ import time
 from typing import Protocol, runtime_checkable
 
 from vehicle.plant_link import (MAX_DATAGRAM, LinkError, StateFrame, decode, encode_bye,
-                                encode_hello, encode_servo)
+                                encode_hello, encode_servo, encode_world)
 from vehicle.types import SensorSample, Vec4, VehicleState
 
 
@@ -50,7 +50,9 @@ class PlantPort(Protocol):
 
     # Optional: ``samples_finite = True`` when every sample has been checked finite
     # already (FlightLoop then skips FlightController.tick's own check); the split
-    # exchange's ``send_servo(frame, dt_s, omega)`` / ``receive_state(want_state)``.
+    # exchange's ``send_servo(frame, dt_s, omega)`` / ``receive_state(want_state)``;
+    # ``set_world(values)``: the world's SIM_* parameters (``vehicle.world``), applied
+    # before the next step (a plant without it flies in still air).
 
     def close(self) -> None:
         """Release the port's resources."""
@@ -98,6 +100,12 @@ class UdpPlantPort:
         self._drain()
         reply = self._request(encode_hello(), None, "HELLO")
         return reply.frame, reply.state, reply.sample
+
+    def set_world(self, values) -> None:
+        """WORLD: the world's SIM_* parameters (``vehicle.world.WORLD_PARAMS`` order), applied
+        by the plant before its next step; waits for its answer (resent as HELLO is)."""
+        self._drain()
+        self._request(encode_world(values), None, "WORLD")
 
     def exchange(self, frame: int, dt_s: float, omega: Vec4) -> tuple[VehicleState, SensorSample]:
         """Send SERVO ``frame`` and wait for the STATE of that frame (others are ignored).

@@ -20,7 +20,7 @@ import time
 
 from fc.runtime.plant_port import PlantLostError
 from vehicle.plant_link import (LinkError, decode_state_reply, encode_bye, encode_hello,
-                                encode_servo)
+                                encode_servo, encode_world)
 from vehicle.shm_link import PeerGone, ShmChannel
 from vehicle.types import SensorSample, Vec4, VehicleState
 
@@ -65,6 +65,12 @@ class ShmPlantPort:
         """Ask for the plant's current frame counter and state (answers any frame)."""
         self.channel.discard()
         return self._request(encode_hello(), None, "HELLO")
+
+    def set_world(self, values) -> None:
+        """WORLD: the world's SIM_* parameters, applied before the plant's next step (as
+        ``UdpPlantPort.set_world``); waits for its answer."""
+        self.channel.discard()
+        self._request(encode_world(values), None, "WORLD")
 
     def exchange(self, frame: int, dt_s: float, omega: Vec4) -> tuple[VehicleState, SensorSample]:
         """Send SERVO ``frame`` and wait for the STATE of that frame (others are ignored).

@@ -10,10 +10,19 @@ Equations as coded (F_i = Kp·a_i·ω_i|ω_i| with a_i the per-rotor factor
 ``sitl.models.rotors``)::
 
     ζ̇ = v                                                        (3-1)
-    m·v̇ = R_nb·(0, 0, -ΣF_i) + (0, 0, m·g) - Kft ⊙ v              (3-2, 3-8, 3-9, 3-10)
+    m·v̇ = R_nb·(0, 0, -ΣF_i) + (0, 0, m·g) - Kft ⊙ v_a + R_nb·F_rd   (3-2, 3-8..3-10)
     q̇ = ½·q ⊗ (0, Ω)                                              (3-3 with a quaternion)
-    J·Ω̇ = -Ω × (J·Ω) - Ω × (0, 0, h_r) + τ_thrust + τ_drag - Kfa ⊙ Ω|Ω|   (3-4, 3-11..3-13)
+    J·Ω̇ = -Ω × (J·Ω) - Ω × (0, 0, h_r) + τ_thrust + τ_drag - Kfa ⊙ Ω|Ω| + τ_rd
+                                                                  (3-4, 3-11..3-13)
     ω̇_i = (ω_cmd,i - ω_i)/τ_motor                                 (first-order motor lag)
+
+with v_a = v - v_wind the air-relative velocity (NED; the wind ``sitl.wind`` holds over a
+step, at ``P_WIND``), and the rotor drag F_rd = -k_rd·Σ|ω_i|·(u_a, v_a, 0) in FRD
+((u_a, v_a, w_a) = R_nbᵀ·v_a: the rotors' momentum drag, linear in the air-relative
+speed across the rotor discs and in the rotor speed; Martin & Salaün 2010, the model
+behind ArduPilot's EK3_DRAG_MCOEF and PX4's EKF2_MCOEF), acting at the rotor plane
+h = ``rotor_height_m`` above the centre of mass: τ_rd = (0, 0, -h) × F_rd. Still air
+and k_rd = 0 (Table 3-1 has no rotor drag) give the thesis's equations exactly.
 
 Ω = (p, q, r) body rates, J = diag(Ix, Iy, Iz), h_r = Jr·Σ s_i ω_i the rotors'
 angular momentum along +z_b. Departures from the printed thesis: the friction is
@@ -59,7 +68,10 @@ P_IX, P_IY, P_IZ, P_IXI, P_IYI, P_IZI = 5, 6, 7, 8, 9, 10   # J and 1/J
 P_KAX, P_KAY, P_KAZ, P_INV_TAU = 11, 12, 13, 14    # Kfa; 1/τ_motor (0: no lag)
 P_AKP = 15                                         # 4 per-rotor Kp factors a_i
 P_ROT = 19                                         # 4 rotors x (kx, ky, kz, kh)
-N_MODEL = P_ROT + 16
+P_KRD_M, P_KRD_H = 35, 36      # rotor drag: k_rd/m, k_rd·h (module docstring)
+P_WIND = 37                    # the air's velocity held over the step, NED m/s (3; written
+                               # by sitl.plant_kernel.plant_step, 0 in still air)
+N_MODEL = P_WIND + 3
 
 
 @dataclass(frozen=True, slots=True)
@@ -94,6 +106,8 @@ class RigidBodyParams:
             a.kfax_nm_s2_rad2, a.kfay_nm_s2_rad2, a.kfaz_nm_s2_rad2,
             1.0 / a.motor_tau_s if self.has_lag else 0.0)
         p[P_AKP:P_AKP + 4] = a.rotor_kp_scale
+        p[P_KRD_M] = a.rotor_drag_kg_rad / m
+        p[P_KRD_H] = a.rotor_drag_kg_rad * a.rotor_height_m
         for i, rc in enumerate(rotor_coefficients(a, self.geometry)):
             p[P_ROT + 4 * i:P_ROT + 4 * i + 4] = rc
         object.__setattr__(self, "packed", tuple(float(v) for v in p))
@@ -124,14 +138,31 @@ def derivative(x, xo, c, co, p, out, oo):
     f1, f2, f3, f4 = w1 * abs(w1), w2 * abs(w2), w3 * abs(w3), w4 * abs(w4)
     # -ΣF/m (a_i = 1.0: exact)
     k = -kp_m * (p[P_AKP] * f1 + p[P_AKP + 1] * f2 + p[P_AKP + 2] * f3 + p[P_AKP + 3] * f4)
-    # v̇ = R_nb·(0,0,-ΣF)/m + g·e_z - Kft⊙v/m; R_nb·e_z from the quaternion (3-2, 3-8..3-10)
-    an = k * 2.0 * (qx * qz + qw * qy) - p[P_KFX] * vn
-    ae = k * 2.0 * (qy * qz - qw * qx) - p[P_KFY] * ve
-    ad = k * (1.0 - 2.0 * (qx * qx + qy * qy)) + p[P_G] - p[P_KFZ] * vd
+    # the air-relative velocity (v - 0.0 is v: still air gives the thesis's bits)
+    rn, re, rd = vn - p[P_WIND], ve - p[P_WIND + 1], vd - p[P_WIND + 2]
+    # v̇ = R_nb·(0,0,-ΣF)/m + g·e_z - Kft⊙v_a/m; R_nb·e_z from the quaternion (3-2, 3-8..3-10)
+    an = k * 2.0 * (qx * qz + qw * qy) - p[P_KFX] * rn
+    ae = k * 2.0 * (qy * qz - qw * qx) - p[P_KFY] * re
+    ad = k * (1.0 - 2.0 * (qx * qx + qy * qy)) + p[P_G] - p[P_KFZ] * rd
     # body torques from the rotor table (3-11, 3-12)
     R = P_ROT
     tx = p[R + 0] * f1 + p[R + 4] * f2 + p[R + 8] * f3 + p[R + 12] * f4
     ty = p[R + 1] * f1 + p[R + 5] * f2 + p[R + 9] * f3 + p[R + 13] * f4
+    krd = p[P_KRD_M]
+    if krd != 0.0:   # rotor drag (module docstring): FRD air velocity, force, its torque
+        r00, r11 = 1.0 - 2.0 * (qy * qy + qz * qz), 1.0 - 2.0 * (qx * qx + qz * qz)
+        r01, r10 = 2.0 * (qx * qy - qw * qz), 2.0 * (qx * qy + qw * qz)
+        r20, r21 = 2.0 * (qx * qz - qw * qy), 2.0 * (qy * qz + qw * qx)
+        ua = r00 * rn + r10 * re + r20 * rd
+        va = r01 * rn + r11 * re + r21 * rd
+        sw = abs(w1) + abs(w2) + abs(w3) + abs(w4)
+        fx, fy = -krd * sw * ua, -krd * sw * va        # F_rd / m, FRD
+        an += r00 * fx + r01 * fy
+        ae += r10 * fx + r11 * fy
+        ad += r20 * fx + r21 * fy
+        kh = p[P_KRD_H] * sw              # τ_rd = (0, 0, -h) × F_rd = (h·F_y, -h·F_x, 0)
+        tx -= kh * va
+        ty += kh * ua
     tz = p[R + 2] * f1 + p[R + 6] * f2 + p[R + 10] * f3 + p[R + 14] * f4
     hr = p[R + 3] * w1 + p[R + 7] * w2 + p[R + 11] * w3 + p[R + 15] * w4
     # L = J·Ω + (0, 0, h_r);  J·Ω̇ = τ - Ω × L - Kfa⊙Ω|Ω|  (3-4, 3-13)

@@ -370,14 +370,20 @@ def test_kernel_cache_folder_follows_every_kernel_source(tmp_path, monkeypatch):
     monkeypatch.setattr(jit, "_ROOT", tmp_path)
     monkeypatch.setattr(jit, "_cache_dir", None)
     sources = [p.relative_to(tmp_path).as_posix() for p in jit.kernel_sources()]
-    assert {"mixer/kernel.py", "fc/laws/altitude.py", "vehicle/jit_math.py"} <= set(sources)
+    assert {"mixer/kernel.py", "fc/laws/altitude.py", "vehicle/jit_math.py", "sitl/wind.py",
+            "fc/laws/layout.py", "vehicle/world.py"} <= set(sources)   # the last two: constants
     before = jit.cache_dir()
     monkeypatch.setattr(jit, "_cache_dir", None)
     assert jit.cache_dir() == before                     # deterministic
     with open(tmp_path / "fc/laws/altitude.py", "a", encoding="utf-8") as f:
         f.write("\n# an edit\n")
     monkeypatch.setattr(jit, "_cache_dir", None)
-    assert jit.cache_dir() != before
+    after_kernel = jit.cache_dir()
+    assert after_kernel != before
+    with open(tmp_path / "vehicle/world.py", "a", encoding="utf-8") as f:   # constants only
+        f.write("\n# an edit\n")
+    monkeypatch.setattr(jit, "_cache_dir", None)
+    assert jit.cache_dir() != after_kernel
 
 
 @needs_numba

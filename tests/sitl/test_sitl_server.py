@@ -217,3 +217,37 @@ def test_lockstep_rules_without_socket():
     assert ls.handle(encode_bye()) == (None, True)
     c = ls.counters
     assert (c.stepped, c.resent, c.stale, c.malformed) == (1, 1, 1, 1)
+
+
+def test_world_over_real_udp_sets_the_wind_from_the_next_step(tmp_path):
+    """A WORLD datagram (SIM_WIND_* values) is applied and answered with the current STATE;
+    then a hovering plant with rotor drag is blown downwind, as the same plant in-process
+    with the same world is, bit for bit; a WORLD with NaN is dropped."""
+    from dataclasses import replace
+    from vehicle.plant_link import encode_world
+    from vehicle.world import WORLD_DEFAULTS, WORLD_PARAMS
+    drag = tmp_path / "drag.toml"
+    drag.write_text("[airframe]\nrotor_drag_kg_rad = 9.118e-5\nrotor_height_m = 0.02\n")
+    values = list(WORLD_DEFAULTS)
+    for name, v in (("SIM_WIND_SPD", 6.0), ("SIM_WIND_DIR", 0.0), ("SIM_WIND_TC", 0.1),
+                    ("SIM_WIND_T", 1)):
+        values[WORLD_PARAMS.index(name)] = v
+    with plant_server("--initial-alt", "10", "--airframe", str(drag)) as (_proc, port), \
+            client(port) as sock:
+        sock.send(encode_world(values))
+        reply = decode(sock.recv(512))
+        assert isinstance(reply, StateFrame) and reply.frame == 0
+        bad = struct.pack(f"<IHHQ{len(values)}d", MAGIC, VERSION, 6, 0, *([float("nan")] * len(values)))
+        sock.send(bad)
+        with pytest.raises(socket.timeout):
+            sock.recv(512)                                   # dropped, counted malformed
+        ref = Plant(airframe=replace(A, rotor_drag_kg_rad=9.118e-5, rotor_height_m=0.02),
+                    initial=VehicleState(time_s=0.0, pos_ned_m=(0.0, 0.0, -10.0),
+                                         rotor_omega_rad_s=(HOVER,) * 4))
+        ref.set_world(values)
+        for k in range(1, 3001):                             # 6 s: the wind from 5 s on
+            sock.send(encode_servo(k, DT, (HOVER,) * 4))
+            got = decode(sock.recv(512))
+            ref.advance((HOVER,) * 4, DT)
+        assert got.state == ref.state
+        assert got.state.vel_ned_m_s[0] < -0.3             # from the north: blown south

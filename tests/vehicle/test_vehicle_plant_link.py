@@ -25,7 +25,7 @@ STATE = "<IHHQ" + "d" * 35 + "I"
 STATE_V1 = "<IHHQ" + "d" * 32 + "I"   # version 1: no battery fields
 
 
-def _servo_raw(dt_s: float, omega: tuple, magic: int = MAGIC, version: int = 2,
+def _servo_raw(dt_s: float, omega: tuple, magic: int = MAGIC, version: int = VERSION,
                msg_type: int = 1, frame: int = 7) -> bytes:
     return struct.pack(SERVO, magic, version, msg_type, frame, dt_s, *omega, 0)
 
@@ -35,7 +35,7 @@ def test_servo_round_trip(frame, dt_s, omega):
     data = encode_servo(frame, dt_s, omega)
     assert len(data) == SERVO_SIZE == struct.calcsize(SERVO) == 60
     assert decode(data) == ServoFrame(frame, dt_s, omega, 0)
-    assert struct.unpack(SERVO, data) == (MAGIC, 2, 1, frame, dt_s, *omega, 0)
+    assert struct.unpack(SERVO, data) == (MAGIC, VERSION, 1, frame, dt_s, *omega, 0)
 
 
 @given(u64, finite, vec3, vec3, vec3, vec3, vec4, st.booleans(), vec3, vec3, vec3, vec3, vec3,
@@ -45,7 +45,7 @@ def test_state_round_trip(frame, t, pos, vel, eul, rates, rotor, on_ground,
     state = VehicleState(t, pos, vel, eul, rates, rotor, on_ground)
     sample = SensorSample(t, s_pos, s_vel, s_eul, s_gyro, s_acc, rotor, on_ground, *batt)
     data = encode_state(frame, state, sample)
-    assert VERSION == 2
+    assert VERSION == 3
     assert len(data) == STATE_SIZE == struct.calcsize(STATE) == 300
     msg = decode(data)
     assert msg == StateFrame(frame, state, sample)
@@ -64,7 +64,7 @@ def test_state_field_order_matches_the_spec():
                           33.0, 34.0, 35.0)
     data = encode_state(9, state, sample)
     v = struct.unpack(STATE, data)
-    assert v[:4] == (MAGIC, 2, 2, 9)
+    assert v[:4] == (MAGIC, VERSION, 2, 9)
     assert v[4:39] == tuple(float(i) for i in range(1, 36)) and v[39] == 1
     # the battery fields at the documented offsets 272, 280, 288; flags at 296
     assert struct.unpack_from("<3dI", data, 272) == (33.0, 34.0, 35.0, 1)
@@ -89,9 +89,9 @@ def test_version_1_frames_are_rejected():
 def test_hello_and_bye():
     assert decode(encode_hello()) == HelloFrame(0)
     assert decode(encode_bye()) == ByeFrame(0)
-    assert encode_hello() == struct.pack(HEADER, MAGIC, 2, 3, 0)
-    assert encode_bye() == struct.pack(HEADER, MAGIC, 2, 5, 0)
-    assert decode(struct.pack(HEADER, MAGIC, 2, 3, 42)) == HelloFrame(42)  # frame carried, ignored
+    assert encode_hello() == struct.pack(HEADER, MAGIC, VERSION, 3, 0)
+    assert encode_bye() == struct.pack(HEADER, MAGIC, VERSION, 5, 0)
+    assert decode(struct.pack(HEADER, MAGIC, VERSION, 3, 42)) == HelloFrame(42)  # frame carried, ignored
 
 
 @pytest.mark.parametrize("data, match", [
@@ -99,15 +99,16 @@ def test_hello_and_bye():
     (b"\x54\x53\x44\x51", "shorter"),
     (_servo_raw(0.002, (1.0,) * 4, magic=0x12345678), "magic"),
     (_servo_raw(0.002, (1.0,) * 4, version=1), "version mismatch"),
-    (_servo_raw(0.002, (1.0,) * 4, version=3), "version mismatch"),
+    (_servo_raw(0.002, (1.0,) * 4, version=2), "version mismatch"),   # a v2 peer (no WORLD)
+    (_servo_raw(0.002, (1.0,) * 4, version=4), "version mismatch"),
     (_servo_raw(0.002, (1.0,) * 4, msg_type=4), "unknown"),
     (_servo_raw(0.002, (1.0,) * 4, msg_type=99), "unknown"),
     (_servo_raw(0.002, (1.0,) * 4)[:-1], "60 bytes"),
     (_servo_raw(0.002, (1.0,) * 4) + b"\0", "60 bytes"),
     (_servo_raw(0.002, (1.0,) * 4, msg_type=2), "300 bytes"),  # a SERVO-sized STATE
-    (struct.pack(STATE_V1, MAGIC, 2, 2, 4, *([0.0] * 32), 0), "300 bytes"),  # v1 size, v2 header
-    (struct.pack(HEADER, MAGIC, 2, 3, 0) + b"\0", "HELLO"),
-    (struct.pack(HEADER, MAGIC, 2, 5, 0)[:-1], "shorter"),
+    (struct.pack(STATE_V1, MAGIC, VERSION, 2, 4, *([0.0] * 32), 0), "300 bytes"),  # v1 size, this header
+    (struct.pack(HEADER, MAGIC, VERSION, 3, 0) + b"\0", "HELLO"),
+    (struct.pack(HEADER, MAGIC, VERSION, 5, 0)[:-1], "shorter"),
 ])
 def test_malformed_datagrams_raise_link_error(data, match):
     with pytest.raises(LinkError, match=match):
@@ -210,3 +211,19 @@ def test_state_with_a_non_finite_value_is_refused(index, bad):
         decode(data)
     with pytest.raises(LinkError, match="non-finite"):
         decode_state_reply(data)
+
+
+def test_world_round_trips_and_refuses_bad_values():
+    from vehicle.plant_link import WORLD_SIZE, WorldFrame, encode_world
+    from vehicle.world import N_WORLD, WORLD_DEFAULTS
+    data = encode_world(WORLD_DEFAULTS)
+    assert len(data) == WORLD_SIZE == 16 + 8 * N_WORLD
+    assert decode(data) == WorldFrame(WORLD_DEFAULTS, 0)
+    for bad in (WORLD_DEFAULTS[:-1], (float("nan"),) * N_WORLD):
+        with pytest.raises(LinkError):
+            encode_world(bad)
+    nan = struct.pack(f"<IHHQ{N_WORLD}d", MAGIC, VERSION, 6, 0, *([float("inf")] * N_WORLD))
+    with pytest.raises(LinkError, match="non-finite"):
+        decode(nan)
+    with pytest.raises(LinkError, match="WORLD"):
+        decode(data[:-8])
