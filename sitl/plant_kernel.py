@@ -42,12 +42,12 @@ from vehicle.jit_math import py_max, py_min
 
 from sitl.sensors import specific_force
 from sitl.wind import N_WIND_STATE, WS_AIR, WS_RNG, WS_SPD, seed_state, wind_step
-from vehicle.world import N_WORLD, WORLD_DEFAULTS, WP_SPD, WP_TURB
+from vehicle.world import N_WORLD, WORLD_DEFAULTS, WP_SHOVE_X, WP_SPD, WP_TURB, WP_TWIST_X
 from sitl.battery import (B_AV, B_BKD, B_CAP, B_CELLS, B_EFF, B_KD, B_RES, B_SOC0,
                           N_BATTERY, ST_OVERFLOW, ST_ZERO_DIV, battery_step, pack_battery)
 from sitl.models.rigid_body import (N_MODEL, P_AKP, P_G, P_INV_TAU, P_IX, P_IXI, P_IY,
                                     P_IYI, P_IZ, P_IZI, P_KAX, P_KAY, P_KAZ, P_KFX, P_KFY,
-                                    P_KFZ, P_KP_M, P_ROT, P_WIND, STATE_SIZE,
+                                    P_KFZ, P_KP_M, P_PUSH, P_ROT, P_WIND, STATE_SIZE,
                                     RigidBodyParams, derivative, normalize)
 
 # packed parameters: the model block (sitl.models.rigid_body, P_KP_M..P_ROT), then
@@ -72,7 +72,9 @@ W_ACC = 26               # true acceleration in NED (Plant.accel_ned_m_s2), 3
 W_SCRATCH = 29           # substeps' scratch: k1, k2, k3, k4, trial state (5 x 17)
 SCRATCH_SIZE = 5 * STATE_SIZE
 W_WIND = W_SCRATCH + SCRATCH_SIZE   # the wind's state (sitl.wind, WS_*)
-W_SIZE = W_WIND + N_WIND_STATE
+W_PUSH = W_WIND + N_WIND_STATE      # SIM_SHOVE's, SIM_TWIST's start time, s (PUSH_* if none)
+W_SIZE = W_PUSH + 2
+PUSH_IDLE, PUSH_ARMED = -2.0, -1.0  # W_PUSH values: none, to start at the next step
 
 # observe's output: the 35 float64 of a STATE datagram (vehicle.plant_link): time, pos,
 # vel, euler, rates, rotors (the true state), then the noise-free sensor sample: pos,
@@ -87,9 +89,9 @@ __all__ = [  # the kernels, the layouts (the model's P_* re-exported) and pack_p
     "P_CAP", "P_CELLS", "P_EFF", "P_G", "P_GROUND", "P_HI", "P_IDEAL", "P_INV_TAU", "P_IX",
     "P_IXI", "P_IY", "P_IYI", "P_IZ", "P_IZI", "P_KAX", "P_KAY", "P_KAZ", "P_KD", "P_KFX",
     "P_KFY", "P_KFZ", "P_KP", "P_KP_M", "P_LO", "P_RES", "P_ROT", "P_SOC0", "P_SUBSTEPS",
-    "P_WEIGHT", "P_WIND", "P_WORLD", "SCRATCH_SIZE", "STATE_SIZE", "ST_ON_GROUND", "ST_OVERFLOW", "ST_ZERO_DIV",
+    "PUSH_ARMED", "PUSH_IDLE", "P_PUSH", "P_WEIGHT", "P_WIND", "P_WORLD", "SCRATCH_SIZE", "STATE_SIZE", "ST_ON_GROUND", "ST_OVERFLOW", "ST_ZERO_DIV",
     "W_ACC", "W_AMP", "W_CMD", "W_GROUND", "W_SCRATCH", "W_SIZE", "W_T", "W_USED",
-    "W_VOLT", "W_WIND", "W_X", "ground_contact", "init_wind", "observe", "pack_params", "plant_step",
+    "W_PUSH", "W_VOLT", "W_WIND", "W_X", "ground_contact", "init_wind", "observe", "pack_params", "plant_step",
     "plant_tick", "put_on_ground", "sanitize", "substeps"]
 
 
@@ -122,6 +124,24 @@ def init_wind(w, seed: int) -> None:
     for j in range(N_WIND_STATE):
         w[W_WIND + j] = 0.0
     w[W_WIND + WS_RNG] = seed_state(seed)
+    w[W_PUSH] = w[W_PUSH + 1] = PUSH_IDLE
+
+
+@jitable
+def push_step(w, p, k, t_s):
+    """SIM_SHOVE (k = 0) or SIM_TWIST (k = 1) over the step starting at t_s, as ArduPilot's
+    add_shove_forces: armed (a new SIM_*_TIME), it starts now and holds its (x, y, z) at
+    P_PUSH + 3k for SIM_*_TIME ms of simulated time, then ends (idle until armed again)."""
+    base = P_WORLD + (WP_SHOVE_X if k == 0 else WP_TWIST_X)
+    start = w[W_PUSH + k]
+    if start == PUSH_ARMED:
+        start = t_s
+        w[W_PUSH + k] = t_s
+    on = start >= 0.0 and t_s - start < p[base + 3] * 0.001
+    if start >= 0.0 and not on:
+        w[W_PUSH + k] = PUSH_IDLE
+    for j in range(3):
+        p[P_PUSH + 3 * k + j] = p[base + j] if on else 0.0
 
 
 @jitable(inline=True)
@@ -224,6 +244,10 @@ def plant_step(w, p, dt, c1, c2, c3, c4):
         elif p[P_WIND] != 0.0 or p[P_WIND + 1] != 0.0 or p[P_WIND + 2] != 0.0:
             p[P_WIND] = p[P_WIND + 1] = p[P_WIND + 2] = 0.0   # calm again
             w[W_WIND + WS_AIR] = w[W_WIND + WS_AIR + 1] = w[W_WIND + WS_AIR + 2] = 0.0
+        if w[W_PUSH] != PUSH_IDLE:
+            push_step(w, p, 0, w[W_T])
+        if w[W_PUSH + 1] != PUSH_IDLE:
+            push_step(w, p, 1, w[W_T])
         g = substeps(w, W_X, w, W_CMD, w, W_SCRATCH, dt, int(p[P_SUBSTEPS]), p, ground)
         if ground:
             w[W_GROUND] = 1.0 if g else 0.0

@@ -10,7 +10,7 @@ import math
 from dataclasses import replace
 
 from vehicle.types import Vec3
-from vehicle.world import N_WORLD, WP_ENGINE_FAIL, WP_ENGINE_MUL, engine_scale
+from vehicle.world import N_WORLD, PUSHES, WP_ENGINE_FAIL, WP_ENGINE_MUL, engine_scale
 
 from sitl import plant_kernel as K
 from sitl.models import rigid_body
@@ -33,10 +33,15 @@ class WorldInputs:
         if len(values) != N_WORLD or not all(math.isfinite(v) for v in values) \
                 or not 0.0 <= values[WP_ENGINE_MUL] <= 1.0 or values[WP_ENGINE_FAIL] < 0:
             raise ValueError(f"need {N_WORLD} finite world parameters, got {values!r}")
+        old = self.world
         self.world = tuple(values)
         if self._rigid:
             p = self._jit_params
             p[K.P_WORLD:K.P_WORLD + N_WORLD] = values
+            for k, (name, x) in enumerate(PUSHES):   # a new SIM_*_TIME > 0 starts a push
+                t = x + 3
+                if values[t] != old[t]:
+                    self._w[K.W_PUSH + k] = K.PUSH_ARMED if values[t] > 0.0 else K.PUSH_IDLE
             scale = engine_scale(values, self.airframe.rotor_kp_scale)
             if scale != tuple(p[K.P_AKP:K.P_AKP + 4]):   # a motor failed or recovered
                 model = rigid_body.RigidBodyParams(replace(self.airframe, rotor_kp_scale=scale),

@@ -15,7 +15,8 @@ Version 2 added the battery fields to STATE; a datagram of any other version
     HELLO   header                                                              (16 bytes)
     BYE     header                                                              (16 bytes)
     WORLD   header + the simulated world's parameters, N_WORLD×f64 in
-            ``vehicle.world.WORLD_PARAMS`` order (SIM_WIND_*)                   (80 bytes)
+            ``vehicle.world.WORLD_PARAMS`` order (SIM_WIND_*, SIM_ENGINE_*,
+            SIM_SHOVE_*, SIM_TWIST_*)                                          (160 bytes)
 
 Version 3 added WORLD (FC -> plant, answered like HELLO with the current STATE once
 applied); a version-2 peer is rejected at its first datagram.
@@ -51,7 +52,7 @@ _WORLD = struct.Struct(f"<IHHQ{N_WORLD}d")
 HEADER_SIZE = _HEADER.size  # 16
 SERVO_SIZE = _SERVO.size    # 60
 STATE_SIZE = _STATE.size    # 300
-WORLD_SIZE = _WORLD.size    # 80
+WORLD_SIZE = _WORLD.size    # 160
 MAX_DATAGRAM = 512          # receive buffer large enough for every message
 
 _HELLO_BYTES = _HEADER.pack(MAGIC, VERSION, MSG_HELLO, 0)

@@ -51,13 +51,26 @@ WORLD_SPECS = (
                "mask of the motors (bit 0: motor 1) whose thrust SIM_ENGINE_MUL scales", 32),
     WorldParam("SIM_ENGINE_MUL", 0.0, 0.0, 1.0, "-",
                "thrust of the motors in SIM_ENGINE_FAIL is multiplied by this factor"),
+    WorldParam("SIM_SHOVE_X", 0.0, -100.0, 100.0, "m/s/s", "acceleration of shove, body x"),
+    WorldParam("SIM_SHOVE_Y", 0.0, -100.0, 100.0, "m/s/s", "acceleration of shove, body y"),
+    WorldParam("SIM_SHOVE_Z", 0.0, -100.0, 100.0, "m/s/s", "acceleration of shove, body z"),
+    WorldParam("SIM_SHOVE_TIME", 0, 0, 60000, "ms",
+               "shove for this long from now (back to 0 once done, as ArduPilot)", 32),
+    WorldParam("SIM_TWIST_X", 0.0, -100.0, 100.0, "rad/s/s", "rotational acceleration of twist, x"),
+    WorldParam("SIM_TWIST_Y", 0.0, -100.0, 100.0, "rad/s/s", "rotational acceleration of twist, y"),
+    WorldParam("SIM_TWIST_Z", 0.0, -100.0, 100.0, "rad/s/s", "rotational acceleration of twist, z"),
+    WorldParam("SIM_TWIST_TIME", 0, 0, 60000, "ms",
+               "twist for this long from now (back to 0 once done, as ArduPilot)", 32),
 )
 WORLD_PARAMS = tuple(s.name for s in WORLD_SPECS)
 WORLD_DEFAULTS = tuple(float(s.default) for s in WORLD_SPECS)
 N_WORLD = len(WORLD_SPECS)
 # offsets of the values in a WORLD datagram and in the plant's packed world block
 (WP_SPD, WP_DIR, WP_DIR_Z, WP_TURB, WP_TC, WP_TYPE, WP_T_ALT, WP_T_COEF, WP_ENGINE_FAIL,
- WP_ENGINE_MUL) = range(N_WORLD)
+ WP_ENGINE_MUL, WP_SHOVE_X, WP_SHOVE_Y, WP_SHOVE_Z, WP_SHOVE_TIME, WP_TWIST_X, WP_TWIST_Y,
+ WP_TWIST_Z, WP_TWIST_TIME) = range(N_WORLD)
+# the one-shot pushes (ArduPilot's add_shove_forces / add_twist_forces): (x, y, z, time) each
+PUSHES = (("SIM_SHOVE_TIME", WP_SHOVE_X), ("SIM_TWIST_TIME", WP_TWIST_X))
 
 
 def engine_scale(values, base=(1.0, 1.0, 1.0, 1.0)) -> tuple[float, float, float, float]:

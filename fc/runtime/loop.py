@@ -51,7 +51,7 @@ from typing import Callable, Protocol
 from fc.runtime.flight_controller import FlightController
 from fc.runtime.plant_port import PlantLostError, PlantPort
 from fc.status import FlightStatus, LoopTiming, StatusText
-from vehicle.world import WORLD_PARAMS
+from vehicle.world import PUSHES, WORLD_PARAMS
 
 SPIN_MARGIN_S = 0.001
 STATUS_EVERY = 5        # ticks between two telemetry snapshots (100 Hz at 500 Hz)
@@ -159,6 +159,7 @@ class FlightLoop:
         self._next_frame = [0]   # the frame the split exchange's publish sends next
         self._world_version = -1         # ParamStore.version the world was last looked at
         self._world_sent: tuple | None = None   # the SIM_* values the plant has
+        self._push_ends: dict[str, float] = {}  # SIM_SHOVE/TWIST_TIME -> sim time it ends
 
     def _wire(self) -> None:
         """Sort the links once: which take the snapshot lazily, which hear GCS heartbeats,
@@ -238,7 +239,7 @@ class FlightLoop:
         self._wire()
         port = self.port
         frame, _state, sample = port.hello()
-        self._push_world()      # the SIM_* parameters as the store has them at start
+        self._push_world(sample.time_s)   # the SIM_* parameters as the store has them at start
         sim_t = sample.time_s
         t_end = None if duration_s is None else sim_t + duration_s
         t_stop = None if t_end is None else t_end - 0.5 * dt
@@ -298,7 +299,7 @@ class FlightLoop:
                         frame += 1
                         state, sample = port.exchange(frame, dt, cmd.omega_rad_s)
                     if store.version != self._world_version:   # nothing outstanding now
-                        self._push_world()
+                        self._push_world(sample.time_s)
                 except PlantLostError:
                     self.plant_ok = False
                     lost_since, lost_sim_t = clock(), sim_t
@@ -306,6 +307,8 @@ class FlightLoop:
                     self._emit()
                     continue
                 sim_t = sample.time_s
+                if self._push_ends and sim_t >= min(self._push_ends.values()):
+                    self._end_pushes(sim_t)
                 commander.gcs_age_s = self._gcs_heartbeat_age() if self._hb_links else None
                 if split and not self.stop_requested and (t_stop is None or sim_t < t_stop):
                     # split exchange: tick k+1's SERVO goes out from inside the tick, as
@@ -337,7 +340,19 @@ class FlightLoop:
     def stop(self) -> None:
         self.stop_requested = True
 
-    def _push_world(self) -> None:
+    def _end_pushes(self, sim_t: float) -> None:
+        """A SIM_SHOVE/SIM_TWIST that has run its time: its SIM_*_TIME back to 0, as
+        ArduPilot's SITL sets it (the plant ended the push itself; a PARAM_VALUE is not
+        sent, as ArduPilot's does not, and a parameter store saves the 0)."""
+        for name, end in list(self._push_ends.items()):
+            if sim_t >= end:
+                del self._push_ends[name]
+                self.fc.params.set(name, 0)
+                saved = getattr(self.fc.commander, "on_param_saved", None)
+                if saved is not None:
+                    saved(name, 0.0)
+
+    def _push_world(self, sim_t: float) -> None:
         """Hand the plant the world's SIM_* parameters (``vehicle.world``) when a PARAM_SET
         changed them: a WORLD round trip between two steps (nothing is outstanding then),
         so they act from the next step. The flight controller itself never reads them."""
@@ -348,4 +363,11 @@ class FlightLoop:
             set_world = getattr(self.port, "set_world", None)
             if set_world is not None:
                 set_world(values)
+            for name, _ in PUSHES:            # a new SIM_SHOVE/TWIST_TIME: when it ends
+                i = WORLD_PARAMS.index(name)
+                if values[i] > 0.0 and (self._world_sent is None
+                                        or values[i] != self._world_sent[i]):
+                    self._push_ends[name] = sim_t + values[i] * 0.001
+                elif values[i] == 0.0:
+                    self._push_ends.pop(name, None)
             self._world_sent = values

@@ -72,3 +72,18 @@ def test_sim_parameters_have_arduPilots_names_units_and_ranges():
         store.set("SIM_WIND_T", float("nan"))
     store.set("SIM_WIND_T", 2.7)                      # AP_Int8: truncated as ArduPilot does
     assert store.get("SIM_WIND_T") == 2.0
+
+
+def test_a_shove_sets_its_time_back_to_zero_once_done_as_arduPilot():
+    store = ParamStore()
+    fc = FlightController(store, THESIS_AIRFRAME)
+    port = RecordingPort(Plant("rigid_body"))
+    saved = []
+    fc.commander.on_param_saved = lambda n, v: saved.append((n, v))
+    link = ParamSetter(store, [(0.2, "SIM_SHOVE_Z", -2.0), (0.2, "SIM_SHOVE_TIME", 300)])
+    FlightLoop(fc, port, [link], speedup=0).run(1.0)
+    i = WORLD_PARAMS.index("SIM_SHOVE_TIME")
+    times = [(round(t, 3), w[i]) for t, w in port.worlds]
+    assert times[-2][1] == 300.0 and times[-1][1] == 0.0
+    assert 0.3 <= times[-1][0] - times[-2][0] <= 0.31        # 300 ms of simulated time
+    assert store.get("SIM_SHOVE_TIME") == 0.0 and ("SIM_SHOVE_TIME", 0.0) in saved

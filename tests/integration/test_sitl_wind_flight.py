@@ -65,3 +65,39 @@ def test_hover_in_wind_set_over_mavlink(sitl_factory):
     finally:
         conn.close()
         sitl.stop()
+
+
+def test_shove_while_hovering_is_recovered_and_its_time_reads_back_zero(sitl_factory):
+    """SIM_SHOVE_X 10 m/s² for 500 ms while hovering in GUIDED (as ArduPilot's autotests
+    push a vehicle): it is pushed forward, comes back to where it was, and SIM_SHOVE_TIME
+    reads back 0 afterwards, as on ArduPilot's SITL."""
+    port = free_udp_port()
+    conn = client(port)
+    sitl = sitl_factory("--no-param-store", "--speedup", "0", "--gcs",
+                        f"udpout:127.0.0.1:{port}")
+    try:
+        wait_for(conn, lambda m: m.system_status == MAV.MAV_STATE_STANDBY, "HEARTBEAT", 60)
+        assert _command(conn, MAV.MAV_CMD_DO_SET_MODE, MAV.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+                        4) == MAV.MAV_RESULT_ACCEPTED
+        deadline = time.time() + 30
+        while _command(conn, MAV.MAV_CMD_COMPONENT_ARM_DISARM, 1) != MAV.MAV_RESULT_ACCEPTED:
+            assert time.time() < deadline
+            time.sleep(0.05)
+        assert _command(conn, MAV.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, 0, 0, 5.0) \
+            == MAV.MAV_RESULT_ACCEPTED
+        wait_for(conn, lambda m: m.z < -4.9, "LOCAL_POSITION_NED", 30)
+        hold = wait_for(conn, lambda m: True, "LOCAL_POSITION_NED", 10)
+        _set(conn, "SIM_SHOVE_X", 10.0)
+        _set(conn, "SIM_SHOVE_TIME", 500)
+        t0, peak, last = hold.time_boot_ms, 0.0, hold
+        while last.time_boot_ms - t0 < 15000:
+            last = wait_for(conn, lambda m: True, "LOCAL_POSITION_NED", 10)
+            peak = max(peak, math.hypot(last.x - hold.x, last.y - hold.y))
+        assert peak > 0.5                                   # it was pushed
+        assert math.hypot(last.x - hold.x, last.y - hold.y) < 0.2   # and came back
+        conn.mav.param_request_read_send(1, 1, b"SIM_SHOVE_TIME", -1)
+        assert wait_for(conn, lambda m: m.param_id == "SIM_SHOVE_TIME", "PARAM_VALUE",
+                        10).param_value == 0.0
+    finally:
+        conn.close()
+        sitl.stop()

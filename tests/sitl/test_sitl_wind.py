@@ -175,7 +175,10 @@ def test_sim_engine_fail_scales_the_masked_motors_thrust_at_run_time():
     plant = Plant("rigid_body", THESIS_AIRFRAME, initial=start)
     weak = Plant("rigid_body", replace(THESIS_AIRFRAME, rotor_kp_scale=(0.8, 1.0, 1.0, 1.0)),
                  initial=start)
-    plant.set_world(world(**{"spd": 0.0}) [:-2] + [1, 0.8])
+    values = world()
+    values[WORLD_PARAMS.index("SIM_ENGINE_FAIL")] = 1
+    values[WORLD_PARAMS.index("SIM_ENGINE_MUL")] = 0.8
+    plant.set_world(values)
     for _ in range(500):
         plant.advance((w,) * 4, 0.002)
         weak.advance((w,) * 4, 0.002)
@@ -183,5 +186,6 @@ def test_sim_engine_fail_scales_the_masked_motors_thrust_at_run_time():
     plant.set_world(world())                           # mask 0: all motors whole again
     nominal = list(K.pack_params(rb.RigidBodyParams(THESIS_AIRFRAME)))[:rb.N_MODEL]
     assert list(plant._jit_params[:rb.N_MODEL]) == nominal
+    values[WORLD_PARAMS.index("SIM_ENGINE_MUL")] = 1.5
     with pytest.raises(ValueError):
-        plant.set_world(world()[:-1] + [1.5])          # SIM_ENGINE_MUL is 0..1
+        plant.set_world(values)                        # SIM_ENGINE_MUL is 0..1
