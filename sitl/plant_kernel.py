@@ -130,8 +130,11 @@ def init_wind(w, seed: int) -> None:
 @jitable
 def push_step(w, p, k, t_s):
     """SIM_SHOVE (k = 0) or SIM_TWIST (k = 1) over the step starting at t_s, as ArduPilot's
-    add_shove_forces: armed (a new SIM_*_TIME), it starts now and holds its (x, y, z) at
-    P_PUSH + 3k for SIM_*_TIME ms of simulated time, then ends (idle until armed again)."""
+    add_shove_forces/add_twist_forces: armed (a new SIM_*_TIME), it starts now and acts for
+    SIM_*_TIME ms of simulated time, then ends (idle until armed again). Writes MINUS its
+    acceleration at P_PUSH + 3k (``rigid_body.derivative`` subtracts it, branch-free): the
+    shove's body-frame (x, y, z) rotated to NED with the attitude at t_s, the twist's as
+    it is (FRD); 0.0 when it does not act."""
     base = P_WORLD + (WP_SHOVE_X if k == 0 else WP_TWIST_X)
     start = w[W_PUSH + k]
     if start == PUSH_ARMED:
@@ -140,8 +143,21 @@ def push_step(w, p, k, t_s):
     on = start >= 0.0 and t_s - start < p[base + 3] * 0.001
     if start >= 0.0 and not on:
         w[W_PUSH + k] = PUSH_IDLE
-    for j in range(3):
-        p[P_PUSH + 3 * k + j] = p[base + j] if on else 0.0
+    x, y, z = 0.0, 0.0, 0.0
+    if on:
+        x, y, z = p[base], p[base + 1], p[base + 2]
+        if k == 0:
+            qw, qx, qy, qz = w[W_X + 6], w[W_X + 7], w[W_X + 8], w[W_X + 9]
+            n = ((1.0 - 2.0 * (qy * qy + qz * qz)) * x + 2.0 * (qx * qy - qw * qz) * y
+                 + 2.0 * (qx * qz + qw * qy) * z)
+            e = (2.0 * (qx * qy + qw * qz) * x + (1.0 - 2.0 * (qx * qx + qz * qz)) * y
+                 + 2.0 * (qy * qz - qw * qx) * z)
+            d = (2.0 * (qx * qz - qw * qy) * x + 2.0 * (qy * qz + qw * qx) * y
+                 + (1.0 - 2.0 * (qx * qx + qy * qy)) * z)
+            x, y, z = n, e, d
+    p[P_PUSH + 3 * k] = 0.0 - x          # +0.0 when it does not act (-0.0 would flip a zero)
+    p[P_PUSH + 3 * k + 1] = 0.0 - y
+    p[P_PUSH + 3 * k + 2] = 0.0 - z
 
 
 @jitable(inline=True)

@@ -23,9 +23,9 @@ speed across the rotor discs and in the rotor speed; Martin & Salaün 2010, the 
 behind ArduPilot's EK3_DRAG_MCOEF and PX4's EKF2_MCOEF), acting at the rotor plane
 h = ``rotor_height_m`` above the centre of mass: τ_rd = (0, 0, -h) × F_rd. Still air
 and k_rd = 0 (Table 3-1 has no rotor drag) give the thesis's equations exactly. While a
-SIM_SHOVE or SIM_TWIST runs (``P_PUSH``), its body-frame acceleration is added to v̇
-(rotated to NED) and its rotational acceleration to Ω̇, as ArduPilot's
-``add_shove_forces``/``add_twist_forces``; + 0.0 otherwise.
+SIM_SHOVE or SIM_TWIST runs (``P_PUSH``), its body-frame acceleration, rotated to NED
+with the attitude at the start of the step, is added to v̇ and its rotational
+acceleration to Ω̇, as ArduPilot's ``add_shove_forces``/``add_twist_forces``.
 
 Ω = (p, q, r) body rates, J = diag(Ix, Iy, Iz), h_r = Jr·Σ s_i ω_i the rotors'
 angular momentum along +z_b. Departures from the printed thesis: the friction is
@@ -74,8 +74,9 @@ P_ROT = 19                                         # 4 rotors x (kx, ky, kz, kh)
 P_KRD_M, P_KRD_H = 35, 36      # rotor drag: k_rd/m, k_rd·h (module docstring)
 P_WIND = 37                    # the air's velocity held over the step, NED m/s (3; written
                                # by sitl.plant_kernel.plant_step, 0 in still air)
-P_PUSH = 40                    # SIM_SHOVE (FRD m/s²) and SIM_TWIST (rad/s²) held over the
-                               # step (3 + 3; written by plant_step, 0 but while one runs)
+P_PUSH = 40                    # MINUS a running SIM_SHOVE's acceleration (NED m/s²) and
+                               # SIM_TWIST's (rad/s², FRD), held over the step (3 + 3;
+                               # written by sitl.plant_kernel.push_step; 0 otherwise)
 N_MODEL = P_PUSH + 6
 
 
@@ -168,14 +169,6 @@ def derivative(x, xo, c, co, p, out, oo):
         kh = p[P_KRD_H] * sw              # τ_rd = (0, 0, -h) × F_rd = (h·F_y, -h·F_x, 0)
         tx -= kh * va
         ty += kh * ua
-    sx, sy, sz = p[P_PUSH], p[P_PUSH + 1], p[P_PUSH + 2]
-    if sx != 0.0 or sy != 0.0 or sz != 0.0:   # SIM_SHOVE: a body-frame acceleration
-        an += ((1.0 - 2.0 * (qy * qy + qz * qz)) * sx + 2.0 * (qx * qy - qw * qz) * sy
-               + 2.0 * (qx * qz + qw * qy) * sz)
-        ae += (2.0 * (qx * qy + qw * qz) * sx + (1.0 - 2.0 * (qx * qx + qz * qz)) * sy
-               + 2.0 * (qy * qz - qw * qx) * sz)
-        ad += (2.0 * (qx * qz - qw * qy) * sx + 2.0 * (qy * qz + qw * qx) * sy
-               + (1.0 - 2.0 * (qx * qx + qy * qy)) * sz)
     tz = p[R + 2] * f1 + p[R + 6] * f2 + p[R + 10] * f3 + p[R + 14] * f4
     hr = p[R + 3] * w1 + p[R + 7] * w2 + p[R + 11] * w3 + p[R + 15] * w4
     # L = J·Ω + (0, 0, h_r);  J·Ω̇ = τ - Ω × L - Kfa⊙Ω|Ω|  (3-4, 3-13)
@@ -186,20 +179,18 @@ def derivative(x, xo, c, co, p, out, oo):
     out[oo] = vn                                      # ζ̇ = v (3-1)
     out[oo + 1] = ve
     out[oo + 2] = vd
-    out[oo + 3] = an
-    out[oo + 4] = ae
-    out[oo + 5] = ad
     out[oo + 6] = 0.5 * (-qx * pr - qy * qr - qz * rr)    # q̇ = ½ q ⊗ (0, Ω) (3-3)
     out[oo + 7] = 0.5 * (qw * pr + qy * rr - qz * qr)
     out[oo + 8] = 0.5 * (qw * qr + qz * pr - qx * rr)
     out[oo + 9] = 0.5 * (qw * rr + qx * qr - qy * pr)
-    if p[P_PUSH + 3] != 0.0 or p[P_PUSH + 4] != 0.0 or p[P_PUSH + 5] != 0.0:
-        dp += p[P_PUSH + 3]           # SIM_TWIST (a branch: x + 0.0 would turn -0.0 into +0.0)
-        dq += p[P_PUSH + 4]
-        dr += p[P_PUSH + 5]
-    out[oo + 10] = dp
-    out[oo + 11] = dq
-    out[oo + 12] = dr
+    # a SIM_SHOVE / SIM_TWIST, stored negated: x - 0.0 is x to the bit (x + 0.0 is not, for
+    # x = -0.0), and no branch here (a branch in this hot function measured 30 % slower)
+    out[oo + 3] = an - p[P_PUSH]
+    out[oo + 4] = ae - p[P_PUSH + 1]
+    out[oo + 5] = ad - p[P_PUSH + 2]
+    out[oo + 10] = dp - p[P_PUSH + 3]
+    out[oo + 11] = dq - p[P_PUSH + 4]
+    out[oo + 12] = dr - p[P_PUSH + 5]
     out[oo + 13] = dw1
     out[oo + 14] = dw2
     out[oo + 15] = dw3
