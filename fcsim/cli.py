@@ -113,13 +113,16 @@ def _parse_addr(text: str) -> tuple[str, int]:
                    "when 2 CPUs are idle at start, else none; pinning needs 2 usable CPUs].")
 @click.option("--scenario", "scenario_file", type=click.Path(exists=True, dir_okay=False),
               default=None, help="JSON commands applied at simulation times (see fcsim/scenario.py).")
+@click.option("--seed", "seed", type=int, default=0, show_default=True,
+              help="Seed of the random processes of the plant fc-sim starts (the turbulence of "
+                   "SIM_WIND_TURB): the same seed, the same flight.")
 @click.option("--in-process", "in_process", is_flag=True,
               help="Fly the built-in take-off/step/hover demo in one process and report.")
 def main(rate_hz, speedup, plant, frame, parm_file, params, airframe_file, home_text, gcs, sysid,
          duration_s, log_dir, plant_addr, scenario_file, in_process, param_store=None,
          no_param_store=False, signing_key_file=None, tlog_path=None,
          plant_backend=None, plant_link=None, cpu_affinity=None, backend="auto",
-         plant_airframe_file=None) -> None:
+         plant_airframe_file=None, seed=0) -> None:
     """Fly the thesis's adaptive backstepping controller, reachable over MAVLink like an ArduCopter."""
     try:
         airframe = load_airframe(airframe_file)
@@ -220,7 +223,7 @@ def main(rate_hz, speedup, plant, frame, parm_file, params, airframe_file, home_
     try:
         plant_start = PlantStart(plant, frame, plant_backend, speedup > 0,
                                  plant_airframe_file or airframe_file, addr, plant_link,
-                                 cpu_affinity, speedup)
+                                 cpu_affinity, speedup, seed)
         from fcsim.sitl_run import run_sitl
     except BaseException:
         ground.close()

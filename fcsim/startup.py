@@ -166,7 +166,7 @@ class PlantStart:
     def __init__(self, plant: str, frame: str, plant_backend: str, defer_compile: bool,
                  airframe_file: str | None, plant_addr: tuple[str, int] | None = None,
                  plant_link: str | None = None, cpu_affinity: str | None = None,
-                 speedup: float = 0.0) -> None:
+                 speedup: float = 0.0, seed: int = 0) -> None:
         self.plant_addr = plant_addr
         self.link = plant_link or ("udp" if plant_addr is not None or not shm_supported()
                                    else "shm")
@@ -186,6 +186,8 @@ class PlantStart:
                     "--defer-compile" if defer_compile else "--no-defer-compile"]
             if airframe_file:
                 args += ["--airframe", airframe_file]
+            if seed:
+                args += ["--seed", str(int(seed))]    # the world's turbulence (sitl.wind)
             self._thread = threading.Thread(target=self._start, args=(args,), daemon=True,
                                             name="plant-start")
             self._thread.start()

@@ -100,3 +100,20 @@ def test_learnt_hover_thrust_is_saved_on_disarm_and_loaded_at_the_next_start(tmp
     again = ParamStore()
     ParamStorage(store).load_into(again)
     assert again.get("MOT_THST_HOVER") == learnt
+
+
+def test_seed_reaches_the_plant_process(monkeypatch, tmp_path):
+    """--seed is handed to the plant (sitl-plant --seed): the turbulence's generator."""
+    seen = []
+    real = startup._start_shm_plant
+
+    def start(args, *a, **k):
+        seen.append(list(args))
+        return real(args, *a, **k)
+    monkeypatch.setattr(startup, "_start_shm_plant", start)
+    scen = tmp_path / "s.json"
+    scen.write_text(json.dumps([{"t": 0.1, "cmd": "mode", "mode": "GUIDED"}]))
+    r = CliRunner().invoke(main, ["--no-param-store", "--speedup", "0", "--duration", "0.5",
+                                  "--plant-link", "shm", "--seed", "7", "--scenario", str(scen)])
+    assert r.exit_code == 0, r.output
+    assert seen[0][seen[0].index("--seed") + 1] == "7"
