@@ -16,6 +16,7 @@ from fc.laws.altitude import AltitudeGains
 from fc.laws.attitude import AngleGains
 from fc.safety.hover import HOVER_MAX, HOVER_MIN
 from vehicle.airframe import THESIS_AIRFRAME, Airframe
+from vehicle.param_spec import I8, I16, I32, ParamSpec  # noqa: F401 (re-exported)
 from vehicle.world import WORLD_SPECS
 
 
@@ -30,27 +31,6 @@ def hover_prior(airframe: Airframe) -> float:
 HOVER_DEFAULT = hover_prior(THESIS_AIRFRAME)
 _ALT, _ANG = AltitudeGains(), AngleGains()   # the laws' default gains: ABS_C1..C8, ABS_LAM1
 
-
-@dataclass(frozen=True, slots=True)
-class ParamSpec:
-    """One parameter. ``int_bits`` 8/16/32: an integer parameter of ArduCopter's type
-    (AP_Int8/16/32, MAV_PARAM_TYPE_INT8/16/32 on the wire); 0: a float (REAL32)."""
-
-    name: str
-    default: float
-    minimum: float
-    maximum: float
-    unit: str
-    description: str
-    int_bits: int = 0
-    read_only: bool = False     # set by the vehicle only (MIS_TOTAL)
-
-    @property
-    def integer(self) -> bool:
-        return self.int_bits != 0
-
-
-I8, I16, I32 = 8, 16, 32
 
 
 def to_integer(value: float) -> float:
@@ -145,8 +125,7 @@ PARAM_SPECS += tuple(
     for n in range(STREAM_LINKS) for group, hz in STREAM_RATE_DEFAULTS_HZ)
 # the simulated world's SIM_* parameters (ArduPilot SITL's): the plant's, handed to it over
 # the plant link; the flight controller never reads them (vehicle/world.py)
-PARAM_SPECS += tuple(ParamSpec(w.name, w.default, w.minimum, w.maximum, w.unit, w.description,
-                               w.int_bits) for w in WORLD_SPECS)
+PARAM_SPECS += WORLD_SPECS
 SPEC_BY_NAME: dict[str, ParamSpec] = {s.name: s for s in PARAM_SPECS}
 
 

@@ -230,13 +230,11 @@ def main(rate_hz, speedup, plant, frame, parm_file, params, airframe_file, home_
         if plant_start is not None:
             plant_start.abort()
         raise
-    code = run_sitl(store, airframe, plant, frame, airframe_file, rate_hz, speedup, home,
-                    endpoints, duration_s, log_dir, addr, scenario,
-                    param_storage=storage, signing_key=signing_key, tlog_path=tlog_path,
-                    plant_backend=plant_backend, plant_link=plant_link,
-                    cpu_affinity=cpu_affinity, fc_backend=fc_backend,
-                    plant_airframe_file=plant_airframe_file,
-                    plant_airframe=plant_airframe, ground=ground, plant_start=plant_start)
+    code = run_sitl(store, airframe, plant, frame, rate_hz, speedup, home, endpoints,
+                    duration_s, scenario, ground=ground, plant_start=plant_start,
+                    param_storage=storage, signing_key=signing_key,
+                    plant_backend=plant_backend, fc_backend=fc_backend,
+                    plant_airframe_file=plant_airframe_file, plant_airframe=plant_airframe)
     sys.exit(code)
 
 

@@ -10,7 +10,7 @@ from fc.runtime.loop import FlightLoop
 from fc.params import ParamStore
 from fc.runtime.plant_port import PlantLostError, UdpPlantPort
 from fc.runtime.shm_plant_port import ShmPlantPort
-from fcsim.startup import Ground, PlantStart, open_ground
+from fcsim.startup import Ground, PlantStart
 from sitl import process as plant_process
 from vehicle.airframe import Airframe
 from vehicle.geometry import frame_by_name
@@ -33,33 +33,26 @@ def airframe_banner(controller, plant_airframe, plant_airframe_file: str | None)
             f"controller airframe mass {controller.mass_kg:g} kg")
 
 
-def run_sitl(store: ParamStore, airframe: Airframe, plant: str, frame: str,
-             airframe_file: str | None, rate_hz: float, speedup: float,
-             home: tuple[float, float, float], endpoints: list[str], duration_s: float | None,
-             log_dir: str | None, plant_addr: tuple[str, int] | None, scenario,
+def run_sitl(store: ParamStore, airframe: Airframe, plant: str, frame: str, rate_hz: float,
+             speedup: float, home: tuple[float, float, float], endpoints: list[str],
+             duration_s: float | None, scenario, *, ground: Ground, plant_start: PlantStart,
              param_storage=None, signing_key: bytes | None = None,
-             tlog_path: str | None = None, plant_backend: str = "python",
-             plant_link: str | None = None, cpu_affinity: str | None = None,
-             fc_backend: str = "python", plant_airframe_file: str | None = None,
-             plant_airframe: Airframe | None = None, ground: Ground | None = None,
-             plant_start: PlantStart | None = None) -> int:
+             plant_backend: str = "python", fc_backend: str = "python",
+             plant_airframe_file: str | None = None,
+             plant_airframe: Airframe | None = None) -> int:
     """Run fc-sim's main job; returns the process exit code.
-
-    plant_link: "shm", "udp" or None (shm when fc-sim starts the plant and the machine
-    supports it, else udp). cpu_affinity: "split", "same", "none" or None (split for shm
-    at speedup 0 when two CPUs are idle, else none); see ``choose_cpus``.
 
     ``param_storage`` (fcsim.param_storage.ParamStorage or None): each accepted PARAM_SET
     is saved to it synchronously (atomic file replace), after fc.params_changed(); so is a
     learnt parameter when the commander saves it (MOT_THST_HOVER with MOT_HOVER_LEARN 2).
 
-    plant_airframe_file, plant_airframe: the airframe the plant process flies
-    (``--plant-airframe``) and its contents; None: ``airframe_file``, the controller's.
+    plant_airframe_file, plant_airframe: the airframe file the plant process flies and
+    its contents (for the banner); None: the controller's.
 
     ground, plant_start (``fcsim.startup``): the ground side opened and the plant process
-    launched already (fc-sim does both before it imports this module: the vehicle is on
-    the air at once and the plant starts while the flight controller loads); None: done
-    here, from the other arguments. The bridge takes the boot links over.
+    launched already, with the link and CPUs chosen there (fc-sim does both before it
+    imports this module: the vehicle is on the air at once and the plant starts while the
+    flight controller loads). The bridge takes the boot links over.
     """
     def compiled(seconds: float) -> None:
         if seconds > 2.0:
@@ -74,17 +67,6 @@ def run_sitl(store: ParamStore, airframe: Airframe, plant: str, frame: str,
     # halved the lockstep rate: docs/benchmarks.md, 2026-12-17)
     defer = speedup > 0
     cold = fc_backend == "numba" and not kernel_cache_warm()
-    if ground is None:
-        ground = open_ground(endpoints, int(store.get("SYSID_THISMAV")), signing_key,
-                             tlog_path, log_dir)
-    if plant_start is None:
-        try:
-            plant_start = PlantStart(plant, frame, plant_backend, defer,
-                                     plant_airframe_file or airframe_file, plant_addr,
-                                     plant_link, cpu_affinity, speedup)
-        except BaseException:
-            ground.close()
-            raise
     fc_cpu, plant_cpu = plant_start.fc_cpu, plant_start.plant_cpu
     links: list = []
     bridge = port = proc = None

@@ -48,8 +48,7 @@ class BootLinks:
                 conn = connect(ep, sysid, compid)
                 self.connections.append(conn)
                 if signing_key is not None:   # signed from the first frame; link ids: the bridge's
-                    sg.setup_outgoing(conn.mav, signing_key, i + 1,
-                                      sg.Verifier(signing_key).local_timestamp())
+                    sg.setup_outgoing(conn.mav, signing_key, i + 1, sg.timestamp_now())
         except EndpointError:
             self.close()
             raise

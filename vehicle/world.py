@@ -12,55 +12,40 @@ from __future__ import annotations
 
 # numba: kernel constants (vehicle.jit hashes this file into the kernels' cache key)
 
-from dataclasses import dataclass
-
-
-@dataclass(frozen=True, slots=True)
-class WorldParam:
-    """One SIM_* parameter: ArduPilot's name, default and unit; a range of our choosing
-    where ArduPilot gives none; ``int_bits``: 8/16/32 for ArduPilot's AP_Int8/16/32,
-    0 for an AP_Float."""
-
-    name: str
-    default: float
-    minimum: float
-    maximum: float
-    unit: str
-    description: str
-    int_bits: int = 0
+from vehicle.param_spec import I8, I32, ParamSpec
 
 
 WORLD_SPECS = (
-    WorldParam("SIM_WIND_SPD", 0.0, 0.0, 50.0, "m/s", "simulated wind speed"),
-    WorldParam("SIM_WIND_DIR", 180.0, -360.0, 360.0, "deg",
-               "direction the simulated wind comes from (true)"),
-    WorldParam("SIM_WIND_DIR_Z", 0.0, -90.0, 90.0, "deg",
-               "simulated wind's vertical direction: 0 horizontal, 90 pure updraft"),
-    WorldParam("SIM_WIND_TURB", 0.0, 0.0, 20.0, "m/s",
-               "simulated turbulence intensity (Dryden, sigma of the horizontal gusts)"),
-    WorldParam("SIM_WIND_TC", 5.0, 0.0, 100.0, "s",
-               "time over which a change of the simulated wind takes effect"),
-    WorldParam("SIM_WIND_T", 0, 0, 2, "-",
-               "simulated wind profile below SIM_WIND_T_ALT: 0 square law, 1 none, "
-               "2 linear (SIM_WIND_T_COEF)", 8),
-    WorldParam("SIM_WIND_T_ALT", 60.0, 1.0, 10000.0, "m",
-               "altitude at which the simulated wind reaches full strength"),
-    WorldParam("SIM_WIND_T_COEF", 0.01, -1.0, 1.0, "1/s",
-               "linear wind profile: speed changes by (altitude - SIM_WIND_T_ALT) x this"),
-    WorldParam("SIM_ENGINE_FAIL", 0, 0, 15, "-",
-               "mask of the motors (bit 0: motor 1) whose thrust SIM_ENGINE_MUL scales", 32),
-    WorldParam("SIM_ENGINE_MUL", 0.0, 0.0, 1.0, "-",
-               "thrust of the motors in SIM_ENGINE_FAIL is multiplied by this factor"),
-    WorldParam("SIM_SHOVE_X", 0.0, -100.0, 100.0, "m/s/s", "acceleration of shove, body x"),
-    WorldParam("SIM_SHOVE_Y", 0.0, -100.0, 100.0, "m/s/s", "acceleration of shove, body y"),
-    WorldParam("SIM_SHOVE_Z", 0.0, -100.0, 100.0, "m/s/s", "acceleration of shove, body z"),
-    WorldParam("SIM_SHOVE_TIME", 0, 0, 60000, "ms",
-               "shove for this long from now (back to 0 once done, as ArduPilot)", 32),
-    WorldParam("SIM_TWIST_X", 0.0, -100.0, 100.0, "rad/s/s", "rotational acceleration of twist, x"),
-    WorldParam("SIM_TWIST_Y", 0.0, -100.0, 100.0, "rad/s/s", "rotational acceleration of twist, y"),
-    WorldParam("SIM_TWIST_Z", 0.0, -100.0, 100.0, "rad/s/s", "rotational acceleration of twist, z"),
-    WorldParam("SIM_TWIST_TIME", 0, 0, 60000, "ms",
-               "twist for this long from now (back to 0 once done, as ArduPilot)", 32),
+    ParamSpec("SIM_WIND_SPD", 0.0, 0.0, 50.0, "m/s", "simulated wind speed"),
+    ParamSpec("SIM_WIND_DIR", 180.0, -360.0, 360.0, "deg",
+              "direction the simulated wind comes from (true)"),
+    ParamSpec("SIM_WIND_DIR_Z", 0.0, -90.0, 90.0, "deg",
+              "simulated wind's vertical direction: 0 horizontal, 90 pure updraft"),
+    ParamSpec("SIM_WIND_TURB", 0.0, 0.0, 20.0, "m/s",
+              "simulated turbulence intensity (Dryden, sigma of the horizontal gusts)"),
+    ParamSpec("SIM_WIND_TC", 5.0, 0.0, 100.0, "s",
+              "time over which a change of the simulated wind takes effect"),
+    ParamSpec("SIM_WIND_T", 0, 0, 2, "-",
+              "simulated wind profile below SIM_WIND_T_ALT: 0 square law, 1 none, "
+              "2 linear (SIM_WIND_T_COEF)", I8),
+    ParamSpec("SIM_WIND_T_ALT", 60.0, 1.0, 10000.0, "m",
+              "altitude at which the simulated wind reaches full strength"),
+    ParamSpec("SIM_WIND_T_COEF", 0.01, -1.0, 1.0, "1/s",
+              "linear wind profile: speed changes by (altitude - SIM_WIND_T_ALT) x this"),
+    ParamSpec("SIM_ENGINE_FAIL", 0, 0, 15, "-",
+              "mask of the motors (bit 0: motor 1) whose thrust SIM_ENGINE_MUL scales", I32),
+    ParamSpec("SIM_ENGINE_MUL", 0.0, 0.0, 1.0, "-",
+              "thrust of the motors in SIM_ENGINE_FAIL is multiplied by this factor"),
+    ParamSpec("SIM_SHOVE_X", 0.0, -100.0, 100.0, "m/s/s", "acceleration of shove, body x"),
+    ParamSpec("SIM_SHOVE_Y", 0.0, -100.0, 100.0, "m/s/s", "acceleration of shove, body y"),
+    ParamSpec("SIM_SHOVE_Z", 0.0, -100.0, 100.0, "m/s/s", "acceleration of shove, body z"),
+    ParamSpec("SIM_SHOVE_TIME", 0, 0, 60000, "ms",
+              "shove for this long from now (back to 0 once done, as ArduPilot)", I32),
+    ParamSpec("SIM_TWIST_X", 0.0, -100.0, 100.0, "rad/s/s", "rotational acceleration of twist, x"),
+    ParamSpec("SIM_TWIST_Y", 0.0, -100.0, 100.0, "rad/s/s", "rotational acceleration of twist, y"),
+    ParamSpec("SIM_TWIST_Z", 0.0, -100.0, 100.0, "rad/s/s", "rotational acceleration of twist, z"),
+    ParamSpec("SIM_TWIST_TIME", 0, 0, 60000, "ms",
+              "twist for this long from now (back to 0 once done, as ArduPilot)", I32),
 )
 WORLD_PARAMS = tuple(s.name for s in WORLD_SPECS)
 WORLD_DEFAULTS = tuple(float(s.default) for s in WORLD_SPECS)

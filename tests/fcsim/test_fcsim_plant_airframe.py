@@ -22,9 +22,9 @@ def light(tmp_path):
     return f
 
 
-def test_the_plant_process_gets_the_plant_airframe(monkeypatch, light, tmp_path):
-    """The plant is started with --airframe <plant file>; the controller keeps Table 3-1
-    (the banner says both); a scenario flight takes off and hovers on it."""
+@pytest.fixture
+def plant_args(monkeypatch):
+    """The argument lists fc-sim starts its shm plant processes with (they still start)."""
     seen = []
     real = startup._start_shm_plant
 
@@ -32,6 +32,12 @@ def test_the_plant_process_gets_the_plant_airframe(monkeypatch, light, tmp_path)
         seen.append(list(args))
         return real(args, *a, **k)
     monkeypatch.setattr(startup, "_start_shm_plant", start)
+    return seen
+
+
+def test_the_plant_process_gets_the_plant_airframe(plant_args, light, tmp_path):
+    """The plant is started with --airframe <plant file>; the controller keeps Table 3-1
+    (the banner says both); a scenario flight takes off and hovers on it."""
     scen = tmp_path / "s.json"
     scen.write_text(json.dumps([{"t": 0.1, "cmd": "mode", "mode": "GUIDED"},
                                 {"t": 0.2, "cmd": "arm"}, {"t": 0.3, "cmd": "takeoff", "alt": 3.0}]))
@@ -39,7 +45,7 @@ def test_the_plant_process_gets_the_plant_airframe(monkeypatch, light, tmp_path)
                                   "--plant-link", "shm", "--plant-airframe", str(light),
                                   "--scenario", str(scen)])
     assert r.exit_code == 0, r.output
-    args = seen[0]
+    args = plant_args[0]
     assert args[args.index("--airframe") + 1] == str(light)
     assert f"plant airframe {light} (mass 0.3402 kg), controller airframe mass 0.486 kg" \
         in r.output
@@ -102,18 +108,11 @@ def test_learnt_hover_thrust_is_saved_on_disarm_and_loaded_at_the_next_start(tmp
     assert again.get("MOT_THST_HOVER") == learnt
 
 
-def test_seed_reaches_the_plant_process(monkeypatch, tmp_path):
+def test_seed_reaches_the_plant_process(plant_args, tmp_path):
     """--seed is handed to the plant (sitl-plant --seed): the turbulence's generator."""
-    seen = []
-    real = startup._start_shm_plant
-
-    def start(args, *a, **k):
-        seen.append(list(args))
-        return real(args, *a, **k)
-    monkeypatch.setattr(startup, "_start_shm_plant", start)
     scen = tmp_path / "s.json"
     scen.write_text(json.dumps([{"t": 0.1, "cmd": "mode", "mode": "GUIDED"}]))
     r = CliRunner().invoke(main, ["--no-param-store", "--speedup", "0", "--duration", "0.5",
                                   "--plant-link", "shm", "--seed", "7", "--scenario", str(scen)])
     assert r.exit_code == 0, r.output
-    assert seen[0][seen[0].index("--seed") + 1] == "7"
+    assert plant_args[0][plant_args[0].index("--seed") + 1] == "7"

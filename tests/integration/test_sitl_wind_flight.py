@@ -19,23 +19,29 @@ def _command(conn, cmd, *params):
     return wait_for(conn, lambda m: m.command == cmd, "COMMAND_ACK", 10).result
 
 
+def _hover_at_5_m(conn):
+    """Wait for the vehicle's own HEARTBEAT, then GUIDED, arm (retried while it is not
+    ready), take off to 5 m and wait until it is there."""
+    wait_for(conn, lambda m: m.system_status == MAV.MAV_STATE_STANDBY, "HEARTBEAT", 60)
+    assert _command(conn, MAV.MAV_CMD_DO_SET_MODE, MAV.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+                    4) == MAV.MAV_RESULT_ACCEPTED       # GUIDED
+    deadline = time.time() + 30
+    while _command(conn, MAV.MAV_CMD_COMPONENT_ARM_DISARM, 1) != MAV.MAV_RESULT_ACCEPTED:
+        assert time.time() < deadline
+        time.sleep(0.05)
+    assert _command(conn, MAV.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, 0, 0, 5.0) \
+        == MAV.MAV_RESULT_ACCEPTED
+    wait_for(conn, lambda m: m.z < -4.9, "LOCAL_POSITION_NED", 30)
+
+
 def test_hover_in_wind_set_over_mavlink(sitl_factory):
     port = free_udp_port()
     conn = client(port)
     sitl = sitl_factory("--no-param-store", "--speedup", "0", "--gcs",
                         f"udpout:127.0.0.1:{port}")
     try:
-        wait_for(conn, lambda m: m.system_status == MAV.MAV_STATE_STANDBY, "HEARTBEAT", 60)
         assert "rotor_drag" in sitl.banner                   # the plant feels the air
-        assert _command(conn, MAV.MAV_CMD_DO_SET_MODE, MAV.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
-                        4) == MAV.MAV_RESULT_ACCEPTED       # GUIDED
-        deadline = time.time() + 30
-        while _command(conn, MAV.MAV_CMD_COMPONENT_ARM_DISARM, 1) != MAV.MAV_RESULT_ACCEPTED:
-            assert time.time() < deadline
-            time.sleep(0.05)
-        assert _command(conn, MAV.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, 0, 0, 5.0) \
-            == MAV.MAV_RESULT_ACCEPTED
-        wait_for(conn, lambda m: m.z < -4.9, "LOCAL_POSITION_NED", 30)
+        _hover_at_5_m(conn)
         # SIM_WIND_T 1: no profile (ArduPilot's default square law gives 5 m up only
         # sqrt(5/60) of the speed)
         for name, value in (("SIM_WIND_DIR", 0.0), ("SIM_WIND_TURB", 2.0), ("SIM_WIND_T", 1),
@@ -76,16 +82,7 @@ def test_shove_while_hovering_is_recovered_and_its_time_reads_back_zero(sitl_fac
     sitl = sitl_factory("--no-param-store", "--speedup", "0", "--gcs",
                         f"udpout:127.0.0.1:{port}")
     try:
-        wait_for(conn, lambda m: m.system_status == MAV.MAV_STATE_STANDBY, "HEARTBEAT", 60)
-        assert _command(conn, MAV.MAV_CMD_DO_SET_MODE, MAV.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
-                        4) == MAV.MAV_RESULT_ACCEPTED
-        deadline = time.time() + 30
-        while _command(conn, MAV.MAV_CMD_COMPONENT_ARM_DISARM, 1) != MAV.MAV_RESULT_ACCEPTED:
-            assert time.time() < deadline
-            time.sleep(0.05)
-        assert _command(conn, MAV.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, 0, 0, 5.0) \
-            == MAV.MAV_RESULT_ACCEPTED
-        wait_for(conn, lambda m: m.z < -4.9, "LOCAL_POSITION_NED", 30)
+        _hover_at_5_m(conn)
         hold = wait_for(conn, lambda m: True, "LOCAL_POSITION_NED", 10)
         _set(conn, "SIM_SHOVE_X", 10.0)
         _set(conn, "SIM_SHOVE_TIME", 500)
