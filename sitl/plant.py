@@ -211,7 +211,7 @@ class Plant(WorldInputs):
             w[K.W_CMD:K.W_CMD + 4] = rotors
             w[K.W_T] = self._t
             w[K.W_GROUND] = 1.0 if self._on_ground else 0.0
-            K.init_wind(w, self.seed)     # calm air, the generator from its seed
+            K.init_world(w, self.seed)    # calm air, no sensor reading yet, seeded
             p = self._jit_params
             p[K.P_WIND] = p[K.P_WIND + 1] = p[K.P_WIND + 2] = 0.0
         else:
@@ -410,7 +410,7 @@ class Plant(WorldInputs):
             self._use_compiled()
         if self._numba:
             status = self._tick(self._w, self._obs, self._jit_params, dt_s, w1, w2, w3, w4)
-            self._wire[296] = status & 1           # STATE_FLAGS_OFFSET <- ST_ON_GROUND
+            self._wire[464] = status & 1           # STATE_FLAGS_OFFSET <- ST_ON_GROUND
         else:
             status = _plant_step(self._w, self._jit_params, dt_s, w1, w2, w3, w4)
             self._observed = False
@@ -424,4 +424,4 @@ class Plant(WorldInputs):
 
 _isfinite = math.isfinite
 _plant_step = K.plant_step
-assert K.ST_ON_GROUND == 1 and STATE_FLAGS_OFFSET == 296   # the literals of advance_values
+assert K.ST_ON_GROUND == 1 and STATE_FLAGS_OFFSET == 464   # the literals of advance_values

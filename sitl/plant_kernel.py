@@ -19,8 +19,10 @@ Pieces (thesis ch. 3; the model itself is ``sitl.models.rigid_body``):
 * ``plant_step``: a whole ``Plant.advance``: commands, the wind over the step
   (``sitl.wind.wind_step``, held at ``P_WIND`` for the sub-steps), sub-steps, clock,
   battery (``sitl.battery.battery_step``);
-* ``observe``: the 35 values of a plant-link STATE datagram (true state, noise-free
-  sensor sample with the battery reading) and the true acceleration;
+* ``plant_step`` ends with the true acceleration (``acceleration``) and the sensors'
+  readings of the new state (``sitl.sensor_models.sensor_step``);
+* ``observe``: the 56 values of a plant-link STATE datagram (true state, noise-free
+  sensor sample with the battery reading, the raw sensors);
 * ``plant_tick`` = ``plant_step`` + ``observe``: the numba backend's one call per step
   (also called from the fused closed loop of ``fcsim``, compiled with it).
 
@@ -41,7 +43,9 @@ from vehicle.frames import euler_to_quat, quat_to_euler
 from vehicle.jit_math import py_max, py_min
 
 from sitl.sensors import specific_force
+from sitl.sensor_models import N_SENS_STATE, SS_IMU, SS_OUT, init_sensors, sensor_step
 from sitl.wind import N_WIND_STATE, WS_AIR, WS_RNG, WS_SPD, seed_state, wind_step
+from vehicle.sensor_layout import N_SENSORS, S_ACC, S_GYRO
 from vehicle.world import N_WORLD, WORLD_DEFAULTS, WP_SHOVE_X, WP_SPD, WP_TURB, WP_TWIST_X
 from sitl.battery import (B_AV, B_BKD, B_CAP, B_CELLS, B_EFF, B_KD, B_RES, B_SOC0,
                           N_BATTERY, ST_OVERFLOW, ST_ZERO_DIV, battery_step, pack_battery)
@@ -73,13 +77,17 @@ W_SCRATCH = 29           # substeps' scratch: k1, k2, k3, k4, trial state (5 x 1
 SCRATCH_SIZE = 5 * STATE_SIZE
 W_WIND = W_SCRATCH + SCRATCH_SIZE   # the wind's state (sitl.wind, WS_*)
 W_PUSH = W_WIND + N_WIND_STATE      # SIM_SHOVE's, SIM_TWIST's start time, s (PUSH_* if none)
-W_SIZE = W_PUSH + 2
+W_SENS = W_PUSH + 2                 # the sensors' state (sitl.sensor_models, SS_*)
+W_ACC_OK = W_SENS + N_SENS_STATE    # 1.0: W_ACC is the acceleration of the current state
+W_SIZE = W_ACC_OK + 1
 PUSH_IDLE, PUSH_ARMED = -2.0, -1.0  # W_PUSH values: none, to start at the next step
 
-# observe's output: the 35 float64 of a STATE datagram (vehicle.plant_link): time, pos,
+# observe's output: the 56 float64 of a STATE datagram (vehicle.plant_link): time, pos,
 # vel, euler, rates, rotors (the true state), then the noise-free sensor sample: pos,
-# vel, euler, gyro, accel (specific force, FRD), battery V, A, mAh (NaN: no battery)
-O_COUNT = 35
+# vel, euler, gyro, accel (specific force, FRD), battery V, A, mAh (NaN: no battery),
+# then from O_SENS the raw sensors (vehicle.sensor_layout, S_*)
+O_SENS = 35
+O_COUNT = O_SENS + N_SENSORS
 
 # plant_step's / plant_tick's status bits (ST_OVERFLOW, ST_ZERO_DIV: sitl.battery)
 ST_ON_GROUND = 1
@@ -90,8 +98,8 @@ __all__ = [  # the kernels, the layouts (the model's P_* re-exported) and pack_p
     "P_IXI", "P_IY", "P_IYI", "P_IZ", "P_IZI", "P_KAX", "P_KAY", "P_KAZ", "P_KD", "P_KFX",
     "P_KFY", "P_KFZ", "P_KP", "P_KP_M", "P_LO", "P_RES", "P_ROT", "P_SOC0", "P_SUBSTEPS",
     "PUSH_ARMED", "PUSH_IDLE", "P_PUSH", "P_WEIGHT", "P_WIND", "P_WORLD", "SCRATCH_SIZE", "STATE_SIZE", "ST_ON_GROUND", "ST_OVERFLOW", "ST_ZERO_DIV",
-    "W_ACC", "W_AMP", "W_CMD", "W_GROUND", "W_SCRATCH", "W_SIZE", "W_T", "W_USED",
-    "W_PUSH", "W_VOLT", "W_WIND", "W_X", "ground_contact", "init_wind", "observe", "pack_params", "plant_step",
+    "O_SENS", "W_ACC", "W_ACC_OK", "W_SENS", "W_AMP", "W_CMD", "W_GROUND", "W_SCRATCH", "W_SIZE", "W_T", "W_USED",
+    "W_PUSH", "W_VOLT", "W_WIND", "W_X", "ground_contact", "init_world", "observe", "pack_params", "plant_step",
     "plant_tick", "put_on_ground", "sanitize", "substeps"]
 
 
@@ -119,12 +127,15 @@ def pack_params(params: RigidBodyParams, ground: bool = True, ideal_actuator: bo
     return out
 
 
-def init_wind(w, seed: int) -> None:
-    """Calm air in the work array w (the wind's state zeroed) and its generator seeded."""
+def init_world(w, seed: int) -> None:
+    """Calm air in the work array w (the wind's state zeroed), no push, no sensor reading
+    yet, the wind's and the sensors' generators seeded from ``seed``."""
     for j in range(N_WIND_STATE):
         w[W_WIND + j] = 0.0
     w[W_WIND + WS_RNG] = seed_state(seed)
     w[W_PUSH] = w[W_PUSH + 1] = PUSH_IDLE
+    init_sensors(w, W_SENS, seed)
+    w[W_ACC_OK] = 0.0
 
 
 @jitable
@@ -249,6 +260,7 @@ def plant_step(w, p, dt, c1, c2, c3, c4):
     w[W_CMD + 1] = sanitize(c2, lo, hi, ideal)
     w[W_CMD + 2] = sanitize(c3, lo, hi, ideal)
     w[W_CMD + 3] = sanitize(c4, lo, hi, ideal)
+    w[W_ACC_OK] = 0.0                    # a new command: the acceleration changes
     ground = p[P_GROUND] != 0.0
     if dt > 0.0:
         if p[P_WORLD + WP_SPD] != 0.0 or p[P_WORLD + WP_TURB] != 0.0 or w[W_WIND + WS_SPD] != 0.0:
@@ -268,6 +280,13 @@ def plant_step(w, p, dt, c1, c2, c3, c4):
         if ground:
             w[W_GROUND] = 1.0 if g else 0.0
         w[W_T] = w[W_T] + dt
+        acceleration(w, p)
+        f0, f1, f2 = specific_force_q(w, p)
+        lo, span = p[P_LO], p[P_HI] - p[P_LO]
+        thr = 0.0
+        for j in range(4):
+            thr += py_min(py_max((w[W_CMD + j] - lo) / span, 0.0), 1.0)
+        sensor_step(w, W_SENS, p, P_WORLD, w[W_T], w, W_X, f0, f1, f2, 0.25 * thr)
     status = 0
     if p[P_BAT] != 0.0:
         status = battery_step(w, W_USED, p, P_BATTERY, w[W_X + 13], w[W_X + 14],
@@ -278,21 +297,44 @@ def plant_step(w, p, dt, c1, c2, c3, c4):
 
 
 @jitable
-def observe(w, obs, p):
-    """The STATE datagram's 35 values into obs (true state, noise-free sensor sample,
-    battery reading) and the true acceleration into w[W_ACC:W_ACC + 3]."""
-    xo = W_X
-    roll, pitch, yaw = quat_to_euler(w[xo + 6], w[xo + 7], w[xo + 8], w[xo + 9])
-    # Plant.accel_ned_m_s2: ẋ[3:6] (zero on the ground)
+def acceleration(w, p):
+    """The true acceleration of the current state, NED m/s² (``Plant.accel_ned_m_s2``:
+    ẋ[3:6], zero on the ground), into w[W_ACC:W_ACC + 3]."""
     if w[W_GROUND] != 0.0:
         a0 = a1 = a2 = 0.0
     else:
-        derivative(w, xo, w, W_CMD, p, w, W_SCRATCH)
+        derivative(w, W_X, w, W_CMD, p, w, W_SCRATCH)
         a0, a1, a2 = w[W_SCRATCH + 3], w[W_SCRATCH + 4], w[W_SCRATCH + 5]
     w[W_ACC] = a0
     w[W_ACC + 1] = a1
     w[W_ACC + 2] = a2
-    f0, f1, f2 = specific_force(roll, pitch, yaw, a0, a1, a2, p[P_G])
+    w[W_ACC_OK] = 1.0
+
+
+@jitable
+def specific_force_q(w, p):
+    """R_nbᵀ·(a - g·e_z) of the current state from its quaternion and w[W_ACC:]: what a
+    perfect accelerometer reads, FRD, m/s²."""
+    qw, qx, qy, qz = w[W_X + 6], w[W_X + 7], w[W_X + 8], w[W_X + 9]
+    n, e, d = w[W_ACC], w[W_ACC + 1], w[W_ACC + 2] - p[P_G]
+    return (((1.0 - 2.0 * (qy * qy + qz * qz)) * n + 2.0 * (qx * qy + qw * qz) * e
+             + 2.0 * (qx * qz - qw * qy) * d),
+            (2.0 * (qx * qy - qw * qz) * n + (1.0 - 2.0 * (qx * qx + qz * qz)) * e
+             + 2.0 * (qy * qz + qw * qx) * d),
+            (2.0 * (qx * qz + qw * qy) * n + 2.0 * (qy * qz - qw * qx) * e
+             + (1.0 - 2.0 * (qx * qx + qy * qy)) * d))
+
+
+@jitable
+def observe(w, obs, p):
+    """The STATE datagram's 56 values into obs (true state, noise-free sensor sample,
+    battery reading, raw sensors) and the true acceleration into w[W_ACC:W_ACC + 3].
+    Before the first step the raw IMU reads the noise-free rates and specific force."""
+    xo = W_X
+    roll, pitch, yaw = quat_to_euler(w[xo + 6], w[xo + 7], w[xo + 8], w[xo + 9])
+    if w[W_ACC_OK] == 0.0:
+        acceleration(w, p)
+    f0, f1, f2 = specific_force(roll, pitch, yaw, w[W_ACC], w[W_ACC + 1], w[W_ACC + 2], p[P_G])
     obs[0] = w[W_T]
     for j in range(3):
         obs[1 + j] = w[xo + j]           # position
@@ -315,6 +357,15 @@ def observe(w, obs, p):
         obs[34] = w[W_USED]
     else:
         obs[32] = obs[33] = obs[34] = math.nan
+    so = W_SENS + SS_OUT
+    for j in range(N_SENSORS):
+        obs[O_SENS + j] = w[so + j]
+    if w[W_SENS + SS_IMU] == 0.0:
+        obs[O_SENS + S_ACC] = f0
+        obs[O_SENS + S_ACC + 1] = f1
+        obs[O_SENS + S_ACC + 2] = f2
+        for j in range(3):
+            obs[O_SENS + S_GYRO + j] = w[xo + 10 + j]
 
 
 @jitable
@@ -322,7 +373,7 @@ def plant_tick(w, obs, p, dt, c1, c2, c3, c4):
     """``plant_step`` then ``observe``: one whole step of the numba backend in one call;
     dt < 0 only recomputes the observation (after a reset). Returns the status bits.
 
-    w: the work array (W_*); obs: float64[35], receives the observation; p:
+    w: the work array (W_*); obs: float64[O_COUNT], receives the observation; p:
     ``pack_params(..., ideal_actuator, substeps, battery)``; dt: s; c1..c4: raw
     commands, rad/s.
     """

@@ -13,6 +13,7 @@ from typing import Any
 from vehicle.airframe import Airframe
 from vehicle.jit import jitable
 from vehicle.frames import rotation_nb, wrap_pi
+from vehicle.sensor_layout import N_SENSORS
 from vehicle.types import SensorSample, Vec3, VehicleState
 
 
@@ -66,7 +67,7 @@ def specific_force(roll, pitch, yaw, a_n, a_e, a_d, g):
 
 
 def sense(state: VehicleState, airframe: Airframe, noise: SensorNoise, rng: Any,
-          accel_ned: Vec3, battery: Any = None) -> SensorSample:
+          accel_ned: Vec3, battery: Any = None, sensors: tuple = ()) -> SensorSample:
     """Sample the sensors for the true state.
 
     state: true plant state. airframe: for g. noise: std devs (``NO_NOISE``: exact).
@@ -75,7 +76,9 @@ def sense(state: VehicleState, airframe: Airframe, noise: SensorNoise, rng: Any,
     NED, m/s² (``Plant.accel_ned_m_s2``); the accelerometer reads the specific force
     in FRD, (0, 0, -g) at rest and level. battery: the battery monitor's reading
     (``Plant.battery_reading``, a ``sitl.battery.BatteryReading``), copied without
-    noise; None (default): no monitor, the battery fields are NaN.
+    noise; None (default): no monitor, the battery fields are NaN. sensors: the raw
+    sensor block to attach (``sitl.sensor_models``' readings, e.g. from
+    ``Plant.observation``), as it is; () (default): none.
     """
     euler = _noisy(state.euler_rad, noise.attitude_rad, rng)
     return SensorSample(
@@ -90,31 +93,34 @@ def sense(state: VehicleState, airframe: Airframe, noise: SensorNoise, rng: Any,
         battery_v=battery.voltage_v if battery is not None else math.nan,
         battery_a=battery.current_a if battery is not None else math.nan,
         battery_used_mah=battery.used_mah if battery is not None else math.nan,
+        sensors=sensors,
     )
 
 
 # ------------------------------------------------------------- array-level sampling
 # The plant's fast paths (``Plant.observation``, ``sitl.server.Lockstep``,
-# ``fcsim.inprocess_port``) carry a state and its sample as the 35 values of a STATE
+# ``fcsim.inprocess_port``) carry a state and its sample as the 56 values of a STATE
 # datagram (``vehicle.plant_link``, wire order): time, pos, vel, euler, rates, rotors,
-# then the sample's pos, vel, euler, gyro, accel, battery V, A, mAh. These give the
+# then the sample's pos, vel, euler, gyro, accel, battery V, A, mAh, raw sensors. These give the
 # same values as ``sense`` bit for bit.
 
 _NAN3 = (math.nan, math.nan, math.nan)
+_NO_SENSORS = (math.nan,) * N_SENSORS     # a plant without sensor models (the thesis model)
 
 
 def observation(state: VehicleState, airframe: Airframe, accel_ned: Vec3,
                 battery: Any = None) -> tuple:
-    """The 35 STATE values of ``state`` and its noise-free sample (``sense`` with ``NO_NOISE``)."""
+    """The 56 STATE values of ``state`` and its noise-free sample (``sense`` with
+    ``NO_NOISE``), without raw sensors (NaN: the plant models none)."""
     s = state
     bat = _NAN3 if battery is None else (battery.voltage_v, battery.current_a, battery.used_mah)
     return (s.time_s, *s.pos_ned_m, *s.vel_ned_m_s, *s.euler_rad, *s.rates_b_rad_s,
             *s.rotor_omega_rad_s, *s.pos_ned_m, *s.vel_ned_m_s, *s.euler_rad, *s.rates_b_rad_s,
-            *specific_force_b(state, airframe, accel_ned), *bat)
+            *specific_force_b(state, airframe, accel_ned), *bat, *_NO_SENSORS)
 
 
 def add_noise(values: tuple, noise: SensorNoise, rng: Any) -> tuple:
-    """The 35 STATE values with ``noise`` added to the sample part, drawing from ``rng`` in
+    """The STATE values with ``noise`` added to the sample part, drawing from ``rng`` in
     ``sense``'s order (attitude, position, velocity, gyro, accelerometer; yaw wrapped when
     the attitude is noisy), so the same stream gives the same sample bit for bit."""
     v = values
@@ -125,4 +131,4 @@ def add_noise(values: tuple, noise: SensorNoise, rng: Any) -> tuple:
         euler = (euler[0], euler[1], wrap_pi(euler[2]))
     gyro = _noisy(v[26:29], noise.gyro_rad_s, rng)
     accel = _noisy(v[29:32], noise.accel_m_s2, rng)
-    return (*v[:17], *pos, *vel, *euler, *gyro, *accel, *v[32:35])
+    return (*v[:17], *pos, *vel, *euler, *gyro, *accel, *v[32:])

@@ -53,6 +53,7 @@ from __future__ import annotations
 import math
 
 from vehicle.jit import jitable
+from sitl.rng import TWO_PI, normal, seed_state  # noqa: F401 - seed_state: the wind's seeding
 from vehicle.world import (WP_DIR, WP_DIR_Z, WP_SPD, WP_T_ALT, WP_T_COEF, WP_TC,
                            WP_TURB, WP_TYPE)
 
@@ -66,33 +67,7 @@ N_WIND_STATE = 10
 WIND_START_DELAY_S = 5.0   # ArduPilot: wind starts after 5 s (its airspeed calibration)
 TURB_MIN_SPEED_M_S = 1.0   # the least speed the turbulence field passes the vehicle at
 FT_PER_M = 1.0 / 0.3048
-TWO_PI = 2.0 * math.pi
 PROFILE_SQRT, PROFILE_NONE, PROFILE_LINEAR = 0, 1, 2
-
-
-def seed_state(seed: int) -> float:
-    """The generator's first state for ``seed`` (any integer; never the fixed point 0)."""
-    s = (int(seed) * 2654435761 + 0x9E3779B9) & 0xFFFFFFFF
-    return float(s if s != 0 else 0x6A09E667)
-
-
-@jitable(inline=True)
-def _xorshift32(s):
-    s ^= (s << 13) & 0xFFFFFFFF
-    s ^= s >> 17
-    s ^= (s << 5) & 0xFFFFFFFF
-    return s
-
-
-@jitable
-def normal(w, k):
-    """A standard normal from the generator whose state is w[k] (advanced in place)."""
-    s = _xorshift32(int(w[k]))
-    u1 = (s + 0.5) / 4294967296.0          # (0, 1): log is finite
-    s = _xorshift32(s)
-    u2 = s / 4294967296.0
-    w[k] = float(s)
-    return math.sqrt(-2.0 * math.log(u1)) * math.cos(TWO_PI * u2)
 
 
 @jitable(inline=True)

@@ -7,8 +7,9 @@ Every datagram is a fixed little-endian ``struct`` layout::
 
     header  magic u32 = 0x51445354, version u16 = 2, msg_type u16, frame u64   (16 bytes)
     SERVO   header + dt_s f64 + omega_rad_s 4×f64 + flags u32                  (60 bytes)
-    STATE   header + 35×f64 (true VehicleState, then SensorSample incl. the
-            battery monitor: V, A, mAh used; NaN = no monitor) + flags u32     (300 bytes)
+    STATE   header + 56×f64 (true VehicleState, then SensorSample incl. the
+            battery monitor: V, A, mAh used; NaN = no monitor; then the raw
+            sensors, ``vehicle.sensor_layout``; NaN = none) + flags u32       (468 bytes)
 
 Version 2 added the battery fields to STATE; a datagram of any other version
 (e.g. a version-1 peer) is rejected with LinkError("version mismatch ...").
@@ -16,10 +17,11 @@ Version 2 added the battery fields to STATE; a datagram of any other version
     BYE     header                                                              (16 bytes)
     WORLD   header + the simulated world's parameters, N_WORLD×f64 in
             ``vehicle.world.WORLD_PARAMS`` order (SIM_WIND_*, SIM_ENGINE_*,
-            SIM_SHOVE_*, SIM_TWIST_*)                                          (160 bytes)
+            SIM_SHOVE_*, SIM_TWIST_*, the sensors' SIM_*)                      (384 bytes)
 
 Version 3 added WORLD (FC -> plant, answered like HELLO with the current STATE once
-applied); a version-2 peer is rejected at its first datagram.
+applied); version 4 the raw sensors to STATE and their SIM_* to WORLD; a peer of
+another version is rejected at its first datagram.
 
 Frames: NED world, FRD body, ZYX Euler angles (``vehicle.types``). Rotor speeds in
 rad/s in the motor order of ``vehicle.geometry``.
@@ -31,10 +33,11 @@ import struct
 from dataclasses import dataclass, fields
 
 from vehicle.types import SensorSample, Vec4, VehicleState
+from vehicle.sensor_layout import N_SENSORS
 from vehicle.world import N_WORLD
 
 MAGIC = 0x51445354          # b"TSDQ" little-endian: "QDST", quadrotor state
-VERSION = 3                 # 2: STATE carries the battery monitor (v1 had none); 3: WORLD
+VERSION = 4                 # 2: battery in STATE; 3: WORLD; 4: raw sensors in STATE
 
 MSG_SERVO = 1               # FC -> plant
 MSG_STATE = 2               # plant -> FC
@@ -46,13 +49,13 @@ STATE_FLAG_ON_GROUND = 0x1  # STATE flags bit 0
 
 _HEADER = struct.Struct("<IHHQ")
 _SERVO = struct.Struct("<IHHQ5dI")
-_STATE = struct.Struct("<IHHQ35dI")
+_STATE = struct.Struct(f"<IHHQ{35 + N_SENSORS}dI")
 _WORLD = struct.Struct(f"<IHHQ{N_WORLD}d")
 
 HEADER_SIZE = _HEADER.size  # 16
 SERVO_SIZE = _SERVO.size    # 60
-STATE_SIZE = _STATE.size    # 300
-WORLD_SIZE = _WORLD.size    # 160
+STATE_SIZE = _STATE.size    # 468
+WORLD_SIZE = _WORLD.size    # 384
 MAX_DATAGRAM = 512          # receive buffer large enough for every message
 
 _HELLO_BYTES = _HEADER.pack(MAGIC, VERSION, MSG_HELLO, 0)
@@ -70,10 +73,12 @@ def _all_finite(values) -> bool:
 _nan = math.nan
 
 
-# The 35 float64 values of STATE start at byte 16; the u32 flags follow them.
+# The 56 float64 values of STATE start at byte 16; the u32 flags follow them. The raw
+# sensors are the last N_SENSORS values, from SENSORS_INDEX.
 STATE_VALUES_OFFSET = HEADER_SIZE   # 16
-STATE_VALUE_COUNT = 35
-STATE_FLAGS_OFFSET = HEADER_SIZE + 8 * STATE_VALUE_COUNT  # 296
+SENSORS_INDEX = 35
+STATE_VALUE_COUNT = SENSORS_INDEX + N_SENSORS   # 56
+STATE_FLAGS_OFFSET = HEADER_SIZE + 8 * STATE_VALUE_COUNT  # 464
 _FRAME = struct.Struct("<Q")
 
 
@@ -96,7 +101,8 @@ _vs = _slot_setters(VehicleState, ("time_s", "pos_ned_m", "vel_ned_m_s", "euler_
                                    "rates_b_rad_s", "rotor_omega_rad_s", "on_ground"))
 _ss = _slot_setters(SensorSample, ("time_s", "pos_ned_m", "vel_ned_m_s", "euler_rad",
                                    "gyro_b_rad_s", "accel_b_m_s2", "rotor_omega_rad_s",
-                                   "on_ground", "battery_v", "battery_a", "battery_used_mah"))
+                                   "on_ground", "battery_v", "battery_a", "battery_used_mah",
+                                   "sensors"))
 if _vs is None:
     new_vehicle_state = VehicleState
 else:
@@ -117,12 +123,12 @@ else:
 if _ss is None:
     new_sensor_sample = SensorSample
 else:
-    _s0, _s1, _s2, _s3, _s4, _s5, _s6, _s7, _s8, _s9, _s10 = _ss
+    _s0, _s1, _s2, _s3, _s4, _s5, _s6, _s7, _s8, _s9, _s10, _s11 = _ss
 
     def new_sensor_sample(time_s, pos_ned_m, vel_ned_m_s, euler_rad, gyro_b_rad_s,
                           accel_b_m_s2, rotor_omega_rad_s, on_ground, battery_v, battery_a,
-                          battery_used_mah) -> SensorSample:
-        """SensorSample(...) (all eleven fields, positional), built without its __init__."""
+                          battery_used_mah, sensors=()) -> SensorSample:
+        """SensorSample(...) (all twelve fields, positional), built without its __init__."""
         o = _new(SensorSample)
         _s0(o, time_s)
         _s1(o, pos_ned_m)
@@ -135,7 +141,15 @@ else:
         _s8(o, battery_v)
         _s9(o, battery_a)
         _s10(o, battery_used_mah)
+        _s11(o, sensors)
         return o
+
+
+def sensors_of(v: tuple) -> tuple:
+    """The raw sensor block of STATE's values ``v`` (from SENSORS_INDEX), or () when the
+    plant has none (NaN there: the thesis model's plant)."""
+    s = v[SENSORS_INDEX:SENSORS_INDEX + N_SENSORS]
+    return s if s and s[0] == s[0] else ()
 
 
 def state_from_values(v: tuple, on_ground: bool) -> VehicleState:
@@ -153,7 +167,7 @@ def sample_from_values(v: tuple, on_ground: bool) -> SensorSample:
     bv, ba, bm = v[32], v[33], v[34]
     return new_sensor_sample(v[0], v[17:20], v[20:23], v[23:26], v[26:29], v[29:32], v[13:17],
                              on_ground, bv if bv == bv else _nan, ba if ba == ba else _nan,
-                             bm if bm == bm else _nan)
+                             bm if bm == bm else _nan, sensors_of(v))
 
 
 def exact_sample_from_values(v: tuple, state: VehicleState) -> SensorSample:
@@ -165,20 +179,25 @@ def exact_sample_from_values(v: tuple, state: VehicleState) -> SensorSample:
     return new_sensor_sample(state.time_s, state.pos_ned_m, state.vel_ned_m_s, state.euler_rad,
                              state.rates_b_rad_s, v[29:32], state.rotor_omega_rad_s,
                              state.on_ground, bv if bv == bv else _nan,
-                             ba if ba == ba else _nan, bm if bm == bm else _nan)
+                             ba if ba == ba else _nan, bm if bm == bm else _nan, sensors_of(v))
 
 
 def state_values(state: VehicleState, sample: SensorSample) -> tuple:
-    """The 35 STATE values of a (state, sample) pair, in wire order."""
+    """The 56 STATE values of a (state, sample) pair, in wire order (NaN sensors when the
+    sample has none)."""
     s, m = state, sample
     return (s.time_s, *s.pos_ned_m, *s.vel_ned_m_s, *s.euler_rad, *s.rates_b_rad_s,
             *s.rotor_omega_rad_s, *m.pos_ned_m, *m.vel_ned_m_s, *m.euler_rad, *m.gyro_b_rad_s,
-            *m.accel_b_m_s2, m.battery_v, m.battery_a, m.battery_used_mah)
+            *m.accel_b_m_s2, m.battery_v, m.battery_a, m.battery_used_mah,
+            *(m.sensors or _NO_SENSORS))
+
+
+_NO_SENSORS = (math.nan,) * N_SENSORS
 
 
 def state_template() -> bytearray:
     """A STATE datagram buffer (frame 0, values 0, flags 0) to fill in place: the values at
-    ``STATE_VALUES_OFFSET`` (35 little-endian float64), the flags at ``STATE_FLAGS_OFFSET``,
+    ``STATE_VALUES_OFFSET`` (56 little-endian float64), the flags at ``STATE_FLAGS_OFFSET``,
     the frame with ``set_frame``."""
     return bytearray(_STATE.pack(MAGIC, VERSION, MSG_STATE, 0, *([0.0] * STATE_VALUE_COUNT), 0))
 
@@ -192,7 +211,7 @@ def set_frame(buf: bytearray, frame: int) -> None:
 
 
 def encode_state_values(frame: int, values, on_ground: bool) -> bytes:
-    """STATE datagram from its 35 values in wire order (``state_values``) and the flag:
+    """STATE datagram from its 56 values in wire order (``state_values``) and the flag:
     the same bytes as ``encode_state`` of the corresponding state and sample."""
     try:
         return _STATE.pack(MAGIC, VERSION, MSG_STATE, frame, *values,
@@ -291,7 +310,7 @@ def encode_state(frame: int, state: VehicleState, sample: SensorSample) -> bytes
             s.time_s, *s.pos_ned_m, *s.vel_ned_m_s, *s.euler_rad, *s.rates_b_rad_s,
             *s.rotor_omega_rad_s,
             *m.pos_ned_m, *m.vel_ned_m_s, *m.euler_rad, *m.gyro_b_rad_s, *m.accel_b_m_s2,
-            m.battery_v, m.battery_a, m.battery_used_mah,
+            m.battery_v, m.battery_a, m.battery_used_mah, *(m.sensors or _NO_SENSORS),
             STATE_FLAG_ON_GROUND if s.on_ground else 0)
     except struct.error as exc:
         raise LinkError(f"cannot encode STATE: {exc}") from None
@@ -325,16 +344,17 @@ def decode(data: bytes) -> Frame:
         v = _unpack_state(data)
         if not _all_finite(v[4:36]):
             raise LinkError("STATE carries a non-finite time, state or sensor value")
-        on_ground = bool(v[39] & STATE_FLAG_ON_GROUND)
+        on_ground = bool(v[_FLAGS] & STATE_FLAG_ON_GROUND)
         t = v[4]
         rotor = v[17:21]
         state = _new_state(t, v[5:8], v[8:11], v[11:14], v[14:17], rotor, on_ground)
         # a NaN battery field ("no monitor") decodes as the math.nan object, the
         # SensorSample default, so a sample without a monitor round-trips equal
         bv, ba, bm = v[36], v[37], v[38]
+        sens = v[39:_FLAGS]
         sample = _new_sample(t, v[21:24], v[24:27], v[27:30], v[30:33], v[33:36], rotor,
                              on_ground, bv if bv == bv else _nan, ba if ba == ba else _nan,
-                             bm if bm == bm else _nan)
+                             bm if bm == bm else _nan, sens if sens[0] == sens[0] else ())
         return _new_frame(frame, state, sample)
     if msg_type == MSG_SERVO:
         _check_size(n, SERVO_SIZE, "SERVO")
@@ -359,6 +379,7 @@ def decode(data: bytes) -> Frame:
 
 
 _new_state, _new_sample = new_vehicle_state, new_sensor_sample
+_FLAGS = 4 + STATE_VALUE_COUNT     # the flags' index in an unpacked STATE (after the header)
 
 
 def decode_state_reply(data: bytes, want_state: bool = True
@@ -368,19 +389,21 @@ def decode_state_reply(data: bytes, want_state: bool = True
     if ``want_state`` is False, without the true ``VehicleState`` (None in its place).
     None for any other well-formed datagram; LinkError (a ValueError) as ``decode``."""
     if len(data) == STATE_SIZE:
-        v = _unpack_state(data)   # any 300 bytes unpack; the header is v[0:4]
+        v = _unpack_state(data)   # any 468 bytes unpack; the header is v[0:4]
         if (v[0] == MAGIC and v[1] == VERSION and v[2] == MSG_STATE
                 and _all_finite(v[4:36])):  # else decode() says what is wrong
             frame = v[3]
-            on_ground = bool(v[39] & STATE_FLAG_ON_GROUND)
+            on_ground = bool(v[_FLAGS] & STATE_FLAG_ON_GROUND)
             t = v[4]
             rotor = v[17:21]
             state = (_new_state(t, v[5:8], v[8:11], v[11:14], v[14:17], rotor, on_ground)
                      if want_state else None)
             bv, ba, bm = v[36], v[37], v[38]
+            sens = v[39:_FLAGS]
             return frame, state, _new_sample(
                 t, v[21:24], v[24:27], v[27:30], v[30:33], v[33:36], rotor, on_ground,
-                bv if bv == bv else _nan, ba if ba == ba else _nan, bm if bm == bm else _nan)
+                bv if bv == bv else _nan, ba if ba == ba else _nan, bm if bm == bm else _nan,
+                sens if sens[0] == sens[0] else ())
     msg = decode(data)   # LinkError, or a frame that is not STATE (or a STATE decode accepts)
     if type(msg) is StateFrame:
         return msg.frame, msg.state if want_state else None, msg.sample

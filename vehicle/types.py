@@ -50,9 +50,12 @@ class VehicleState:
 
 @dataclass(frozen=True, slots=True)
 class SensorSample:
-    """What the FC sees of the plant in one tick (possibly noisy).
+    """What the FC sees of the plant in one tick.
 
-    accel_b_m_s2 is specific force in FRD (reads (0, 0, -g) at rest, level).
+    pos, vel, euler, gyro, accel: the ideal sample (the true state, or with the plant's
+    optional white noise): what an ideal AHRS would report (ArduPilot's AHRS_EKF_TYPE
+    10, "SITL"). accel_b_m_s2 is specific force in FRD (reads (0, 0, -g) at rest, level).
+    sensors: the raw readings the onboard estimator works from (``fc.estimation``).
     """
 
     time_s: float
@@ -66,6 +69,9 @@ class SensorSample:
     battery_v: float = math.nan        # battery voltage, V (NaN: no battery monitor)
     battery_a: float = math.nan        # current drawn, A
     battery_used_mah: float = math.nan  # charge used since start, mAh
+    # the raw sensors (vehicle.sensor_layout, S_* order: IMU, baro, GPS, compass, each
+    # with its reading's time) for the onboard estimator; () when the plant has none
+    sensors: tuple = ()
 
 
 @dataclass(frozen=True, slots=True)

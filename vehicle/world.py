@@ -12,7 +12,7 @@ from __future__ import annotations
 
 # numba: kernel constants (vehicle.jit hashes this file into the kernels' cache key)
 
-from vehicle.param_spec import I8, I32, ParamSpec
+from vehicle.param_spec import I8, I16, I32, ParamSpec
 
 
 WORLD_SPECS = (
@@ -46,6 +46,43 @@ WORLD_SPECS = (
     ParamSpec("SIM_TWIST_Z", 0.0, -100.0, 100.0, "rad/s/s", "rotational acceleration of twist, z"),
     ParamSpec("SIM_TWIST_TIME", 0, 0, 60000, "ms",
               "twist for this long from now (back to 0 once done, as ArduPilot)", I32),
+    # the sensors (sitl.sensor_models): ArduPilot SITL's names, units and defaults
+    ParamSpec("SIM_GYR1_RND", 0.0, 0.0, 100.0, "deg/s",
+              "gyro noise amplitude with the motors on, scaled by throttle (uniform)"),
+    ParamSpec("SIM_GYR1_BIAS_X", 0.0, -10.0, 10.0, "rad/s", "gyro bias, x"),
+    ParamSpec("SIM_GYR1_BIAS_Y", 0.0, -10.0, 10.0, "rad/s", "gyro bias, y"),
+    ParamSpec("SIM_GYR1_BIAS_Z", 0.0, -10.0, 10.0, "rad/s", "gyro bias, z"),
+    ParamSpec("SIM_ACC1_RND", 0.0, 0.0, 100.0, "m/s/s",
+              "accelerometer noise amplitude with the motors on (uniform)"),
+    ParamSpec("SIM_ACC1_BIAS_X", 0.0, -10.0, 10.0, "m/s/s", "accelerometer bias, x"),
+    ParamSpec("SIM_ACC1_BIAS_Y", 0.0, -10.0, 10.0, "m/s/s", "accelerometer bias, y"),
+    ParamSpec("SIM_ACC1_BIAS_Z", 0.0, -10.0, 10.0, "m/s/s", "accelerometer bias, z"),
+    ParamSpec("SIM_DRIFT_SPEED", 0.05, 0.0, 10.0, "deg/s/min",
+              "gyro drift rate of change (a triangle wave on every axis)"),
+    ParamSpec("SIM_DRIFT_TIME", 5.0, 0.0, 1000.0, "min", "gyro drift: period of one full cycle"),
+    ParamSpec("SIM_INS_THR_MIN", 0.1, 0.0, 1.0, "-",
+              "throttle above which the IMU noise of the motors (SIM_*_RND) applies"),
+    ParamSpec("SIM_BARO_RND", 0.2, 0.0, 100.0, "m", "barometer noise amplitude (uniform)"),
+    ParamSpec("SIM_BARO_DRIFT", 0.0, -10.0, 10.0, "m/s", "barometer altitude drift rate"),
+    ParamSpec("SIM_BARO_DISABLE", 0, 0, 1, "-", "1: the barometer stops reporting", I8),
+    ParamSpec("SIM_BARO_GLITCH", 0.0, -10000.0, 10000.0, "m",
+              "barometer glitch: altitude offset"),
+    ParamSpec("SIM_GPS1_ENABLE", 1, 0, 1, "-", "0: the GPS loses its fix and stops", I8),
+    ParamSpec("SIM_GPS1_LAG_MS", 100, 0, 250, "ms", "GPS lag", I16),
+    ParamSpec("SIM_GPS1_HZ", 5, 1, 20, "Hz", "GPS update rate", I8),
+    ParamSpec("SIM_GPS1_NUMSATS", 10, 0, 50, "-", "number of satellites the GPS has in view",
+              I8),
+    ParamSpec("SIM_GPS1_NOISE", 0.0, 0.0, 100.0, "m",
+              "amplitude of the GPS altitude error (a slow sine, as ArduPilot)"),
+    ParamSpec("SIM_GPS1_GLTCH_X", 0.0, -1.0, 1.0, "deg", "GPS glitch: latitude offset"),
+    ParamSpec("SIM_GPS1_GLTCH_Y", 0.0, -1.0, 1.0, "deg", "GPS glitch: longitude offset"),
+    ParamSpec("SIM_GPS1_GLTCH_Z", 0.0, -1000.0, 1000.0, "m", "GPS glitch: altitude offset"),
+    ParamSpec("SIM_GPS1_VERR_X", 0.0, 0.0, 100.0, "m/s", "GPS velocity error amplitude, north"),
+    ParamSpec("SIM_GPS1_VERR_Y", 0.0, 0.0, 100.0, "m/s", "GPS velocity error amplitude, east"),
+    ParamSpec("SIM_GPS1_VERR_Z", 0.0, 0.0, 100.0, "m/s", "GPS velocity error amplitude, down"),
+    ParamSpec("SIM_MAG_RND", 0.0, 0.0, 10000.0, "mGauss", "compass noise amplitude (uniform)"),
+    ParamSpec("SIM_OPOS_LAT", -35.363261, -90.0, 90.0, "deg",
+              "latitude of the simulation's origin (fc-sim --home sets it)"),
 )
 WORLD_PARAMS = tuple(s.name for s in WORLD_SPECS)
 WORLD_DEFAULTS = tuple(float(s.default) for s in WORLD_SPECS)
@@ -53,7 +90,20 @@ N_WORLD = len(WORLD_SPECS)
 # offsets of the values in a WORLD datagram and in the plant's packed world block
 (WP_SPD, WP_DIR, WP_DIR_Z, WP_TURB, WP_TC, WP_TYPE, WP_T_ALT, WP_T_COEF, WP_ENGINE_FAIL,
  WP_ENGINE_MUL, WP_SHOVE_X, WP_SHOVE_Y, WP_SHOVE_Z, WP_SHOVE_TIME, WP_TWIST_X, WP_TWIST_Y,
- WP_TWIST_Z, WP_TWIST_TIME) = range(N_WORLD)
+ WP_TWIST_Z, WP_TWIST_TIME,
+ WP_GYR_RND, WP_GYR_BIAS, _, _, WP_ACC_RND, WP_ACC_BIAS, _, _, WP_DRIFT_SPEED, WP_DRIFT_TIME,
+ WP_INS_THR_MIN, WP_BARO_RND, WP_BARO_DRIFT, WP_BARO_DISABLE, WP_BARO_GLITCH, WP_GPS_ENABLE,
+ WP_GPS_LAG_MS, WP_GPS_HZ, WP_GPS_NUMSATS, WP_GPS_NOISE, WP_GPS_GLTCH, _, _, WP_GPS_VERR, _, _,
+ WP_MAG_RND, WP_OPOS_LAT) = range(N_WORLD)
+del _
+
+# The earth's magnetic field the simulated compass reads (and the estimator expects): at
+# ArduPilot's default SITL home (CMAC, -35.363 149.165) from ArduPilot's AP_Declination
+# tables, held everywhere (a simplification: docs/plant.md)
+MAG_INTENSITY_GAUSS = 0.580
+MAG_DECLINATION_DEG = 12.80
+MAG_INCLINATION_DEG = -65.77
+EARTH_RADIUS_M = 6378137.0      # WGS-84 equatorial: the GPS glitch's degrees in metres
 # the one-shot pushes (ArduPilot's add_shove_forces / add_twist_forces): (x, y, z, time) each
 PUSHES = (("SIM_SHOVE_TIME", WP_SHOVE_X), ("SIM_TWIST_TIME", WP_TWIST_X))
 

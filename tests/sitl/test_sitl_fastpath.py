@@ -28,6 +28,7 @@ from sitl.sensors import NO_NOISE, add_noise, observation
 from sitl.server import Lockstep
 from vehicle.airframe import THESIS_AIRFRAME as A
 from vehicle.geometry import X
+from vehicle.plant_link import sensors_of
 from vehicle.plant_link import (ServoFrame, StateFrame, decode, encode_servo, encode_state,
                                 encode_state_values, exact_sample_from_values,
                                 new_sensor_sample, new_vehicle_state, sample_from_values,
@@ -60,10 +61,11 @@ def manoeuvre(i: int) -> list[float]:
 
 
 def reference_datagram(plant: Plant, frame: int, noise=NO_NOISE, rng=None) -> bytes:
-    """What Lockstep sent before the fast path: encode_state of the state and sense()."""
+    """What Lockstep sent before the fast path: encode_state of the state and sense(),
+    with the plant's raw sensor block (its models: tests/sitl/test_sitl_sensor_models.py)."""
     st = plant.state
     return encode_state(frame, st, sense(st, plant.airframe, noise, rng, plant.accel_ned_m_s2,
-                                         plant.battery_reading))
+                                         plant.battery_reading, sensors_of(plant.observation())))
 
 
 CONFIGS = [
@@ -97,7 +99,8 @@ def test_advance_observation_and_datagram_match_the_reference(backend, kw):
         assert fast.battery_reading == ref.battery_reading
         want = observation(s_ref, A, ref.accel_ned_m_s2, ref.battery_reading)
         got = fast.observation()
-        assert struct.pack("<35d", *got) == struct.pack("<35d", *want)
+        assert struct.pack("<35d", *got[:35]) == struct.pack("<35d", *want[:35])
+        assert got[35:] == ref.observation()[35:] and all(map(math.isfinite, got[35:]))
         if i % 7 == 0:
             assert fast.state_datagram(i + 1) == reference_datagram(ref, i + 1)
         seen_ground |= st.on_ground
@@ -248,12 +251,14 @@ def test_inprocess_port_matches_step_and_sense(backend, noise):
     port = InProcessPlantPort(Plant(backend=backend), noise, seed=3)
     frame, st, smp = port.hello()
     assert frame == 0 and st == ref.state
-    assert smp == sense(ref.state, A, noise, rng, ref.accel_ned_m_s2, ref.battery_reading)
+    assert smp == sense(ref.state, A, noise, rng, ref.accel_ned_m_s2, ref.battery_reading,
+                        sensors_of(ref.observation()))
     for i in range(1, 800):
         cmd = manoeuvre(i)
         st, smp = port.exchange(i, DT, cmd)
         s_ref = ref.step(cmd, DT)
-        want = sense(s_ref, A, noise, rng, ref.accel_ned_m_s2, ref.battery_reading)
+        want = sense(s_ref, A, noise, rng, ref.accel_ned_m_s2, ref.battery_reading,
+                     sensors_of(ref.observation()))
         assert st == s_ref and smp == want, f"frame {i}"
         assert type(st) is VehicleState and type(smp) is SensorSample
     if noise == SensorNoise():  # cached: a retransmission hands out the same objects
@@ -295,7 +300,8 @@ def test_add_noise_draws_as_sense_for_both_generators():
     for make in (random.Random, np.random.default_rng):
         a, b = make(8), make(8)
         for _ in range(50):
-            want = sense(p.state, A, NOISE, a, p.accel_ned_m_s2, p.battery_reading)
+            want = sense(p.state, A, NOISE, a, p.accel_ned_m_s2, p.battery_reading,
+                         sensors_of(p.observation()))
             got = sample_from_values(add_noise(p.observation(), NOISE, b), p.on_ground)
             assert got == want
 

@@ -12,6 +12,8 @@ import time
 
 import pytest
 
+from vehicle.plant_link import sensors_of
+
 from sitl import Plant, SensorNoise, sense
 from sitl.server import DEFAULT_NOISE, Lockstep, parse_bind
 from sitl.process import running
@@ -81,7 +83,7 @@ def test_500_frames_bit_identical_to_in_process_plant():
             assert got.frame == i
             assert got.state == want, f"frame {i}"
             assert got.sample == sense(want, A, SensorNoise(), None, ref.accel_ned_m_s2,
-                                       ref.battery_reading)
+                                       ref.battery_reading, sensors_of(ref.observation()))
             # the battery monitor travels bit for bit (sitl.battery, default 3S 2200 mAh)
             assert (got.sample.battery_v, got.sample.battery_a, got.sample.battery_used_mah) == (
                 ref.battery_reading.voltage_v, ref.battery_reading.current_a,

@@ -10,6 +10,8 @@ import sys
 
 import pytest
 
+from vehicle.plant_link import sensors_of
+
 from fc.runtime.plant_port import PlantLostError, PlantPort
 from fc.runtime.shm_plant_port import ShmPlantPort
 from sitl import Plant, SensorNoise, sense
@@ -46,7 +48,7 @@ def test_500_frames_bit_identical_to_in_process_plant_then_bye():
             want = ref.step(cmd, DT)
             assert state == want, f"frame {i}"
             assert sample == sense(want, A, SensorNoise(), None, ref.accel_ned_m_s2,
-                                   ref.battery_reading)
+                                   ref.battery_reading, sensors_of(ref.observation()))
         assert state.pos_ned_m[2] < -0.01
         again, _ = port.exchange(500, DT, command(500))  # a resend: cached, no step
         assert again == state
@@ -140,7 +142,7 @@ def test_split_exchange_is_exchange_in_two_halves():
             assert port.pending
             want = ref.step(cmd, DT)
             want_sample = sense(want, A, SensorNoise(), None, ref.accel_ned_m_s2,
-                                ref.battery_reading)
+                                ref.battery_reading, sensors_of(ref.observation()))
             state, sample = port.receive_state(want_state=i % 2 == 0)
             assert state == (want if i % 2 == 0 else None), f"frame {i}"
             assert sample == want_sample, f"frame {i}"
