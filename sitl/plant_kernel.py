@@ -44,7 +44,8 @@ from vehicle.jit_math import py_max, py_min
 
 from sitl.sensors import specific_force
 from sitl.sensor_models import N_SENS_STATE, SS_IMU, SS_OUT, init_sensors, sensor_step
-from sitl.wind import N_WIND_STATE, WS_AIR, WS_RNG, WS_SPD, seed_state, wind_step
+from sitl.rng import seed_state
+from sitl.wind import N_WIND_STATE, WS_AIR, WS_RNG, WS_SPD, wind_step
 from vehicle.sensor_layout import N_SENSORS, S_ACC, S_GYRO
 from vehicle.world import N_WORLD, WORLD_DEFAULTS, WP_SHOVE_X, WP_SPD, WP_TURB, WP_TWIST_X
 from sitl.battery import (B_AV, B_BKD, B_CAP, B_CELLS, B_EFF, B_KD, B_RES, B_SOC0,
@@ -276,12 +277,16 @@ def plant_step(w, p, dt, c1, c2, c3, c4):
             push_step(w, p, 0, w[W_T])
         if w[W_PUSH + 1] != PUSH_IDLE:
             push_step(w, p, 1, w[W_T])
+        v0, v1, v2 = w[W_X + 3], w[W_X + 4], w[W_X + 5]
         g = substeps(w, W_X, w, W_CMD, w, W_SCRATCH, dt, int(p[P_SUBSTEPS]), p, ground)
         if ground:
             w[W_GROUND] = 1.0 if g else 0.0
         w[W_T] = w[W_T] + dt
         acceleration(w, p)
-        f0, f1, f2 = specific_force_q(w, p)
+        # the IMU integrates over its sample: the step's mean acceleration (dv/dt), so it
+        # feels the ground's impulse at a touchdown, which the end state's derivative misses
+        f0, f1, f2 = specific_force_q(w, p, (w[W_X + 3] - v0) / dt, (w[W_X + 4] - v1) / dt,
+                                      (w[W_X + 5] - v2) / dt)
         lo, span = p[P_LO], p[P_HI] - p[P_LO]
         thr = 0.0
         for j in range(4):
@@ -312,11 +317,11 @@ def acceleration(w, p):
 
 
 @jitable
-def specific_force_q(w, p):
-    """R_nbᵀ·(a - g·e_z) of the current state from its quaternion and w[W_ACC:]: what a
-    perfect accelerometer reads, FRD, m/s²."""
+def specific_force_q(w, p, a_n, a_e, a_d):
+    """R_nbᵀ·(a - g·e_z) for the NED acceleration a (m/s²) at the current attitude (its
+    quaternion): what a perfect accelerometer reads, FRD, m/s²."""
     qw, qx, qy, qz = w[W_X + 6], w[W_X + 7], w[W_X + 8], w[W_X + 9]
-    n, e, d = w[W_ACC], w[W_ACC + 1], w[W_ACC + 2] - p[P_G]
+    n, e, d = a_n, a_e, a_d - p[P_G]
     return (((1.0 - 2.0 * (qy * qy + qz * qz)) * n + 2.0 * (qx * qy + qw * qz) * e
              + 2.0 * (qx * qz - qw * qy) * d),
             (2.0 * (qx * qy - qw * qz) * n + (1.0 - 2.0 * (qx * qx + qz * qz)) * e
