@@ -19,6 +19,8 @@ from vehicle.airframe import THESIS_AIRFRAME, Airframe
 from vehicle.param_spec import I8, I16, I32, ParamSpec  # noqa: F401 (re-exported)
 from vehicle.world import WORLD_SPECS
 
+from fc.estimation.params import EKF_SPECS
+
 
 def hover_prior(airframe: Airframe) -> float:
     """MOT_THST_HOVER's default for a controller that believes ``airframe``: its weight as a
@@ -85,6 +87,8 @@ PARAM_SPECS: tuple[ParamSpec, ...] = (
     ParamSpec("DISARM_DELAY", 10.0, 0.0, 127.0, "s", "auto-disarm on the ground after this (0: never)", I8),
     ParamSpec("GUID_TIMEOUT", 3.0, 0.1, 5.0, "s", "GUIDED velocity/attitude target timeout"),
     ParamSpec("MOT_SPIN_ARM", 0.10, 0.0, 0.2, "-", "armed idle rotor speed, fraction of the speed range"),
+    ParamSpec("MOT_SPIN_MIN", 0.15, 0.0, 0.3, "-",
+              "least rotor speed while flying, fraction of the speed range (the mixer's floor)"),
     ParamSpec("MOT_THST_HOVER", HOVER_DEFAULT, 0.125, 0.6875, "-",
               "thrust to hover, fraction of the maximum thrust (learnt with MOT_HOVER_LEARN)"),
     ParamSpec("MOT_HOVER_LEARN", 2, 0, 2, "-",
@@ -126,6 +130,7 @@ PARAM_SPECS += tuple(
 # the simulated world's SIM_* parameters (ArduPilot SITL's): the plant's, handed to it over
 # the plant link; the flight controller never reads them (vehicle/world.py)
 PARAM_SPECS += WORLD_SPECS
+PARAM_SPECS += EKF_SPECS        # the onboard estimator's (fc/estimation/params.py)
 SPEC_BY_NAME: dict[str, ParamSpec] = {s.name: s for s in PARAM_SPECS}
 
 

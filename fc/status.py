@@ -96,6 +96,9 @@ class FlightStatus:
     fence_enabled: bool = False
     mission_finished: bool = False     # the last mission item was completed
     mission_state: int | None = None   # MISSION_CURRENT.mission_state (None: derive it)
+    truth: SensorSample | None = None  # the simulator's ideal sample (SIMSTATE), None: unknown
+    nav: object = None                 # the estimator's EstimatorStatus (None: not flying on it)
+    wind_ned_m_s: Vec3 = (0.0, 0.0, 0.0)   # the FC's wind estimate (WIND), NED m/s
 
 
 def fast_frozen_init(cls):

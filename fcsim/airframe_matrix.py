@@ -39,6 +39,7 @@ from fc.commands import Arm, FlightMode, GuidedTarget, Land, LoadMission, SetMod
 from fc.runtime.flight_controller import FlightController
 from fc.runtime.loop import FlightLoop
 from fc.flight.mission_items import Mission, MissionCmd, MissionItem
+from fc.estimation.params import AHRS_SITL
 from fc.params import ParamStore
 from fc.status import LandedState
 from fcsim.inprocess_port import InProcessPlantPort
@@ -167,6 +168,8 @@ class MatrixPilot:
         if waited > 90.0 and step not in ("done", "land"):
             self.r.failed = f"step {step!r} did not end in 90 s"
         elif step == "arm":
+            if not c.prearm_check()[0]:           # as a script does: wait to be armable
+                return 0
             self._do(SetMode(FlightMode.GUIDED))
             self._do(Arm())
             self._do(Takeoff(TAKEOFF_ALT_M))
@@ -217,8 +220,11 @@ def fly_matrix_flight(name: str, plant_airframe: Airframe,
                       params: dict[str, float] | None = None) -> FlightResult:
     """Fly the scripted flight (module docstring) of ``plant_airframe`` with a controller
     that believes ``controller``; every check and figure in the FlightResult."""
-    fc = FlightController(ParamStore(overrides=params), controller, backend=backend)
-    port = InProcessPlantPort(Plant("rigid_body", plant_airframe), noise, seed=seed)
+    store = ParamStore(overrides=params)
+    if noise != SensorNoise():   # noise on the ideal sample: flown on it, not on the EKF
+        store.set("AHRS_EKF_TYPE", AHRS_SITL)
+    fc = FlightController(store, controller, backend=backend)
+    port = InProcessPlantPort(Plant("rigid_body", plant_airframe, seed=seed), noise, seed=seed)
     r = FlightResult(name)
     pilot = MatrixPilot(fc, r)
     track: list[tuple[float, float, float, float]] = []   # t, n, e, alt (true)

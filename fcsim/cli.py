@@ -168,6 +168,7 @@ def main(rate_hz, speedup, plant, frame, parm_file, params, airframe_file, home_
                        f"{', '.join(unknown[:10])}{' ...' if len(unknown) > 10 else ''}", err=True)
     _parse_params(params, store)
     home = _parse_home(home_text)
+    store.set("SIM_OPOS_LAT", home[0])   # the simulation's origin (the GPS glitch's degrees)
     from fc.backend import resolve_backend
     try:
         fc_backend = resolve_backend(backend)

@@ -18,7 +18,7 @@ from mavlink_bridge.dialect import mavlink as ml
 # as a factory ArduCopter. HEARTBEAT belongs to no group (1 Hz, always); HOME_POSITION is
 # sent when home changes and on request, as ArduCopter does.
 STREAM_GROUPS: dict[int, tuple[int, ...]] = {
-    ml.MAV_DATA_STREAM_RAW_SENSORS: (ml.MAVLINK_MSG_ID_RAW_IMU,),
+    ml.MAV_DATA_STREAM_RAW_SENSORS: (ml.MAVLINK_MSG_ID_RAW_IMU, ml.MAVLINK_MSG_ID_SCALED_PRESSURE),
     ml.MAV_DATA_STREAM_EXTENDED_STATUS: (ml.MAVLINK_MSG_ID_SYS_STATUS,
                                          ml.MAVLINK_MSG_ID_GPS_RAW_INT,
                                          ml.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED,
@@ -28,10 +28,11 @@ STREAM_GROUPS: dict[int, tuple[int, ...]] = {
     ml.MAV_DATA_STREAM_RAW_CONTROLLER: (),
     ml.MAV_DATA_STREAM_POSITION: (ml.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
                                   ml.MAVLINK_MSG_ID_LOCAL_POSITION_NED),
-    ml.MAV_DATA_STREAM_EXTRA1: (ml.MAVLINK_MSG_ID_ATTITUDE,),
+    ml.MAV_DATA_STREAM_EXTRA1: (ml.MAVLINK_MSG_ID_ATTITUDE, ml.MAVLINK_MSG_ID_SIMSTATE),
     ml.MAV_DATA_STREAM_EXTRA2: (ml.MAVLINK_MSG_ID_VFR_HUD,),
-    ml.MAV_DATA_STREAM_EXTRA3: (ml.MAVLINK_MSG_ID_SYSTEM_TIME,
+    ml.MAV_DATA_STREAM_EXTRA3: (ml.MAVLINK_MSG_ID_SYSTEM_TIME, ml.MAVLINK_MSG_ID_WIND,
                                 ml.MAVLINK_MSG_ID_BATTERY_STATUS,
+                                ml.MAVLINK_MSG_ID_EKF_STATUS_REPORT,
                                 ml.MAVLINK_MSG_ID_DEBUG_VECT),
 }
 STREAM_GROUPS[ml.MAV_DATA_STREAM_ALL] = tuple(

@@ -13,6 +13,8 @@ from fc.commands import FlightMode
 from fc.status import FlightStatus, Severity, SystemStatus
 from mavlink_bridge import units as u
 from mavlink_bridge.dialect import mavlink as ml
+from mavlink_bridge.telemetry_sensors import ENCODERS as SENSOR_ENCODERS
+from vehicle.sensor_layout import S_BARO_T, S_GPS_FIX
 
 STATUSTEXT_LEN = 50           # characters (bytes) per STATUSTEXT message
 
@@ -98,6 +100,14 @@ def sensor_bits(status: FlightStatus) -> tuple[int, int, int]:
     health = present & ~S.MAV_SYS_STATUS_PREARM_CHECK
     if not status.plant_link_ok:           # no samples: sensors and estimate are stale
         health &= ~SENSOR_BITS
+    raw = status.sample.sensors
+    if raw and raw[S_GPS_FIX] < 3.0:       # AP_GPS: no 3D fix, the GPS bit unhealthy
+        health &= ~S.MAV_SYS_STATUS_SENSOR_GPS
+    if raw and (raw[S_BARO_T] < 0.0 or status.time_s - raw[S_BARO_T] > 0.5):
+        health &= ~S.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE     # AP_Baro: stale
+    nav = status.nav                       # AP_AHRS::healthy: the EKF has its attitude
+    if nav is not None and not nav.flags & 1:
+        health &= ~S.MAV_SYS_STATUS_AHRS
     if status.prearm_ok:
         health |= S.MAV_SYS_STATUS_PREARM_CHECK
     if getattr(status, "fence_enabled", False):
@@ -190,16 +200,6 @@ def _ground_speed(status: FlightStatus) -> float:
     return math.hypot(vn, ve)
 
 
-def encode_gps_raw_int(mav, status: FlightStatus, ctx: TelemetryContext):
-    lat, lon, alt = _vehicle_lla(status, ctx)
-    vn, ve, _ = status.sample.vel_ned_m_s
-    cog = u.heading_cdeg(math.atan2(ve, vn)) if _ground_speed(status) > 0.01 else 0
-    # eph/epv: HDOP/VDOP x100; the simulated receiver reports 1.0.
-    return mav.gps_raw_int_encode(u.s_to_us(status.time_s), ml.GPS_FIX_TYPE_3D_FIX,
-                                  u.deg_to_e7(lat), u.deg_to_e7(lon), u.m_to_mm(alt), 100, 100,
-                                  u.m_s_to_cm_s_u16(_ground_speed(status)), cog, 12)
-
-
 def _throttle_frac(status: FlightStatus, ctx: TelemetryContext) -> float:
     pwms = servo_pwms(status, ctx)
     return sum(u.pwm_fraction(p) for p in pwms) / len(pwms)
@@ -272,15 +272,6 @@ def encode_loop_timing(mav, status: FlightStatus, ctx=None):
     return mav.debug_vect_encode(b"LOOP_US", u.s_to_us(status.time_s),
                                  t.lateness_p99_s * 1e6, t.lateness_max_s * 1e6,
                                  float(t.missed_deadlines))
-
-
-def encode_raw_imu(mav, status: FlightStatus, ctx=None):
-    """RAW_IMU as ArduPilot fills it: accel in mG, gyro in mrad/s; no magnetometer model (0)."""
-    ax, ay, az = (u.clamp_int(a / 9.80665 * 1000.0, -u.INT16_MAX, u.INT16_MAX)
-                  for a in status.sample.accel_b_m_s2)
-    gx, gy, gz = (u.clamp_int(g * 1000.0, -u.INT16_MAX, u.INT16_MAX)
-                  for g in status.sample.gyro_b_rad_s)
-    return mav.raw_imu_encode(u.s_to_us(status.time_s), ax, ay, az, gx, gy, gz, 0, 0, 0)
 
 
 def encode_home_position(mav, status: FlightStatus, ctx: TelemetryContext):
@@ -358,19 +349,18 @@ ENCODERS: dict[int, Encoder] = {
     ml.MAVLINK_MSG_ID_ATTITUDE: encode_attitude,
     ml.MAVLINK_MSG_ID_LOCAL_POSITION_NED: encode_local_position_ned,
     ml.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: encode_global_position_int,
-    ml.MAVLINK_MSG_ID_GPS_RAW_INT: encode_gps_raw_int,
     ml.MAVLINK_MSG_ID_VFR_HUD: encode_vfr_hud,
     ml.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: encode_extended_sys_state,
     ml.MAVLINK_MSG_ID_BATTERY_STATUS: encode_battery_status,
     ml.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW: encode_servo_output_raw,
     ml.MAVLINK_MSG_ID_SYSTEM_TIME: encode_system_time,
-    ml.MAVLINK_MSG_ID_RAW_IMU: encode_raw_imu,
     ml.MAVLINK_MSG_ID_HOME_POSITION: encode_home_position,
     ml.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED: encode_position_target_local_ned,
     ml.MAVLINK_MSG_ID_AUTOPILOT_VERSION: encode_autopilot_version,
     ml.MAVLINK_MSG_ID_DEBUG_VECT: encode_loop_timing,
     ml.MAVLINK_MSG_ID_MISSION_CURRENT: encode_mission_current,
 }
+ENCODERS.update(SENSOR_ENCODERS)   # RAW_IMU, SCALED_*, GPS_RAW_INT, SIMSTATE, EKF, WIND
 
 
 def encode_statustext(mav, severity: Severity, text: str):

@@ -29,7 +29,7 @@ import math
 from vehicle.jit import jitable
 from vehicle.sensor_layout import (BARO_HZ, GPS_FIX_3D, GPS_FIX_NONE, MAG_HZ, N_SENSORS,
                                    S_ACC, S_BARO_ALT, S_BARO_T, S_GPS_FIX, S_GPS_POS,
-                                   S_GPS_SATS, S_GPS_T, S_GPS_VEL, S_GYRO, S_MAG, S_MAG_T)
+                                   S_GPS_SATS, S_GPS_T, S_GYRO, S_MAG, S_MAG_T)
 from vehicle.world import (EARTH_RADIUS_M, MAG_DECLINATION_DEG, MAG_INCLINATION_DEG,
                            MAG_INTENSITY_GAUSS, WP_ACC_BIAS, WP_ACC_RND, WP_BARO_DISABLE,
                            WP_BARO_DRIFT, WP_BARO_GLITCH, WP_BARO_RND, WP_DRIFT_SPEED,

@@ -53,7 +53,7 @@ from __future__ import annotations
 import math
 
 from vehicle.jit import jitable
-from sitl.rng import TWO_PI, normal, seed_state  # noqa: F401 - seed_state: the wind's seeding
+from sitl.rng import TWO_PI, normal
 from vehicle.world import (WP_DIR, WP_DIR_Z, WP_SPD, WP_T_ALT, WP_T_COEF, WP_TC,
                            WP_TURB, WP_TYPE)
 

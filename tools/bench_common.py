@@ -26,11 +26,12 @@ HOME = (-35.363261, 149.165230, 584.0)   # fc-sim's default home
 LOOPBACK = "127.0.0.1"
 FAST = "numba" if importlib.util.find_spec("numba") is not None else "python"
 
-# The scenario of items 1-3: take off to 5 m, step 5 m north, turn, hover.
+# The scenario of items 1-3: take off to 5 m, step 5 m north, turn, hover (armed once the
+# estimator is ready, about 1 s after the start).
 SCENARIO = [
     {"t": 0.5, "cmd": "mode", "mode": "GUIDED"},
-    {"t": 1.0, "cmd": "arm"},
-    {"t": 1.5, "cmd": "takeoff", "alt": 5.0},
+    {"t": 2.0, "cmd": "arm"},
+    {"t": 2.5, "cmd": "takeoff", "alt": 5.0},
     {"t": 8.0, "cmd": "goto", "ned": [5.0, 0.0, -5.0]},
     {"t": 16.0, "cmd": "yaw", "rad": 0.5},
 ]

@@ -21,6 +21,7 @@ import math
 from typing import Callable
 
 from fc.commands import AttitudeTarget, FlightMode, ManualControl
+from fc.safety.ekf_check import EkfCheckState
 from fc.safety.failsafe import FailsafeState, fence_manual_recovery
 from fc.safety.hover import HoverLearner, non_takeoff_throttle, pilot_throttle
 from fc.safety.land_detector import LandDetector
@@ -77,13 +78,20 @@ class Commander(CommandHandlers, ModeHandlers, PrearmChecks, SafetyMonitor):
         self.gcs_age_s: float | None = None   # wall seconds since the last GCS heartbeat
         self._cfg_version = -1                # ParamStore.version self._cfg_cache was made at
         self._cfg_cache: CommanderConfig | None = None
-        self._check_slots = [None, None, None]  # last sim-time slot of the GCS, battery, fence checks
+        self._check_slots = [None, None, None, None]  # last sim-time slot of the GCS, battery,
+        # fence and EKF checks
         self._checks_quiet = (math.inf, -math.inf)  # (from, until): sim times with no check due
         self._last_demand: FlyPosition | None = None
         self._fly = {mode: getattr(self, name) for mode, name in FLY_METHOD.items()}
         self._land = LandDetector()
         self._prev_demand: Demand = MOTORS_OFF   # what the laws flew on the previous tick
         self.hover = HoverLearner(params)        # MOT_THST_HOVER learnt in flight (fc.safety.hover)
+        # the estimator's status (fc.estimation.estimator.EstimatorStatus) when the laws fly
+        # on it, else None: set by the flight controller; read by the EKF check and pre-arm
+        self.nav_status: Callable[[], object] = lambda: None
+        self.gps_fix: Callable[[], tuple[int, int]] = lambda: (0, 0)
+        self.ekf_check = EkfCheckState()
+        self._land_no_gps = False     # LAND without the horizontal position (EKF failsafe)
 
     @property
     def hover_frac(self) -> float:
@@ -151,6 +159,7 @@ class Commander(CommandHandlers, ModeHandlers, PrearmChecks, SafetyMonitor):
             return
         self.mode = mode
         self._attitude = None
+        self._land_no_gps = False
         self._hold_here()
         if mode == FlightMode.RTL:
             self._rtl_phase = "start"

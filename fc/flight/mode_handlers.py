@@ -151,7 +151,15 @@ class ModeHandlers:
         return self._fly_to(self._target_pos, ZERO3, self._target_yaw)
 
     def _descend(self, s: SensorSample) -> Demand:
-        """Hold the horizontal position and descend at LAND_SPEED until the ground stops us."""
+        """Hold the horizontal position and descend at LAND_SPEED until the ground stops us.
+        Without a position (the EKF failsafe's LAND, ArduCopter's do_not_use_GPS): level,
+        the heading held, the altitude target sinking at LAND_SPEED (never more than 2 m
+        below the vehicle)."""
+        if self._land_no_gps:
+            alt = -s.pos_ned_m[2]
+            self._alt_hold_m = max(min(self._alt_hold_m, alt) - self._cfg().land_speed_m_s
+                                   * self._dt(s), alt - 2.0)
+            return FlyAttitude(0.0, 0.0, self._target_yaw, self._alt_hold_m)
         n, e = (self._target_pos[0], self._target_pos[1]) if self._target_pos else s.pos_ned_m[:2]
         self._target_pos = (n, e, s.pos_ned_m[2])
         below = (n, e, s.pos_ned_m[2] + 50.0)  # far below: the descent limit sets the rate

@@ -19,6 +19,7 @@ from typing import Callable
 import numpy as np
 
 from fc.backend import resolve_backend
+from fc.estimation.estimator import Estimator, gps_fix
 from fc.flight.commander import Commander
 from fc.flight.demands import (NO_FEEDBACK, ControlFeedback, Demand, FlyAttitude, FlyPosition,
                                MotorsIdle, MotorsOff)
@@ -29,6 +30,7 @@ from fc.laws.layout import P_MASS, S_ALT, S_PITCH, S_ROLL
 from fc.params import ParamStore, controller_gains
 from fc.status import FlightStatus, LoopTiming, SystemStatus
 from mixer import Mixer
+from mixer.kernel import M_F_MIN, M_L, M_W_MIN
 from mixer.mix import limits_code
 from vehicle.airframe import Airframe
 from vehicle.geometry import PLUS, FrameGeometry
@@ -81,6 +83,13 @@ class FlightController:
         self.mixer = Mixer.from_airframe(model, geometry)
         self._max_thrust_n = self.mixer.max_thrust_n
         self.commander = Commander(params)
+        # the onboard estimator (fc.estimation): the laws fly on it when AHRS_EKF_TYPE is 3
+        # and the plant sends sensors; the commander reads its status (pre-arm, EKF check)
+        self.estimator = Estimator(params, model.gravity_m_s2)
+        self.on_estimate = False          # the last tick flew on the estimate
+        self.last_truth: SensorSample | None = None   # the plant's ideal sample (SIMSTATE)
+        self.commander.nav_status = self._nav_status
+        self.commander.gps_fix = lambda: gps_fix(self.last_truth)
         self._law_hover = None     # the hover thrust fraction P_MASS was set for (_hover_mass)
         self._base_gains = controller_gains(params)
         self.backend = resolve_backend(backend)
@@ -96,6 +105,7 @@ class FlightController:
         self._state = self._state.tolist()
         self._params_arr = self._params_arr.tolist()
         self._mixer_arr = self.mixer._m
+        self._spin_min_floor()
         self._fly_position = laws.fly_position
         self._fly_attitude_k = laws.fly_attitude
         self._compiled = None          # (fly_position, fly_attitude) loaded, not yet flying
@@ -135,6 +145,7 @@ class FlightController:
                   0.0, 0.0, 0.0, False, 0.0, True, 0.5, 0)
         fly_position(*args_p)
         fly_attitude(*args_a)
+        self.estimator.load_compiled()
         self._compiled = (_entry_point(fly_position, args_p), _entry_point(fly_attitude, args_a))
         self.compiled_after_s = time.perf_counter() - t0
         if self._on_compiled is not None:
@@ -145,6 +156,7 @@ class FlightController:
         float64 arrays holding the same values."""
         self._fly_position, self._fly_attitude_k = self._compiled
         self._compiled = None
+        self.estimator.use_compiled()
         self._state = np.array(self._state, dtype=np.float64)
         self._params_arr = np.array(self._params_arr, dtype=np.float64)
         self._mixer_arr = np.array(self._mixer_arr, dtype=np.float64)
@@ -161,8 +173,23 @@ class FlightController:
             loader.join(timeout_s)
         return self.compiled_ready() or self._compiled is not None
 
+    def _spin_min_floor(self) -> None:
+        """The flying mixer's lower limit: MOT_SPIN_MIN of the speed range, not the motors'
+        stop (ArduCopter's motors never go below spin-min while flying; on the ground,
+        armed, they idle at MOT_SPIN_ARM, the MotorsIdle demand)."""
+        lo, hi = self.model.omega_min_rad_s, self.model.omega_max_rad_s
+        w = lo + self.params.get("MOT_SPIN_MIN") * (hi - lo)
+        m = self._mixer_arr
+        if self.mixer.ideal or m[M_W_MIN] == w:
+            return
+        f = self.mixer.kp_n_s2_rad2 * w * w
+        m[M_W_MIN], m[M_F_MIN] = w, f
+        for i in range(4):
+            m[M_L + i] = f / self.mixer._c0[i]
+
     def params_changed(self) -> None:
         """Rebuild the gains after a parameter set (takes effect at the next tick)."""
+        self._spin_min_floor()
         self._base_gains = controller_gains(self.params)
         p = laws.pack_params(self._base_gains, self.model, self._max_thrust_n, self.dt_s)
         self._params_arr[:] = p if isinstance(self._params_arr, np.ndarray) else p.tolist()
@@ -239,6 +266,12 @@ class FlightController:
             return self.last_cmd
         if self._compiled is not None:
             self._use_compiled()
+        self.last_truth = sample
+        if sample.sensors:
+            est = self.estimator.update(sample)
+            self.on_estimate = self.estimator.wanted()
+            if self.on_estimate:
+                sample = est
         self.last_sample = sample
         last_cmd = self.last_cmd
         demand = self.commander.step(sample, self._feedback(last_cmd))
@@ -260,6 +293,10 @@ class FlightController:
             cmd = self._fly(sample, demand, limits, publish)
         self.last_cmd = cmd
         return cmd
+
+    def _nav_status(self):
+        """The estimator's status when the laws fly on it, else None (no EKF checks)."""
+        return self.estimator.status() if self.on_estimate else None
 
     def _feedback(self, cmd: MotorCommand) -> ControlFeedback:
         """What the last tick's laws and mixer did, for the commander's land detector and
@@ -348,6 +385,7 @@ class FlightController:
             battery_remaining_pct=self._battery_remaining(s),
             fence_enabled=bool(self.params.get("FENCE_ENABLE")),
             mission_finished=c.mission_finished, mission_state=c.mission_state,
+            truth=self.last_truth, nav=self._nav_status(), wind_ned_m_s=self.estimator.wind_ned_m_s,
             failsafe=",".join(name for name, on in (("gcs", c.failsafe.gcs_lost),
                                                      ("battery", c.failsafe.batt_low),
                                                      ("fence", c.failsafe.fence_breached)) if on))

@@ -6,6 +6,7 @@ from __future__ import annotations
 import math
 
 from fc.commands import FlightMode
+from fc.safety.ekf_check import EKF_CHECK_HZ, check_ekf
 from fc.safety.failsafe import FailsafeState, Situation, check_battery, check_fence, check_gcs
 from fc.safety.hover import hover_learning_allowed
 from fc.flight.demands import ControlFeedback, FlyAttitude, FlyPosition
@@ -33,9 +34,14 @@ class SafetyMonitor:
         slots = self._check_slots
         g_slot, b_slot, f_slot = (int(t * GCS_CHECK_HZ + 1e-9), int(t * BATT_CHECK_HZ + 1e-9),
                                   int(t * FENCE_CHECK_HZ + 1e-9))
+        e_slot = int(t * EKF_CHECK_HZ + 1e-9)
         # until 1 µs before the next slot boundary no slot can change (ticks are ms apart)
         self._checks_quiet = (t, min((g_slot + 1) / GCS_CHECK_HZ, (b_slot + 1) / BATT_CHECK_HZ,
-                                     (f_slot + 1) / FENCE_CHECK_HZ) - 1e-6)
+                                     (f_slot + 1) / FENCE_CHECK_HZ,
+                                     (e_slot + 1) / EKF_CHECK_HZ) - 1e-6)
+        if e_slot != slots[3]:
+            slots[3] = e_slot
+            self._check_ekf(t)
         if g_slot == slots[0] and b_slot == slots[1] and f_slot == slots[2]:
             return                                  # nothing due this tick
         fs = self.failsafe
@@ -64,6 +70,20 @@ class SafetyMonitor:
                 self._enter(action.mode)
             for text in action.texts_after:
                 self.say(text, Severity.WARNING)
+
+    def _check_ekf(self, t: float) -> None:
+        """The EKF check and the GPS-glitch watch (fc.safety.ekf_check), 10 Hz."""
+        sit = self._situation()
+        self.ekf_check, action = check_ekf(self.ekf_check, self.nav_status(), self.params,
+                                           self.mode, self.armed, sit.landing, t)
+        for text in action.texts:
+            self.say(text, Severity.CRITICAL)
+        if action.mode is not None and self.armed and self.mode != action.mode:
+            self._enter(action.mode)            # (clears the LAND's no-GPS flag)
+        if action.land_without_gps and not self._land_no_gps:
+            self._land_no_gps = True
+            s = self._sample
+            self._alt_hold_m = -s.pos_ned_m[2] if s is not None else 0.0
 
     def _situation(self) -> Situation:
         """What the failsafes need of the flight: mode, armed, on the ground, landing."""

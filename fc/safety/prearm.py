@@ -6,6 +6,7 @@ from __future__ import annotations
 import math
 
 from fc.commands import FlightMode
+from fc.safety.ekf_check import REQUIRES_GPS, prearm_reason
 from fc.safety.failsafe import battery_below, fence_breach_names, fence_text
 from fc.status import LandedState
 from vehicle.types import SensorSample
@@ -47,6 +48,11 @@ class PrearmChecks:
             return False, "Vehicle breaching " + fence_text(names, "").rstrip()
         if fs.gcs_lost:
             return False, "GCS failsafe on"
+        needs_position = self.mode in REQUIRES_GPS or (
+            int(self.params.get("FENCE_ENABLE")) and int(self.params.get("FENCE_TYPE")) & 2)
+        reason = prearm_reason(self.nav_status(), self.gps_fix(), self.params, needs_position)
+        if reason:
+            return False, reason
         return True, ""
 
     def arm_check(self, sample: SensorSample | None = None) -> tuple[bool, str]:

@@ -10,16 +10,16 @@ from fc.backend import numba_available
 from fc.commands import Arm, SetMode, FlightMode, Takeoff
 from fc.runtime.flight_controller import FlightController
 from fc.runtime.loop import FlightLoop
-from fc.params import ParamStore
 from fcsim.inprocess_port import InProcessPlantPort
 from sitl import Plant
 from vehicle.airframe import THESIS_AIRFRAME
+from truth import truth_params  # noqa: E402 - the logic flies on the truth
 
 BACKENDS = ["python"] + (["numba"] if numba_available() else [])
 
 
 def _flying(backend: str) -> tuple[FlightController, InProcessPlantPort]:
-    fc = FlightController(ParamStore(), THESIS_AIRFRAME, backend=backend)
+    fc = FlightController(truth_params(), THESIS_AIRFRAME, backend=backend)
     port = InProcessPlantPort(Plant("rigid_body"))
     loop = FlightLoop(fc, port, [], speedup=0)
     loop.run(0.2)                                        # sensor data first, then arm
@@ -59,7 +59,7 @@ def test_publish_gets_each_ticks_speeds_first_and_nothing_for_a_refused_sample(b
     """tick(sample, publish): publish is called once per accepted tick with exactly the
     returned command's speeds (motors off, idle, flying; the kernel's and the Python
     mixer's), before tick returns; never for a refused sample."""
-    fc = FlightController(ParamStore(), THESIS_AIRFRAME, backend=backend)
+    fc = FlightController(truth_params(), THESIS_AIRFRAME, backend=backend)
     port = InProcessPlantPort(Plant("rigid_body"))
     frame, _, sample = port.hello()
     script = {100: SetMode(FlightMode.GUIDED), 200: Arm(), 300: Takeoff(3.0)}
@@ -115,7 +115,7 @@ def test_split_loop_sends_the_held_command_for_a_refused_sample():
             return state, sample
 
     from fcsim.scenario import ScenarioLink, TimedCommand
-    fc = FlightController(ParamStore(), THESIS_AIRFRAME)
+    fc = FlightController(truth_params(), THESIS_AIRFRAME)
     scen = ScenarioLink([TimedCommand(0.1, SetMode(FlightMode.GUIDED)), TimedCommand(0.2, Arm()),
                          TimedCommand(0.3, Takeoff(3.0))], fc.commander.handle)
     loop = FlightLoop(fc, SplitPort(), [scen], speedup=0)

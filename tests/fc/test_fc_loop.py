@@ -3,11 +3,11 @@ from fc.commands import Arm, FlightMode, SetMode, Takeoff
 from fc.runtime.flight_controller import FlightController
 from fc.runtime.loop import STATUS_EVERY, FlightLoop
 from fc.runtime.plant_port import PlantLostError
-from fc.params import ParamStore
 from fcsim.inprocess_port import InProcessPlantPort
 from fcsim.scenario import ScenarioLink, TimedCommand
 from sitl import Plant
 from vehicle.airframe import THESIS_AIRFRAME
+from truth import truth_params  # noqa: E402 - the logic flies on the truth
 
 TAKEOFF = [(0.1, SetMode(FlightMode.GUIDED)), (0.2, Arm()), (0.3, Takeoff(3.0))]
 
@@ -38,7 +38,7 @@ class Link:
 
 
 def _fly(links, seconds=2.0):
-    fc = FlightController(ParamStore(), THESIS_AIRFRAME)
+    fc = FlightController(truth_params(), THESIS_AIRFRAME)
     calls = []
     status = fc.status
     fc.status = lambda *a: calls.append(1) or status(*a)
@@ -167,7 +167,7 @@ class EventLink(Link):
 
 def _fly_port(split, lose_at=None, seconds=2.0, on_tick=None):
     events = []
-    fc = FlightController(ParamStore(), THESIS_AIRFRAME)
+    fc = FlightController(truth_params(), THESIS_AIRFRAME)
     scen = ScenarioLink([TimedCommand(t, c) for t, c in TAKEOFF], fc.commander.handle)
     scen.uses_status = False
     port = RecordingPort(events, split, lose_at)

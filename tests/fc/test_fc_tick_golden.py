@@ -34,10 +34,11 @@ from fcsim.thesis_cases import CASES_BY_KEY, draw_uncertainty, run_case
 from sitl import Plant, SensorNoise
 from vehicle.airframe import THESIS_AIRFRAME
 from vehicle.types import PositionSetpoint
+from truth import truth_params  # noqa: E402 - the logic flies on the truth
 
 GOLDEN = {
-    "fc_modes": "417d87d804323ebd2ee5eefb7f33f77f1f26ea27e1d9f8b045fa607e0931cb1a",
-    "fc_attitude_modes": "a6752bb0cb6693c36818805bc804bfffc77715948529fceb2dfd3b3935480043",
+    "fc_modes": "193e3eddfbafacafbde0f25ecaef4ec65ae438777d21de5c89facbbd362620d8",
+    "fc_attitude_modes": "5f83a13c1348be8330e4f523b3cd96f29735bf2fa8db2d836548382c09b7a593",
     "closed_loop_position": "f7273b7592e1c751554a9f6425ab11735df403a1a10a49532d52ec863bd5b294",
     "thesis_alt_1_thesis_ideal": "bd01a3472e89af0d3ce8b185c5dc8f9e945851615ac7c92079266bedc7df5433",
     "thesis_pitch_0.5_project_saturated": "4cf7520a267c3f71396e2228dd8ff3ff02d39053cee8f3d02c380443408cf607",
@@ -61,7 +62,7 @@ BACKENDS = [
 
 def _fly_fc(commands, duration_s: float, every=(), backend: str = "python") -> str:
     """Fly FlightController through FlightLoop(speedup=0); digest of every tick and the end."""
-    fc = FlightController(ParamStore(), THESIS_AIRFRAME, backend=backend)
+    fc = FlightController(truth_params(), THESIS_AIRFRAME, backend=backend)
     assert fc.backend == backend
     port = InProcessPlantPort(Plant("rigid_body"),
                               SensorNoise(0.01, 0.01, 0.001, 0.002, 0.02), seed=7)

@@ -1,8 +1,8 @@
 """Issue 10's matrix: the nominal controller flies plants it was not told about.
 
 Each plant airframe flies take-off to 5 m, 10 s hover, goto 10 m, the AUTO square, RTL
-and LAND (fcsim.airframe_matrix) through the FC's own loop. The checks use the plant's
-true state. "mass+inertia x0.7" is the issue's light.toml, which the old land detector
+and LAND (fcsim.airframe_matrix) through the FC's own loop, on its onboard estimator. The
+checks use the plant's true state. "mass+inertia x0.7" is the issue's light.toml, which the old land detector
 (thrust < 0.75 x the modelled weight) declared landed at 5 m and dropped.
 """
 import math
@@ -13,6 +13,7 @@ from fcsim.airframe_matrix import (AIRBORNE_M, MATRIX, WP_RADIUS_M, FlightResult
                                    fly_matrix_flight, matrix_airframe)
 
 TICK_TRAVEL_M = 0.05   # how far the vehicle can move between a report and the check
+NAV_ERR_M = 0.2        # the estimate the FC judges "reached" on, against the truth checked
 
 
 def check(r: FlightResult) -> None:
@@ -21,7 +22,7 @@ def check(r: FlightResult) -> None:
     assert not r.idle_in_air, f"motors at idle while airborne outside LAND at {r.idle_in_air}"
     assert r.hover_alt_err_max_m < 0.3, r.hover_alt_err_max_m
     assert len(r.corner_dist_m) == 4, r.corner_dist_m
-    assert max(r.corner_dist_m) <= WP_RADIUS_M + TICK_TRAVEL_M, r.corner_dist_m
+    assert max(r.corner_dist_m) <= WP_RADIUS_M + TICK_TRAVEL_M + NAV_ERR_M, r.corner_dist_m
     assert r.landing_dist_m < 1.0, r.landing_dist_m
     assert r.landed_by_land, (r.disarm_text, r.disarm_mode, r.disarm_alt_m)
     assert math.isfinite(r.takeoff_settle_s) and math.isfinite(r.cross_track_rms_m)

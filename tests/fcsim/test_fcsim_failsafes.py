@@ -10,12 +10,13 @@ from fcsim.inprocess_port import InProcessPlantPort
 from fcsim.scenario import ScenarioLink, TimedCommand
 from sitl import Plant
 from vehicle.airframe import THESIS_AIRFRAME
+from truth import truth_params  # noqa: E402 - the logic flies on the truth
 
 TAKEOFF = [(0.1, SetMode(FlightMode.GUIDED)), (0.2, Arm()), (0.3, Takeoff(5.0))]
 
 
 def fly(commands, duration_s, **params):
-    fc = FlightController(ParamStore(overrides=params), THESIS_AIRFRAME)
+    fc = FlightController(truth_params(**params), THESIS_AIRFRAME)
     port = InProcessPlantPort(Plant("rigid_body"))
     scen = ScenarioLink([TimedCommand(t, c) for t, c in commands], fc.commander.handle)
     track = []
@@ -55,7 +56,7 @@ def test_outside_fence_cannot_arm():
 
 def _fly_with_battery(soc, commands, duration_s, **params):
     from sitl.battery import BatteryParams
-    fc = FlightController(ParamStore(overrides=params), THESIS_AIRFRAME)
+    fc = FlightController(truth_params(**params), THESIS_AIRFRAME)
     port = InProcessPlantPort(Plant("rigid_body", battery=BatteryParams(initial_soc=soc)))
     scen = ScenarioLink([TimedCommand(t, c) for t, c in commands], fc.commander.handle)
     modes = []

@@ -7,17 +7,17 @@ from fc.commands import (Arm, AttitudeTarget, FlightMode, GuidedTarget, Land, Ma
                          SetMode, Takeoff)
 from fc.runtime.flight_controller import FlightController
 from fc.runtime.loop import FlightLoop
-from fc.params import ParamStore
 from fc.status import LandedState
 from fcsim.inprocess_port import InProcessPlantPort
 from fcsim.scenario import ScenarioLink, TimedCommand
 from sitl import Plant
 from vehicle.airframe import THESIS_AIRFRAME
+from truth import truth_params  # noqa: E402 - the logic flies on the truth
 
 
 def fly(commands, duration_s, every=None):
     """Fly a list of (t, Command); ``every`` = (t0, t1, command) repeated each tick in [t0, t1)."""
-    fc = FlightController(ParamStore(), THESIS_AIRFRAME)
+    fc = FlightController(truth_params(), THESIS_AIRFRAME)
     port = InProcessPlantPort(Plant("rigid_body"))
     scen = ScenarioLink([TimedCommand(t, c) for t, c in commands], fc.commander.handle)
     links = [scen]
@@ -114,7 +114,7 @@ def _square_mission():
 
 def test_auto_pause_in_loiter_and_resume_continues_from_the_current_item():
     from fc.commands import LoadMission, StartMission
-    fc = FlightController(ParamStore(), THESIS_AIRFRAME)
+    fc = FlightController(truth_params(), THESIS_AIRFRAME)
     port = InProcessPlantPort(Plant("rigid_body"))
     cmds = [(0.05, LoadMission(_square_mission())), (0.1, SetMode(FlightMode.GUIDED)),
             (0.2, Arm()), (0.3, StartMission()), (7.0, SetMode(FlightMode.LOITER)),

@@ -40,7 +40,7 @@ def test_the_plant_process_gets_the_plant_airframe(plant_args, light, tmp_path):
     (the banner says both); a scenario flight takes off and hovers on it."""
     scen = tmp_path / "s.json"
     scen.write_text(json.dumps([{"t": 0.1, "cmd": "mode", "mode": "GUIDED"},
-                                {"t": 0.2, "cmd": "arm"}, {"t": 0.3, "cmd": "takeoff", "alt": 3.0}]))
+                                {"t": 1.5, "cmd": "arm"}, {"t": 1.6, "cmd": "takeoff", "alt": 3.0}]))
     r = CliRunner().invoke(main, ["--no-param-store", "--speedup", "0", "--duration", "8",
                                   "--plant-link", "shm", "--plant-airframe", str(light),
                                   "--scenario", str(scen)])
@@ -90,7 +90,7 @@ def test_learnt_hover_thrust_is_saved_on_disarm_and_loaded_at_the_next_start(tmp
     store = tmp_path / "store.parm"
     scen = tmp_path / "s.json"
     scen.write_text(json.dumps([{"t": 0.1, "cmd": "mode", "mode": "GUIDED"},
-                                {"t": 0.2, "cmd": "arm"}, {"t": 0.3, "cmd": "takeoff", "alt": 3.0},
+                                {"t": 1.5, "cmd": "arm"}, {"t": 1.6, "cmd": "takeoff", "alt": 3.0},
                                 {"t": 40.0, "cmd": "land"}]))
     r = CliRunner().invoke(main, ["--param-store", str(store), "--speedup", "0", "--duration",
                                   "52", "--plant-airframe", str(heavy), "--scenario", str(scen)])

@@ -17,7 +17,7 @@ def test_shm_and_udp_links_give_byte_identical_logs(tmp_path):
     udp, err_udp = _fly(tmp_path, "udp", 0, extra=("--plant-link", "udp"))
     assert "plant over shm /dev/shm/qdst-link-" in err_shm and "shm plant link:" in err_shm
     assert "plant at 127.0.0.1:" in err_udp
-    assert shm.count("\n") == 2501  # header + 5 s at 500 Hz
+    assert shm.count("\n") == 3001  # header + 6 s at 500 Hz
     assert shm == udp
 
 

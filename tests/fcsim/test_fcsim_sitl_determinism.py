@@ -7,13 +7,13 @@ import pytest
 
 SCENARIO = [
     {"t": 0.2, "cmd": "mode", "mode": "GUIDED"},
-    {"t": 0.3, "cmd": "arm"},
-    {"t": 0.5, "cmd": "takeoff", "alt": 2.0},
-    {"t": 3.0, "cmd": "goto", "ned": [2.0, 1.0, -2.0], "yaw": 0.4},
+    {"t": 1.5, "cmd": "arm"},                       # the estimator ready (about 1 s)
+    {"t": 1.7, "cmd": "takeoff", "alt": 2.0},
+    {"t": 4.0, "cmd": "goto", "ned": [2.0, 1.0, -2.0], "yaw": 0.4},
 ]
 
 
-def _fly(tmp_path, name, speedup, duration=5.0, extra=()):
+def _fly(tmp_path, name, speedup, duration=6.0, extra=()):
     """Fly SCENARIO with fc-sim (+ ``extra`` options); (flight.csv text, stderr)."""
     scen = tmp_path / "scenario.json"
     scen.write_text(json.dumps(SCENARIO))
@@ -35,7 +35,7 @@ def _fly(tmp_path, name, speedup, duration=5.0, extra=()):
 def test_same_flight_to_the_last_bit_at_two_speedups(tmp_path):
     fast, err_fast = _fly(tmp_path, "fast", 0)
     slow, err_slow = _fly(tmp_path, "slow", 2)
-    assert fast.count("\n") == 2501  # header + 5 s at 500 Hz
+    assert fast.count("\n") == 3001  # header + 6 s at 500 Hz
     assert fast == slow
     last = fast.strip().splitlines()[-1].split(",")
     n, e, d = (float(x) for x in last[1:4])

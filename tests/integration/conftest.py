@@ -83,6 +83,19 @@ def client(port: int) -> "mavutil.mavfile":
     return mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=255)
 
 
+def wait_ready_to_arm(conn, timeout_s=60.0):
+    """Wait for the vehicle's pre-arm checks to pass (SYS_STATUS's PREARM_CHECK health bit),
+    as ArduPilot's autotest ``wait_ready_to_arm`` does: the estimator needs about a second
+    of simulated time after the start (docs/estimator.md)."""
+    bit = mavutil.mavlink.MAV_SYS_STATUS_PREARM_CHECK
+    deadline = time.time() + timeout_s
+    while time.time() < deadline:
+        msg = conn.recv_match(type="SYS_STATUS", blocking=True, timeout=1.0)
+        if msg is not None and msg.onboard_control_sensors_health & bit:
+            return
+    raise AssertionError(f"not ready to arm within {timeout_s} s")
+
+
 def wait_for(conn, predicate, msg_type, timeout_s=30.0):
     """Receive msg_type until predicate(msg) is true; fail after timeout_s of wall time."""
     deadline = time.time() + timeout_s

@@ -12,7 +12,8 @@ import time
 
 import pytest
 
-from conftest import client, free_udp_port, mavutil, ne_to_latlon_e7, upload_mission
+from conftest import (client, free_udp_port, mavutil, ne_to_latlon_e7, upload_mission,
+                      wait_ready_to_arm)
 
 MAV = mavutil.mavlink
 HOME = (-35.363261, 149.165230, 584.0)
@@ -92,6 +93,7 @@ def fly_script(m):
                                 getattr(MAV, f"MAVLINK_MSG_ID_{name}"), 1e6 / hz, 0, 0, 0, 0, 0)
     m.set_mode("GUIDED")
     w.until(lambda: w.mode == "GUIDED", "GUIDED")
+    wait_ready_to_arm(m)
     m.arducopter_arm()
     w.until(lambda: w.armed, "armed")
     m.mav.command_long_send(m.target_system, m.target_component, MAV.MAV_CMD_NAV_TAKEOFF,

@@ -2,7 +2,7 @@
 import threading
 import time
 
-from conftest import client, free_udp_port, mavutil, wait_for
+from conftest import client, free_udp_port, mavutil, wait_for, wait_ready_to_arm
 
 MAV = mavutil.mavlink
 
@@ -27,6 +27,7 @@ def test_gcs_heartbeat_lost_gives_rtl_and_recovers(sitl_factory):
     try:
         m.set_mode("GUIDED")
         wait_for(m, lambda h: h.custom_mode == 4, "HEARTBEAT", 10)
+        wait_ready_to_arm(m)
         m.arducopter_arm()
         m.motors_armed_wait()
         m.mav.command_long_send(m.target_system, m.target_component, MAV.MAV_CMD_NAV_TAKEOFF,
@@ -67,6 +68,7 @@ def test_gcs_failsafe_clears_on_the_ground_and_arming_works_again(sitl_factory):
         time.sleep(0.3)
     assert wait_for(m, lambda t: t.text == "GCS Failsafe Cleared", "STATUSTEXT", 10)
     m.mav.heartbeat_send(MAV.MAV_TYPE_GCS, MAV.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+    wait_ready_to_arm(m)
     m.arducopter_arm()
     ack = wait_for(m, lambda a: a.command == MAV.MAV_CMD_COMPONENT_ARM_DISARM, "COMMAND_ACK", 5)
     assert ack.result == MAV.MAV_RESULT_ACCEPTED

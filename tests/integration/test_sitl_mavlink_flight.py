@@ -4,7 +4,7 @@ import os
 import signal
 import time
 
-from conftest import client, free_udp_port, free_udp_ports, mavutil, wait_for
+from conftest import client, free_udp_port, free_udp_ports, mavutil, wait_for, wait_ready_to_arm
 
 MAV = mavutil.mavlink
 
@@ -35,6 +35,7 @@ def test_guided_takeoff_goto_rtl_land(sitl_factory):
     m.set_mode("GUIDED")
     assert ack(m, MAV.MAV_CMD_DO_SET_MODE).result == MAV.MAV_RESULT_ACCEPTED
     wait_for(m, lambda h: h.custom_mode == 4, "HEARTBEAT")
+    wait_ready_to_arm(m)
     m.arducopter_arm()
     assert ack(m, MAV.MAV_CMD_COMPONENT_ARM_DISARM).result == MAV.MAV_RESULT_ACCEPTED
     m.motors_armed_wait()
@@ -86,6 +87,7 @@ def test_bad_command_parameters_denied_and_nothing_moves(sitl_factory):
     m.wait_heartbeat(timeout=20)
     m.set_mode("GUIDED")
     ack(m, MAV.MAV_CMD_DO_SET_MODE)
+    wait_ready_to_arm(m)
     m.arducopter_arm()
     ack(m, MAV.MAV_CMD_COMPONENT_ARM_DISARM)
     m.mav.command_long_send(m.target_system, m.target_component, MAV.MAV_CMD_NAV_TAKEOFF,
@@ -132,6 +134,7 @@ def test_global_int_setpoint_and_condition_yaw(sitl_factory):
     m.wait_heartbeat(timeout=20)
     m.set_mode("GUIDED")
     ack(m, MAV.MAV_CMD_DO_SET_MODE)
+    wait_ready_to_arm(m)
     m.arducopter_arm()
     m.motors_armed_wait()
     m.mav.command_long_send(m.target_system, m.target_component, MAV.MAV_CMD_NAV_TAKEOFF,

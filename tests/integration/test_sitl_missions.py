@@ -5,7 +5,7 @@ import sys
 import time
 from pathlib import Path
 
-from conftest import client, free_udp_port, mavutil, ne_to_latlon_e7, upload_mission, wait_for
+from conftest import client, free_udp_port, mavutil, ne_to_latlon_e7, upload_mission, wait_for, wait_ready_to_arm
 
 MAV = mavutil.mavlink
 HOME = (-35.363261, 149.165230, 584.0)
@@ -34,6 +34,7 @@ def start_vehicle(sitl_factory, *extra):
 def fly_auto(m):
     m.set_mode("GUIDED")
     wait_for(m, lambda a: a.command == MAV.MAV_CMD_DO_SET_MODE, "COMMAND_ACK")
+    wait_ready_to_arm(m)
     m.arducopter_arm()
     m.motors_armed_wait()
     m.set_mode("AUTO")
@@ -130,6 +131,7 @@ def test_unsupported_item_refused_with_the_right_result(sitl_factory):
                                     MAV.MAV_MISSION_TYPE_MISSION)
     assert wait_for(m, lambda c: True, "MISSION_COUNT", 10).count == 1   # home only
     m.set_mode("GUIDED")
+    wait_ready_to_arm(m)
     m.arducopter_arm()
     m.motors_armed_wait()
     m.set_mode("AUTO")  # nothing was accepted: armed, AUTO has no mission to fly

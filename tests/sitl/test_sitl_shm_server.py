@@ -19,6 +19,7 @@ from sitl.process import running_shm
 from vehicle.airframe import THESIS_AIRFRAME as A
 from vehicle.shm_file import _pid_alive, shm_supported
 from vehicle.shm_link import ShmChannel
+from truth import truth_params  # noqa: E402 - the logic flies on the truth
 
 pytestmark = pytest.mark.skipif(not shm_supported(), reason="shm link needs x86-64 and /dev/shm")
 
@@ -188,12 +189,11 @@ def test_flight_loop_plant_killed_while_links_are_served_is_plant_link_lost():
     from fc.commands import Arm, FlightMode, SetMode, Takeoff
     from fc.runtime.flight_controller import FlightController
     from fc.runtime.loop import FlightLoop
-    from fc.params import ParamStore
     from fcsim.scenario import ScenarioLink, TimedCommand
 
     with running_shm() as (proc, channel):
         port = ShmPlantPort(channel, proc.pid, lost_after_s=5.0)
-        fc = FlightController(ParamStore(), A)
+        fc = FlightController(truth_params(), A)
         scen = ScenarioLink([TimedCommand(0.1, SetMode(FlightMode.GUIDED)),
                              TimedCommand(0.2, Arm()), TimedCommand(0.3, Takeoff(3.0))],
                             fc.commander.handle)

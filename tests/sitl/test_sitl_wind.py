@@ -13,8 +13,8 @@ from scipy.spatial.transform import Rotation
 
 from sitl import Plant, plant_kernel as K
 from sitl.models import rigid_body as rb
-from sitl.wind import (N_WIND_STATE, WIND_START_DELAY_S, WS_AIR, WS_RNG, seed_state,
-                       wind_step)
+from sitl.rng import seed_state
+from sitl.wind import N_WIND_STATE, WIND_START_DELAY_S, WS_AIR, WS_RNG, wind_step
 from vehicle.airframe import THESIS_AIRFRAME
 from vehicle.types import VehicleState
 from vehicle.world import N_WORLD, WORLD_DEFAULTS, WORLD_PARAMS
