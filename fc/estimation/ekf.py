@@ -217,7 +217,8 @@ def ekf_tick(e, q, s, t):
     at sample time t: align once, then strapdown with the IMU, the covariance at its
     rate, and every new reading fused. A repeated or out-of-order time only refreshes
     nothing; a gap over 0.1 s restarts the clock without integrating across it. Writes
-    the outputs (Euler angles, bias-corrected gyro and accelerometer) at E_OUT."""
+    the outputs (Euler angles, bias-corrected gyro and accelerometer, position, velocity)
+    at E_OUT."""
     if e[E_ALIGNED] == 0.0:             # align on the first compass reading (or after 1 s)
         if e[E_ALIGN_T] < 0.0:
             e[E_ALIGN_T] = t
@@ -258,3 +259,5 @@ def ekf_tick(e, q, s, t):
     for j in range(3):
         e[E_OUT + 3 + j] = s[S_GYRO + j] - e[E_BG + j]
         e[E_OUT + 6 + j] = s[S_ACC + j] - e[E_BA + j]
+        e[E_OUT + 9 + j] = e[E_P + j]
+        e[E_OUT + 12 + j] = e[E_V + j]

@@ -18,10 +18,9 @@ import numpy as np
 
 from fc.estimation import ekf
 from fc.estimation.layout import (E_ALIGN_T, E_ALIGNED, E_BA, E_BARO_T, E_BG, E_COV, E_GPS_N,
-                                  E_GPS_T,
-                                  E_HAVE_POS, E_HGT_OK_T, E_MAG_OK_T, E_OUT, E_P, E_POS_OK_T,
-                                  E_POS_REJ_T, E_R_HGT, E_R_MAG, E_R_POS, E_R_VEL, E_RESETS, E_T,
-                                  E_V, E_VEL_OK_T, NX, X_ATT, X_POS, X_VEL)
+                                  E_GPS_T, E_HAVE_POS, E_HGT_OK_T, E_MAG_OK_T, E_OUT,
+                                  E_POS_OK_T, E_POS_REJ_T, E_R_HGT, E_R_MAG, E_R_POS, E_R_VEL,
+                                  E_RESETS, E_T, E_VEL_OK_T, N_OUT, NX, X_ATT, X_POS, X_VEL)
 from fc.estimation.params import AHRS_EKF3, GPS_RETRY_S, pack
 from vehicle.plant_link import new_sensor_sample
 from vehicle.sensor_layout import N_SENSORS, S_GPS_FIX, S_GPS_SATS
@@ -37,6 +36,7 @@ AID_TIMEOUT_S = 5.0       # a measurement older than this no longer counts as ai
 SETTLE_S = 1.0            # after alignment, before the filter calls itself healthy
 MIN_GPS_FUSIONS = 5       # GPS readings fused before the position counts
 MIN_SATS = 6              # AP_GPS: fewer than this is no 3D fix worth arming on
+_isfinite = math.isfinite
 WIND_DT_S, WIND_TAU_S = 0.1, 3.0   # the wind estimate's rate and time constant
 BARO_STALE_S = 0.5        # AP_Baro: no new reading this long is unhealthy
 
@@ -84,6 +84,7 @@ class Estimator:
         self._e = ekf.new_work()
         self._s = [0.0] * N_SENSORS
         self._tick = ekf.ekf_tick
+        self._numpy = False            # the arrays are numpy's (the compiled path)
         self._compiled = None
         self.ran = False
         self._wanted = self._wants()
@@ -106,6 +107,7 @@ class Estimator:
         self._e = np.array(self._e, dtype=np.float64)
         self._q = np.array(self._q, dtype=np.float64)
         self._s = np.zeros(N_SENSORS)
+        self._numpy = True
 
     # ------------------------------------------------------------------ filter
     def _wants(self) -> bool:
@@ -125,28 +127,21 @@ class Estimator:
             self._wanted = self._wants()
             self._mcoef = self.params.get("EK3_DRAG_MCOEF")
         raw = sample.sensors
-        s = self._s
-        if isinstance(s, np.ndarray):
-            s[:] = raw
-            ok = bool(np.isfinite(s).all())
-        else:
-            s[:] = raw
-            ok = all(map(math.isfinite, raw))
         e = self._e
-        if ok:
+        # finite: one sum on the common path, exact when it overflows
+        if _isfinite(sum(raw)) or all(map(_isfinite, raw)):
+            s = self._s
+            s[:] = raw
             self._tick(e, self._q, s, sample.time_s)
             self.ran = True
-        o = e[E_OUT:E_OUT + 9]
-        if isinstance(o, np.ndarray):
+        o = e[E_OUT:E_OUT + N_OUT]
+        if self._numpy:
             o = o.tolist()
-            p, v = e[E_P:E_P + 3].tolist(), e[E_V:E_V + 3].tolist()
-        else:
-            p, v = e[E_P:E_P + 3], e[E_V:E_V + 3]
         t = sample.time_s
         if t - self._wind_t >= WIND_DT_S or t < self._wind_t:
-            self._update_wind(t, v, o)
-        return new_sensor_sample(sample.time_s, tuple(p), tuple(v), (o[0], o[1], o[2]),
-                                 (o[3], o[4], o[5]), (o[6], o[7], o[8]),
+            self._update_wind(t, o[12:15], o)
+        return new_sensor_sample(t, (o[9], o[10], o[11]), (o[12], o[13], o[14]),
+                                 (o[0], o[1], o[2]), (o[3], o[4], o[5]), (o[6], o[7], o[8]),
                                  sample.rotor_omega_rad_s, sample.on_ground, sample.battery_v,
                                  sample.battery_a, sample.battery_used_mah, raw)
 
