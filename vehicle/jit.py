@@ -159,3 +159,17 @@ def compiled(fn):
     got = numba.njit(cache=True, fastmath=False)(fn)
     _COMPILED[fn] = got
     return got
+
+
+def entry_point(kernel, args: tuple):
+    """The compiled entry of numba ``kernel`` for the argument types of ``args`` (a call
+    the warm-up made): the same machine code the dispatcher calls for them, without its
+    per-call type resolution of every argument (about 1 µs for the ~28 of a flying
+    tick). Later arguments are converted to those types (float64, bool, int64) as they
+    are passed. Falls back to the dispatcher if numba does not expose the entry."""
+    try:
+        from numba import typeof
+        entry = kernel.overloads[tuple(typeof(a) for a in args)].entry_point
+    except (ImportError, AttributeError, KeyError, TypeError, ValueError):
+        return kernel
+    return entry if callable(entry) else kernel

@@ -218,7 +218,8 @@ def ekf_tick(e, q, s, t):
     rate, and every new reading fused. A repeated or out-of-order time only refreshes
     nothing; a gap over 0.1 s restarts the clock without integrating across it. Writes
     the outputs (Euler angles, bias-corrected gyro and accelerometer, position, velocity)
-    at E_OUT."""
+    at E_OUT, and returns them (a tuple of 15: the edge's one read). s: an array or a
+    tuple of the readings."""
     if e[E_ALIGNED] == 0.0:             # align on the first compass reading (or after 1 s)
         if e[E_ALIGN_T] < 0.0:
             e[E_ALIGN_T] = t
@@ -261,3 +262,6 @@ def ekf_tick(e, q, s, t):
         e[E_OUT + 6 + j] = s[S_ACC + j] - e[E_BA + j]
         e[E_OUT + 9 + j] = e[E_P + j]
         e[E_OUT + 12 + j] = e[E_V + j]
+    o = E_OUT
+    return (e[o], e[o + 1], e[o + 2], e[o + 3], e[o + 4], e[o + 5], e[o + 6], e[o + 7],
+            e[o + 8], e[o + 9], e[o + 10], e[o + 11], e[o + 12], e[o + 13], e[o + 14])

@@ -18,7 +18,7 @@ import numpy as np
 
 from fc.estimation import ekf
 from fc.estimation.layout import (E_ALIGN_T, E_ALIGNED, E_BA, E_BARO_T, E_BG, E_COV, E_GPS_N,
-                                  E_GPS_T, E_HAVE_POS, E_HGT_OK_T, E_MAG_OK_T, E_OUT,
+                                  E_GPS_T, E_HAVE_POS, E_HGT_OK_T, E_MAG_OK_T,
                                   E_POS_OK_T, E_POS_REJ_T, E_R_HGT, E_R_MAG, E_R_POS, E_R_VEL,
                                   E_RESETS, E_T, E_VEL_OK_T, N_OUT, NX, X_ATT, X_POS, X_VEL)
 from fc.estimation.params import AHRS_EKF3, GPS_RETRY_S, pack
@@ -82,9 +82,8 @@ class Estimator:
         self._q = pack(params.get, gravity_m_s2)
         self._q_version = params.version
         self._e = ekf.new_work()
-        self._s = [0.0] * N_SENSORS
         self._tick = ekf.ekf_tick
-        self._numpy = False            # the arrays are numpy's (the compiled path)
+        self._out = (0.0,) * N_OUT     # the kernel's last outputs (held over a bad reading)
         self._compiled = None
         self.ran = False
         self._wanted = self._wants()
@@ -94,11 +93,13 @@ class Estimator:
 
     # ------------------------------------------------------------------ backends
     def load_compiled(self) -> None:
-        from vehicle.jit import compiled
+        """Compile (or load) the tick for a tuple of readings and take its entry point
+        (no per-call dispatch: ``vehicle.jit.entry_point``)."""
+        from vehicle.jit import compiled, entry_point
         tick = compiled(ekf.ekf_tick)
-        e = np.array(ekf.new_work())
-        tick(e, np.array(self._q), np.zeros(N_SENSORS), 0.0)
-        self._compiled = tick
+        args = (np.array(ekf.new_work()), np.array(self._q), (0.0,) * N_SENSORS, 0.0)
+        tick(*args)
+        self._compiled = entry_point(tick, args)
 
     def use_compiled(self) -> None:
         if self._compiled is None:
@@ -106,15 +107,14 @@ class Estimator:
         self._tick, self._compiled = self._compiled, None
         self._e = np.array(self._e, dtype=np.float64)
         self._q = np.array(self._q, dtype=np.float64)
-        self._s = np.zeros(N_SENSORS)
-        self._numpy = True
 
     # ------------------------------------------------------------------ filter
     def _wants(self) -> bool:
         return int(self.params.get("AHRS_EKF_TYPE")) == AHRS_EKF3
 
     def wanted(self) -> bool:
-        """AHRS_EKF_TYPE asks for this filter (as of the last update)."""
+        """AHRS_EKF_TYPE asked for this filter when it was made (a change needs a restart,
+        as ArduPilot's needs a reboot)."""
         return self._wanted
 
     def update(self, sample: SensorSample) -> SensorSample:
@@ -124,24 +124,23 @@ class Estimator:
             self._q_version = self.params.version
             q = pack(self.params.get, self._g)
             self._q[:] = q
-            self._wanted = self._wants()
             self._mcoef = self.params.get("EK3_DRAG_MCOEF")
         raw = sample.sensors
         e = self._e
+        t = sample.time_s
         # finite: one sum on the common path, exact when it overflows
         if _isfinite(sum(raw)) or all(map(_isfinite, raw)):
-            s = self._s
-            s[:] = raw
-            self._tick(e, self._q, s, sample.time_s)
+            try:
+                o = self._tick(e, self._q, raw, t)
+            except TypeError:        # the compiled entry wants 21 floats: ints, a list
+                o = self._tick(e, self._q, tuple(map(float, raw)), float(t))
+            self._out = o
             self.ran = True
-        o = e[E_OUT:E_OUT + N_OUT]
-        if self._numpy:
-            o = o.tolist()
-        t = sample.time_s
+        else:
+            o = self._out
         if t - self._wind_t >= WIND_DT_S or t < self._wind_t:
             self._update_wind(t, o[12:15], o)
-        return new_sensor_sample(t, (o[9], o[10], o[11]), (o[12], o[13], o[14]),
-                                 (o[0], o[1], o[2]), (o[3], o[4], o[5]), (o[6], o[7], o[8]),
+        return new_sensor_sample(t, o[9:12], o[12:15], o[0:3], o[3:6], o[6:9],
                                  sample.rotor_omega_rad_s, sample.on_ground, sample.battery_v,
                                  sample.battery_a, sample.battery_used_mah, raw)
 

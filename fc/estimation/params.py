@@ -18,7 +18,7 @@ EKF_SPECS = (
     ParamSpec("AHRS_EKF_TYPE", AHRS_EKF3, 3, 10, "-",
               "state estimate the laws fly on: 3 the onboard EKF (EKF3-like) on the "
               "sensors, 10 the simulator's truth (ArduPilot's SITL AHRS; the thesis "
-              "reproduction)", I8),
+              "reproduction); read at start", I8),
     ParamSpec("EK3_GYRO_P_NSE", 0.015, 0.0001, 0.1, "rad/s", "rate gyro noise"),
     ParamSpec("EK3_ACC_P_NSE", 0.35, 0.01, 1.0, "m/s/s", "accelerometer noise"),
     ParamSpec("EK3_GBIAS_P_NSE", 0.001, 0.00001, 0.001, "rad/s/s", "rate gyro bias stability"),

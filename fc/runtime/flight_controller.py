@@ -34,26 +34,12 @@ from mixer.kernel import M_F_MIN, M_L, M_W_MIN
 from mixer.mix import limits_code
 from vehicle.airframe import Airframe
 from vehicle.geometry import PLUS, FrameGeometry
-from vehicle.jit import background_loader
+from vehicle.jit import background_loader, entry_point
 from vehicle.types import ControlOutput, MotorCommand, NO_LIMITS, SensorSample, Vec4, ZERO3
 
 
 # where the memory of the laws is (FlightController._mem_src)
 _MEM_NONE, _MEM_IDLE, _MEM_ARRAYS = 0, 1, 2
-
-
-def _entry_point(kernel, args: tuple):
-    """The compiled entry of numba ``kernel`` for the argument types of ``args`` (a call
-    the warm-up made): the same machine code the dispatcher calls for them, without its
-    per-call type resolution of every argument (about 1 µs for the ~28 of a flying
-    tick). Later arguments are converted to those types (float64, bool, int64) as they
-    are passed. Falls back to the dispatcher if numba does not expose the entry."""
-    try:
-        from numba import typeof
-        entry = kernel.overloads[tuple(typeof(a) for a in args)].entry_point
-    except (ImportError, AttributeError, KeyError, TypeError, ValueError):
-        return kernel
-    return entry if callable(entry) else kernel
 
 
 _isfinite = math.isfinite
@@ -87,6 +73,8 @@ class FlightController:
         # and the plant sends sensors; the commander reads its status (pre-arm, EKF check)
         self.estimator = Estimator(params, model.gravity_m_s2)
         self.on_estimate = False          # the last tick flew on the estimate
+        # AHRS_EKF_TYPE is read once, at start, as ArduPilot's (a change needs a reboot)
+        self._use_ekf = self.estimator.wanted()
         self.last_truth: SensorSample | None = None   # the plant's ideal sample (SIMSTATE)
         self.commander.nav_status = self._nav_status
         self.commander.gps_fix = lambda: gps_fix(self.last_truth)
@@ -129,7 +117,7 @@ class FlightController:
     def _load_compiled(self) -> None:
         """Compile the two entry points, or load them from numba's cache, and fly each once
         on scratch arrays (the first call is what loads them); then take their compiled
-        entries for those argument types (``_entry_point``: no per-call dispatch)."""
+        entries for those argument types (``vehicle.jit.entry_point``: no per-call dispatch)."""
         import time
         from vehicle.jit import compiled
         t0 = time.perf_counter()
@@ -146,7 +134,7 @@ class FlightController:
         fly_position(*args_p)
         fly_attitude(*args_a)
         self.estimator.load_compiled()
-        self._compiled = (_entry_point(fly_position, args_p), _entry_point(fly_attitude, args_a))
+        self._compiled = (entry_point(fly_position, args_p), entry_point(fly_attitude, args_a))
         self.compiled_after_s = time.perf_counter() - t0
         if self._on_compiled is not None:
             self._on_compiled(self.compiled_after_s)
@@ -267,11 +255,9 @@ class FlightController:
         if self._compiled is not None:
             self._use_compiled()
         self.last_truth = sample
-        if sample.sensors:
-            est = self.estimator.update(sample)
-            self.on_estimate = self.estimator.wanted()
-            if self.on_estimate:
-                sample = est
+        if self._use_ekf and sample.sensors:   # AHRS_EKF_TYPE 3 (at start) and a plant with sensors
+            sample = self.estimator.update(sample)
+            self.on_estimate = True
         self.last_sample = sample
         last_cmd = self.last_cmd
         demand = self.commander.step(sample, self._feedback(last_cmd))
