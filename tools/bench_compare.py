@@ -64,9 +64,10 @@ def measure(row: str, sim_s: float) -> float:
         FlightController, FlightLoop = _import_fc()
         fc = FlightController(ParamStore(), THESIS_AIRFRAME, backend="numba")
         port = InProcessPlantPort(Plant("rigid_body", backend="numba"))
-        cmds = [TimedCommand(0.1, SetMode(FlightMode.GUIDED)), TimedCommand(0.2, Arm()),
-                TimedCommand(0.3, Takeoff(5.0)),
-                TimedCommand(6.0, GuidedTarget(pos_ned_m=(5.0, 0.0, -5.0), yaw_rad=0.0))]
+        # armed at 2 s: the onboard estimator is ready about 1 s after the start
+        cmds = [TimedCommand(0.1, SetMode(FlightMode.GUIDED)), TimedCommand(2.0, Arm()),
+                TimedCommand(2.1, Takeoff(5.0)),
+                TimedCommand(8.0, GuidedTarget(pos_ned_m=(5.0, 0.0, -5.0), yaw_rad=0.0))]
         loop = FlightLoop(fc, port, [ScenarioLink(cmds, fc.commander.handle)], speedup=0)
         t0 = time.perf_counter()
         loop.run(sim_s)

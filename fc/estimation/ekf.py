@@ -187,8 +187,10 @@ def predict_covariance(e, q):
                     e[P + i * NX + j] += T2 * a * e[M + j * NX + k]
     qa = (T * q[Q_GYRO_NSE]) ** 2
     qv = (T * q[Q_ACC_NSE]) ** 2
-    qg = (T2 * q[Q_GBIAS_NSE]) ** 2
-    qb = (T2 * q[Q_ABIAS_NSE]) ** 2
+    # EKF3 puts (T²·σ)² on its delta-angle and delta-velocity bias states (rad, m/s per
+    # step); on the rate biases here (rad/s, m/s²: those states / T) that is (T·σ)²
+    qg = (T * q[Q_GBIAS_NSE]) ** 2
+    qb = (T * q[Q_ABIAS_NSE]) ** 2
     for j in range(3):
         e[P + (X_ATT + j) * (NX + 1)] += qa
         e[P + (X_VEL + j) * (NX + 1)] += qv

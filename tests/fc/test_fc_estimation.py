@@ -73,7 +73,7 @@ def test_covariance_prediction_is_dense_f_p_ft_plus_q():
     A[6:9, 3:6] = np.eye(3)
     F = np.eye(NX) + A * T
     Q = np.diag([(T * q[Q_GYRO_NSE]) ** 2] * 3 + [(T * q[Q_ACC_NSE]) ** 2] * 3 + [0.0] * 3
-                + [(T * T * q[Q_GBIAS_NSE]) ** 2] * 3 + [(T * T * q[Q_ABIAS_NSE]) ** 2] * 3)
+                + [(T * q[Q_GBIAS_NSE]) ** 2] * 3 + [(T * q[Q_ABIAS_NSE]) ** 2] * 3)
     want = F @ p0 @ F.T + Q
     got = np.array(e[E_COV:E_COV + NX * NX]).reshape(NX, NX)
     np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-15)
