@@ -91,7 +91,8 @@ def simulate(cfg: SimConfig, tick: TickFn, duration_s: float,
     """Run ``tick`` (one controller tick) against the plant for duration_s of simulated time."""
     dt = 1.0 / cfg.rate_hz
     plant = Plant(cfg.plant_model, cfg.airframe, cfg.geometry, cfg.uncertainty, cfg.full_terms,
-                  cfg.ideal_actuator, cfg.plant_substeps, initial, backend=cfg.plant_backend)
+                  cfg.ideal_actuator, cfg.plant_substeps, initial, backend=cfg.plant_backend,
+                  sensors=False)   # the laws fly on the ideal sample: no raw readings
     rng = random.Random(cfg.seed)
     n_ticks = int(round(duration_s * cfg.rate_hz))
     if isinstance(tick, PositionTick):
@@ -103,7 +104,7 @@ def simulate(cfg: SimConfig, tick: TickFn, duration_s: float,
             # a tick needs the Python side: fly it again in Python (same ticks, same end)
             plant = Plant(cfg.plant_model, cfg.airframe, cfg.geometry, cfg.uncertainty,
                           cfg.full_terms, cfg.ideal_actuator, cfg.plant_substeps, initial,
-                          backend=cfg.plant_backend)
+                          backend=cfg.plant_backend, sensors=False)
         rows = _run_position(cfg, tick, plant, rng, n_ticks, dt)
     else:
         rows = _run(cfg, tick, plant, rng, n_ticks, dt)

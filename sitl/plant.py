@@ -115,7 +115,7 @@ class Plant(WorldInputs):
                  full_terms: bool = False, ideal_actuator: bool = False, substeps: int = 1,
                  initial: VehicleState | None = None,
                  battery: BatteryParams | None = DEFAULT_BATTERY, backend: str = "python",
-                 defer_compile: bool = False, seed: int = 0) -> None:
+                 defer_compile: bool = False, seed: int = 0, sensors: bool = True) -> None:
         if model not in MODELS:
             raise ValueError(f"unknown plant model {model!r}; known: {MODELS}")
         if backend not in BACKENDS:
@@ -140,7 +140,7 @@ class Plant(WorldInputs):
                 raise ValueError("uncertainty terms belong to the thesis model, not the rigid body")
             self.params = rigid_body.RigidBodyParams(airframe, geometry, motor_lag=not ideal_actuator)
             packed = K.pack_params(self.params, ground=True, ideal_actuator=self.ideal_actuator,
-                                   substeps=substeps, battery=battery)
+                                   substeps=substeps, battery=battery, sensors=sensors)
             self.backend = resolve_backend(backend)
             self._numba = self.backend == "numba" and not defer_compile
             if self.backend == "numba" and defer_compile:   # Python until the kernel is loaded

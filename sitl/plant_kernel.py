@@ -65,7 +65,8 @@ P_CELLS, P_CAP, P_SOC0, P_RES = P_BATTERY + B_CELLS, P_BATTERY + B_CAP, \
 P_EFF, P_AV, P_KD, P_BKD = P_BATTERY + B_EFF, P_BATTERY + B_AV, P_BATTERY + B_KD, \
     P_BATTERY + B_BKD
 P_WORLD = P_BATTERY + N_BATTERY         # the SIM_* block (vehicle.world, WP_* layout)
-N_PARAMS = P_WORLD + N_WORLD
+P_SENSE = P_WORLD + N_WORLD             # sensors on/off (off: no raw readings, as fast as v3)
+N_PARAMS = P_SENSE + 1
 
 # the work array of one plant (float64)
 W_X = 0                  # the 17 states
@@ -98,19 +99,21 @@ __all__ = [  # the kernels, the layouts (the model's P_* re-exported) and pack_p
     "P_CAP", "P_CELLS", "P_EFF", "P_G", "P_GROUND", "P_HI", "P_IDEAL", "P_INV_TAU", "P_IX",
     "P_IXI", "P_IY", "P_IYI", "P_IZ", "P_IZI", "P_KAX", "P_KAY", "P_KAZ", "P_KD", "P_KFX",
     "P_KFY", "P_KFZ", "P_KP", "P_KP_M", "P_LO", "P_RES", "P_ROT", "P_SOC0", "P_SUBSTEPS",
-    "PUSH_ARMED", "PUSH_IDLE", "P_PUSH", "P_WEIGHT", "P_WIND", "P_WORLD", "SCRATCH_SIZE", "STATE_SIZE", "ST_ON_GROUND", "ST_OVERFLOW", "ST_ZERO_DIV",
+    "PUSH_ARMED", "PUSH_IDLE", "P_PUSH", "P_SENSE", "P_WEIGHT", "P_WIND", "P_WORLD", "SCRATCH_SIZE", "STATE_SIZE", "ST_ON_GROUND", "ST_OVERFLOW", "ST_ZERO_DIV",
     "O_SENS", "W_ACC", "W_ACC_OK", "W_SENS", "W_AMP", "W_CMD", "W_GROUND", "W_SCRATCH", "W_SIZE", "W_T", "W_USED",
     "W_PUSH", "W_VOLT", "W_WIND", "W_X", "ground_contact", "init_world", "observe", "pack_params", "plant_step",
     "plant_tick", "put_on_ground", "sanitize", "substeps"]
 
 
 def pack_params(params: RigidBodyParams, ground: bool = True, ideal_actuator: bool = False,
-                substeps: int = 1, battery=None) -> np.ndarray:
+                substeps: int = 1, battery=None, sensors: bool = True) -> np.ndarray:
     """The kernels' float64 parameter array (``P_*``), built once per plant.
 
     ground: the ground contact after every sub-step. ideal_actuator, substeps, battery
     (a ``sitl.battery.BatteryParams`` or None): ``Plant``'s options of the same names
-    (the battery's Kd and per-rotor factors are the airframe's).
+    (the battery's Kd and per-rotor factors are the airframe's). sensors: the raw
+    readings of ``sitl.sensor_models`` after every step (off: they stay as at the start;
+    the in-process closed loop on the ideal sample needs none).
     """
     a = params.airframe
     out = np.zeros(N_PARAMS, dtype=np.float64)
@@ -125,6 +128,7 @@ def pack_params(params: RigidBodyParams, ground: bool = True, ideal_actuator: bo
         out[P_BATTERY:P_BATTERY + N_BATTERY] = pack_battery(battery, a.kd_nm_s2_rad2,
                                                             a.rotor_kd_scale)
     out[P_WORLD:P_WORLD + N_WORLD] = WORLD_DEFAULTS
+    out[P_SENSE] = 1.0 if sensors else 0.0
     return out
 
 
@@ -263,6 +267,7 @@ def plant_step(w, p, dt, c1, c2, c3, c4):
     w[W_CMD + 3] = sanitize(c4, lo, hi, ideal)
     w[W_ACC_OK] = 0.0                    # a new command: the acceleration changes
     ground = p[P_GROUND] != 0.0
+    v0, v1, v2 = w[W_X + 3], w[W_X + 4], w[W_X + 5]
     if dt > 0.0:
         if p[P_WORLD + WP_SPD] != 0.0 or p[P_WORLD + WP_TURB] != 0.0 or w[W_WIND + WS_SPD] != 0.0:
             wind_step(w, W_WIND, p, P_WORLD, w[W_T], dt, -w[W_X + 2], w[W_X + 3], w[W_X + 4],
@@ -277,11 +282,11 @@ def plant_step(w, p, dt, c1, c2, c3, c4):
             push_step(w, p, 0, w[W_T])
         if w[W_PUSH + 1] != PUSH_IDLE:
             push_step(w, p, 1, w[W_T])
-        v0, v1, v2 = w[W_X + 3], w[W_X + 4], w[W_X + 5]
         g = substeps(w, W_X, w, W_CMD, w, W_SCRATCH, dt, int(p[P_SUBSTEPS]), p, ground)
         if ground:
             w[W_GROUND] = 1.0 if g else 0.0
         w[W_T] = w[W_T] + dt
+    if dt > 0.0 and p[P_SENSE] != 0.0:
         acceleration(w, p)
         # the IMU integrates over its sample: the step's mean acceleration (dv/dt), so it
         # feels the ground's impulse at a touchdown, which the end state's derivative misses

@@ -142,3 +142,15 @@ def test_a_plant_carries_the_readings_seeded_and_both_backends_agree():
     assert abs(s[-1, S_BARO_ALT] + obs[3]) <= 0.2 + 0.02 * abs(obs[6])   # ≤ 20 ms old
     pytest.importorskip("numba")
     assert run("numba", 3)[0] == a
+
+
+def test_a_plant_without_sensors_keeps_its_first_readings():
+    """sensors=False (the in-process closed loop on the ideal sample): no reading is taken,
+    so none is ever new (times stay -1) and the sample's ideal part is unchanged."""
+    on, off = Plant(seed=2), Plant(seed=2, sensors=False)
+    for _ in range(100):
+        on.advance([300.0] * 4, DT)
+        off.advance([300.0] * 4, DT)
+    s = sensors_of(off.observation())
+    assert s[S_BARO_T] == s[S_GPS_T] == s[S_MAG_T] == -1.0
+    assert off.observation()[:35] == on.observation()[:35]
