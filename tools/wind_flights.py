@@ -169,7 +169,10 @@ def main(speed: float, turb: float, out: str) -> None:
              "while hovering, measured over 40 s from 20 s after the set (ArduPilot's 5 s "
              "start delay and the slew). Square: examples/square.plan (40 m, 10 m up) in "
              "AUTO, the wind set before arming; cross-track error from the planned path "
-             "(tools/mission_geometry.py).", "",
+             "(tools/mission_geometry.py). The vehicle flies on its onboard estimator "
+             "(AHRS_EKF_TYPE 3) with SITL's default sensor errors, and every figure is what "
+             "the ground station sees (LOCAL_POSITION_NED, ATTITUDE: the estimate; "
+             "docs/results/estimator.md says how close it is to the truth).", "",
              "| SIM_WIND_SPD | SIM_WIND_TURB | hover: position error RMS | max | altitude "
              "error max | mean pitch | square: corners reached | cross-track RMS | max | "
              "ended |", "|---|---|---|---|---|---|---|---|---|---|"]
