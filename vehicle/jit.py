@@ -101,10 +101,14 @@ def background_loader(target, name: str) -> threading.Thread:
     return threading.Thread(target=run, daemon=True, name=name)
 
 
-def kernel_cache_warm() -> bool:
-    """True if numba's cache folder for the kernels as they are now holds compiled code."""
+def kernel_cache_warm(entries: tuple[str, ...] = ()) -> bool:
+    """True if numba's cache folder for the kernels as they are now holds compiled code,
+    and for each of ``entries`` ("module.function", e.g. "ekf.ekf_tick": numba's index
+    names) an index: a run interrupted while compiling leaves some kernels uncached."""
     d = cache_dir()
-    return d.is_dir() and any(d.rglob("*.nbc"))
+    if not (d.is_dir() and any(d.rglob("*.nbc"))):
+        return False
+    return all(any(d.rglob(f"{name}-*.nbi")) for name in entries)
 
 
 def _register_all(numba) -> None:
