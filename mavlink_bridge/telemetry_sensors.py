@@ -13,7 +13,8 @@ from fc.status import FlightStatus
 from mavlink_bridge import units as u
 from mavlink_bridge.dialect import mavlink as ml
 from vehicle.sensor_layout import (GPS_HDOP, GPS_VDOP, S_ACC, S_BARO_ALT, S_BARO_T, S_GPS_FIX,
-                                   S_GPS_POS, S_GPS_SATS, S_GPS_T, S_GPS_VEL, S_GYRO, S_MAG)
+                                   S_GPS_HACC, S_GPS_POS, S_GPS_SACC, S_GPS_SATS, S_GPS_T,
+                                   S_GPS_VACC, S_GPS_VEL, S_GYRO, S_MAG)
 
 G0 = 9.80665                       # mG per m/s² as ArduPilot scales RAW_IMU
 # the International Standard Atmosphere below 11 km (AP_Baro's SITL pressure model)
@@ -68,10 +69,14 @@ def encode_scaled_pressure(mav, status: FlightStatus, ctx):
 
 def encode_gps_raw_int(mav, status: FlightStatus, ctx):
     """GPS_RAW_INT of the receiver's last reading (fix, satellites, HDOP 1.21 and VDOP 2.0
-    as ArduPilot's simulated u-blox reports them, lagged position and velocity)."""
+    as ArduPilot's simulated u-blox reports them, lagged position and velocity, and the
+    reported accuracies h_acc, v_acc (mm) and vel_acc (mm/s) in the MAVLink 2 extension)."""
     raw = status.sample.sensors
+    acc = (0, 0, 0)
     if raw:
         fix, sats = int(raw[S_GPS_FIX]), int(raw[S_GPS_SATS])
+        acc = tuple(min(int(round(raw[k] * 1000.0)), 0xFFFFFFFF)
+                    for k in (S_GPS_HACC, S_GPS_VACC, S_GPS_SACC))
         pos, vel = raw[S_GPS_POS:S_GPS_POS + 3], raw[S_GPS_VEL:S_GPS_VEL + 3]
         t = raw[S_GPS_T] if raw[S_GPS_T] >= 0.0 else status.time_s
         if raw[S_GPS_T] < 0.0:
@@ -85,9 +90,10 @@ def encode_gps_raw_int(mav, status: FlightStatus, ctx):
     cog = u.heading_cdeg(math.atan2(vel[1], vel[0])) if gs > 0.01 else 0
     if fix < ml.GPS_FIX_TYPE_2D_FIX:
         return mav.gps_raw_int_encode(u.s_to_us(t), fix, 0, 0, 0, u.UINT16_MAX, u.UINT16_MAX,
-                                      0, 0, sats)
+                                      0, 0, sats, 0, *acc)
     return mav.gps_raw_int_encode(u.s_to_us(t), fix, u.deg_to_e7(lat), u.deg_to_e7(lon),
-                                  u.m_to_mm(alt), eph, epv, u.m_s_to_cm_s_u16(gs), cog, sats)
+                                  u.m_to_mm(alt), eph, epv, u.m_s_to_cm_s_u16(gs), cog, sats,
+                                  0, *acc)
 
 
 def encode_simstate(mav, status: FlightStatus, ctx):

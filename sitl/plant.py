@@ -410,7 +410,7 @@ class Plant(WorldInputs):
             self._use_compiled()
         if self._numba:
             status = self._tick(self._w, self._obs, self._jit_params, dt_s, w1, w2, w3, w4)
-            self._wire[464] = status & 1           # STATE_FLAGS_OFFSET <- ST_ON_GROUND
+            self._wire[488] = status & 1           # STATE_FLAGS_OFFSET <- ST_ON_GROUND
         else:
             status = _plant_step(self._w, self._jit_params, dt_s, w1, w2, w3, w4)
             self._observed = False
@@ -424,4 +424,4 @@ class Plant(WorldInputs):
 
 _isfinite = math.isfinite
 _plant_step = K.plant_step
-assert K.ST_ON_GROUND == 1 and STATE_FLAGS_OFFSET == 464   # the literals of advance_values
+assert K.ST_ON_GROUND == 1 and STATE_FLAGS_OFFSET == 488   # the literals of advance_values

@@ -15,7 +15,9 @@ Models (the ArduPilot source each follows; docs/plant.md "Sensors"):
   altitude with SIM_GPS1_NOISE × sin(t_ms × 0.0005), the velocity with SIM_GPS1_VERR
   noise; lagged by SIM_GPS1_LAG_MS by interpolating the stored samples; then the glitch
   (SIM_GPS1_GLTCH_X/Y in degrees of latitude/longitude at SIM_OPOS_LAT, Z in m).
-  SIM_GPS1_ENABLE 0: no fix, no satellites, no new readings.
+  SIM_GPS1_ENABLE 0: no fix, no satellites, no new readings. Reported accuracies: hAcc
+  and vAcc SIM_GPS1_ACC, sAcc the horizontal SIM_GPS1_VERR. SIM_GPS1_JAM 1: jamming,
+  ``_jam`` (``SIM_GPS::simulate_jamming``).
 * Compass at ``MAG_HZ`` (``AP_Compass_SITL``): the earth field of ``vehicle.world``
   rotated into the body + SIM_MAG_RND (mGauss) noise.
 
@@ -27,13 +29,15 @@ from __future__ import annotations
 import math
 
 from vehicle.jit import jitable
-from vehicle.sensor_layout import (BARO_HZ, GPS_FIX_3D, GPS_FIX_NONE, MAG_HZ, N_SENSORS,
-                                   S_ACC, S_BARO_ALT, S_BARO_T, S_GPS_FIX, S_GPS_POS,
-                                   S_GPS_SATS, S_GPS_T, S_GYRO, S_MAG, S_MAG_T)
+from vehicle.sensor_layout import (BARO_HZ, GPS_FIX_3D, GPS_FIX_NO_FIX, GPS_FIX_NONE, MAG_HZ,
+                                   N_SENSORS, S_ACC, S_BARO_ALT, S_BARO_T, S_GPS_FIX,
+                                   S_GPS_HACC, S_GPS_POS, S_GPS_SACC, S_GPS_SATS, S_GPS_T,
+                                   S_GPS_VACC, S_GPS_VEL, S_GYRO, S_MAG, S_MAG_T)
 from vehicle.world import (EARTH_RADIUS_M, MAG_DECLINATION_DEG, MAG_INCLINATION_DEG,
                            MAG_INTENSITY_GAUSS, WP_ACC_BIAS, WP_ACC_RND, WP_BARO_DISABLE,
                            WP_BARO_DRIFT, WP_BARO_GLITCH, WP_BARO_RND, WP_DRIFT_SPEED,
-                           WP_DRIFT_TIME, WP_GPS_ENABLE, WP_GPS_GLTCH, WP_GPS_HZ,
+                           WP_DRIFT_TIME, WP_GPS_ACC, WP_GPS_ENABLE, WP_GPS_GLTCH,
+                           WP_GPS_HZ, WP_GPS_JAM,
                            WP_GPS_LAG_MS, WP_GPS_NOISE, WP_GPS_NUMSATS, WP_GPS_VERR,
                            WP_GYR_BIAS, WP_GYR_RND, WP_INS_THR_MIN, WP_MAG_RND, WP_OPOS_LAT)
 from sitl.rng import seed_state, uniform
@@ -57,8 +61,15 @@ SS_IMU = 7                          # 1.0 once the IMU has a reading from a step
 SS_OUT = 8                          # the N_SENSORS outputs (vehicle.sensor_layout S_*)
 SS_RING = SS_OUT + N_SENSORS        # GPS_RING samples of (t, pn, pe, pd, vn, ve, vd)
 GPS_RING, RING_STRIDE = 8, 7        # 8 samples: 350 ms at 20 Hz > SIM_GPS1_LAG_MS's 250 ms
-N_SENS_STATE = SS_RING + GPS_RING * RING_STRIDE
+SS_JAM = SS_RING + GPS_RING * RING_STRIDE   # jamming (SIM_GPS::jamming): the last jammed
+# sample's time, the jamming's start, the position held (N, E), then the last change of the
+# satellites, vertical velocity, horizontal velocity, position and accuracies (s)
+(JAM_LAST, JAM_START, JAM_N, JAM_E, JAM_SATS_T, JAM_VZ_T, JAM_VEL_T, JAM_POS_T,
+ JAM_ACC_T) = range(9)
+N_SENS_STATE = SS_JAM + 9
 NEVER = -1.0e9                      # a "next time" that is always due
+# how often each jammed quantity changes (SIM_GPS::simulate_jamming), Hz
+JAM_VZ_HZ, JAM_VEL_HZ, JAM_POS_HZ, JAM_SATS_HZ, JAM_ACC_HZ = 0.5, 0.8, 1.1, 3.0, 3.0
 
 
 def init_sensors(w, wo: int, seed: int) -> None:
@@ -68,6 +79,7 @@ def init_sensors(w, wo: int, seed: int) -> None:
         w[wo + j] = 0.0
     w[wo + SS_RNG] = seed_state(int(seed) ^ 0x5E115)
     w[wo + SS_BARO_NEXT] = w[wo + SS_GPS_NEXT] = w[wo + SS_MAG_NEXT] = NEVER
+    w[wo + SS_JAM + JAM_LAST] = NEVER
     o = wo + SS_OUT
     w[o + S_BARO_T] = w[o + S_GPS_T] = w[o + S_MAG_T] = -1.0
     w[o + S_GPS_FIX] = GPS_FIX_NONE
@@ -139,6 +151,66 @@ def _gps(w, wo, p, po, t_s, x, xo):
     w[o + S_GPS_T] = t_s
     w[o + S_GPS_SATS] = p[po + WP_GPS_NUMSATS]
     w[o + S_GPS_FIX] = GPS_FIX_3D
+    w[o + S_GPS_HACC] = w[o + S_GPS_VACC] = p[po + WP_GPS_ACC]
+    w[o + S_GPS_SACC] = math.hypot(p[po + WP_GPS_VERR], p[po + WP_GPS_VERR + 1])
+    if p[po + WP_GPS_JAM] == 1.0:
+        _jam(w, wo, p, po, t_s)
+
+
+@jitable
+def _random16(w, u):
+    """A draw uniform in 0..65535 (ArduPilot's get_random16)."""
+    return int((uniform(w, u) + 1.0) * 32768.0) & 0xFFFF
+
+
+@jitable
+def _changes(w, k, t_s, hz, u):
+    """True if a jammed quantity whose last change was at w[k] changes now (ArduPilot:
+    elapsed > 2·|rand_float()|/hz); records the change."""
+    if t_s - w[k] > 2.0 * abs(uniform(w, u)) / hz:
+        w[k] = t_s
+        return True
+    return False
+
+
+@jitable
+def _jam(w, wo, p, po, t_s):
+    """ArduPilot's SIM_GPS::simulate_jamming on the reading just output: 1-6 s without a
+    fix from the jamming's start, then the position held and moved by up to 200 m at a
+    time, and single readings with 2-16 satellites and a lock or not, a velocity of up to
+    400 m/s, accuracies up to 300 m and 50 m/s. A u-blox without a lock reports fix 0
+    and 3 satellites (SIM_GPS_UBLOX), which AP_GPS reports as NO_FIX."""
+    o, u, j = wo + SS_OUT, wo + SS_RNG, wo + SS_JAM
+    if t_s - w[j + JAM_LAST] > 1.0:
+        w[j + JAM_START] = t_s
+        w[j + JAM_N] = w[o + S_GPS_POS]
+        w[j + JAM_E] = w[o + S_GPS_POS + 1]
+    w[j + JAM_LAST] = t_s
+    lock = True
+    if t_s - w[j + JAM_START] < (1000 + _random16(w, u) % 5000) * 0.001:
+        lock = False
+    else:
+        if _changes(w, j + JAM_SATS_T, t_s, JAM_SATS_HZ, u):
+            sats = 2 + _random16(w, u) % 15
+            w[o + S_GPS_SATS] = float(sats)
+            lock = sats >= 4 and _random16(w, u) % 2 != 0
+        if _changes(w, j + JAM_VZ_T, t_s, JAM_VZ_HZ, u):
+            w[o + S_GPS_VEL + 2] = uniform(w, u) * 400.0
+        if _changes(w, j + JAM_VEL_T, t_s, JAM_VEL_HZ, u):
+            w[o + S_GPS_VEL] = uniform(w, u) * 400.0
+            w[o + S_GPS_VEL + 1] = uniform(w, u) * 400.0
+        if _changes(w, j + JAM_POS_T, t_s, JAM_POS_HZ, u):
+            w[j + JAM_N] += uniform(w, u) * 200.0
+            w[j + JAM_E] += uniform(w, u) * 200.0 * math.cos(p[po + WP_OPOS_LAT] * DEG)
+        if _changes(w, j + JAM_ACC_T, t_s, JAM_ACC_HZ, u):
+            w[o + S_GPS_VACC] = abs(uniform(w, u)) * 300.0
+            w[o + S_GPS_HACC] = abs(uniform(w, u)) * 300.0
+            w[o + S_GPS_SACC] = abs(uniform(w, u)) * 50.0
+    if not lock:
+        w[o + S_GPS_SATS] = 3.0
+        w[o + S_GPS_FIX] = GPS_FIX_NO_FIX
+    w[o + S_GPS_POS] = w[j + JAM_N]
+    w[o + S_GPS_POS + 1] = w[j + JAM_E]
 
 
 @jitable
@@ -176,6 +248,7 @@ def sensor_step(w, wo, p, po, t_s, x, xo, f0, f1, f2, throttle):
         else:
             w[o + S_GPS_SATS] = 0.0
             w[o + S_GPS_FIX] = GPS_FIX_NONE
+            w[o + S_GPS_HACC] = w[o + S_GPS_VACC] = w[o + S_GPS_SACC] = 0.0
             w[wo + SS_GPS_COUNT] = 0.0        # the lag restarts with the fix
     if _due(w, wo + SS_MAG_NEXT, t_s, 1.0 / MAG_HZ):
         qw, qx, qy, qz = x[xo + 6], x[xo + 7], x[xo + 8], x[xo + 9]

@@ -10,8 +10,9 @@ the flight controller on it (``fcsim.estimator_flights``, in process, compiled):
 2. GPS off (SIM_GPS1_ENABLE 0) 8 s into a 5 m hover: when the EKF failsafe switched to
    LAND, the drift, the touchdown;
 3. a 20 m GPS glitch (SIM_GPS1_GLTCH_X) for 6 s: the largest excursion, the texts;
-4. barometer failure (SIM_BARO_DISABLE 1): the height held on GPS;
-5. the estimator's cost per tick (compiled) on a stream with every reading at its rate.
+4. GPS jamming (SIM_GPS1_JAM 1) for 20 s of a hover: the failsafe, the drift, the texts;
+5. barometer failure (SIM_BARO_DISABLE 1): the height held on GPS;
+6. the estimator's cost per tick (compiled) on a stream with every reading at its rate.
 
 Usage::
 
@@ -92,6 +93,19 @@ def faults() -> list[str]:
                f"| largest true horizontal excursion {worst:.2f} m; position resets "
                f"{f.fc.estimator.status().resets}; mode {f.fc.commander.mode.name} | "
                f"{'; '.join(texts)} |")
+    f = fly([(1.5, arm_when_ready), (10.0, set_param("SIM_GPS1_JAM", 1)),
+             (30.0, set_param("SIM_GPS1_JAM", 0))], 40.0)
+    t_land = next((r[0] for r in f.rows if r[0] > 10.0 and r[MODE] == FlightMode.LAND), None)
+    drift = max(math.hypot(r[1], r[2]) for r in f.rows)
+    texts = [f"{t:.1f} s {x!r}" for t, x in f.pilot.text_times if t > 9.0]
+    glitches = sum(1 for x in texts if "GPS Glitch" in x)
+    texts = [x for x in texts if "Glitch" not in x]
+    out.append(f"| GPS jamming (SIM_GPS1_JAM 1) from 10 to 30 s in a 5 m GUIDED hover | LAND "
+               f"at {t_land:.1f} s; largest horizontal distance from home {drift:.2f} m; "
+               f"position resets {f.fc.estimator.status().resets}; disarmed "
+               f"{not f.fc.commander.armed}, on the ground at {-f.rows[-1][3]:.2f} m | "
+               f"'GPS Glitch or Compass error' / 'Glitch cleared' {glitches} times (as the "
+               f"jammed readings pass and fail the gate); {'; '.join(texts)} |")
     f = fly([(1.5, arm_when_ready), (10.0, set_param("SIM_BARO_DISABLE", 1))], 40.0)
     alt = np.array([-r[3] for r in f.rows if r[0] > 12.0])
     texts = [f"{t:.1f} s {x!r}" for t, x in f.pilot.text_times if t > 9.0]
@@ -108,18 +122,22 @@ def cost_per_tick() -> str:
     from fc.estimation.params import pack
     from fc.params import ParamStore
     from vehicle.jit import compiled
+    from vehicle.sensor_layout import (N_SENSORS, S_ACC, S_BARO_ALT, S_BARO_T, S_GPS_FIX,
+                                       S_GPS_HACC, S_GPS_POS, S_GPS_SATS, S_GPS_T, S_GPS_VACC,
+                                       S_MAG, S_MAG_T)
     tick = compiled(ekf.ekf_tick)
     q = np.array(pack(ParamStore().get, 9.81))
     # a synthetic hover stream: level, at rest, every reading new at its rate
     sensors = []
     for k in range(5000):
         t = (k + 1) * 0.002
-        s = np.zeros(21)
-        s[5] = -9.81
-        s[6], s[7] = t - (t % 0.02), 5.0
-        s[8], s[15], s[16] = t - (t % 0.2), 10.0, 3.0
-        s[9 + 2] = -5.0
-        s[17], s[18] = t - (t % 0.01), 0.2
+        s = np.zeros(N_SENSORS)
+        s[S_ACC + 2] = -9.81
+        s[S_BARO_T], s[S_BARO_ALT] = t - (t % 0.02), 5.0
+        s[S_GPS_T], s[S_GPS_SATS], s[S_GPS_FIX] = t - (t % 0.2), 10.0, 3.0
+        s[S_GPS_POS + 2] = -5.0
+        s[S_GPS_HACC] = s[S_GPS_VACC] = 0.3
+        s[S_MAG_T], s[S_MAG] = t - (t % 0.01), 0.2
         sensors.append((t, s))
     best = math.inf
     for _ in range(3):

@@ -5,11 +5,11 @@ side) both use them, so the two ends share one layout and neither imports the ot
 
 Every datagram is a fixed little-endian ``struct`` layout::
 
-    header  magic u32 = 0x51445354, version u16 = 2, msg_type u16, frame u64   (16 bytes)
+    header  magic u32 = 0x51445354, version u16 = 5, msg_type u16, frame u64   (16 bytes)
     SERVO   header + dt_s f64 + omega_rad_s 4×f64 + flags u32                  (60 bytes)
-    STATE   header + 56×f64 (true VehicleState, then SensorSample incl. the
+    STATE   header + 59×f64 (true VehicleState, then SensorSample incl. the
             battery monitor: V, A, mAh used; NaN = no monitor; then the raw
-            sensors, ``vehicle.sensor_layout``; NaN = none) + flags u32       (468 bytes)
+            sensors, ``vehicle.sensor_layout``; NaN = none) + flags u32       (492 bytes)
 
 Version 2 added the battery fields to STATE; a datagram of any other version
 (e.g. a version-1 peer) is rejected with LinkError("version mismatch ...").
@@ -17,10 +17,11 @@ Version 2 added the battery fields to STATE; a datagram of any other version
     BYE     header                                                              (16 bytes)
     WORLD   header + the simulated world's parameters, N_WORLD×f64 in
             ``vehicle.world.WORLD_PARAMS`` order (SIM_WIND_*, SIM_ENGINE_*,
-            SIM_SHOVE_*, SIM_TWIST_*, the sensors' SIM_*)                      (384 bytes)
+            SIM_SHOVE_*, SIM_TWIST_*, the sensors' SIM_*)                      (400 bytes)
 
 Version 3 added WORLD (FC -> plant, answered like HELLO with the current STATE once
-applied); version 4 the raw sensors to STATE and their SIM_* to WORLD; a peer of
+applied); version 4 the raw sensors to STATE and their SIM_* to WORLD; version 5 the
+GPS's reported accuracies to STATE and SIM_GPS1_ACC, SIM_GPS1_JAM to WORLD; a peer of
 another version is rejected at its first datagram.
 
 Frames: NED world, FRD body, ZYX Euler angles (``vehicle.types``). Rotor speeds in
@@ -37,7 +38,8 @@ from vehicle.sensor_layout import N_SENSORS
 from vehicle.world import N_WORLD
 
 MAGIC = 0x51445354          # b"TSDQ" little-endian: "QDST", quadrotor state
-VERSION = 4                 # 2: battery in STATE; 3: WORLD; 4: raw sensors in STATE
+VERSION = 5                 # 2: battery in STATE; 3: WORLD; 4: raw sensors in STATE;
+                            # 5: GPS accuracies in STATE, SIM_GPS1_ACC/JAM in WORLD
 
 MSG_SERVO = 1               # FC -> plant
 MSG_STATE = 2               # plant -> FC
@@ -54,8 +56,8 @@ _WORLD = struct.Struct(f"<IHHQ{N_WORLD}d")
 
 HEADER_SIZE = _HEADER.size  # 16
 SERVO_SIZE = _SERVO.size    # 60
-STATE_SIZE = _STATE.size    # 468
-WORLD_SIZE = _WORLD.size    # 384
+STATE_SIZE = _STATE.size    # 492
+WORLD_SIZE = _WORLD.size    # 400
 MAX_DATAGRAM = 512          # receive buffer large enough for every message
 
 _HELLO_BYTES = _HEADER.pack(MAGIC, VERSION, MSG_HELLO, 0)
@@ -77,8 +79,8 @@ _nan = math.nan
 # sensors are the last N_SENSORS values, from SENSORS_INDEX.
 STATE_VALUES_OFFSET = HEADER_SIZE   # 16
 SENSORS_INDEX = 35
-STATE_VALUE_COUNT = SENSORS_INDEX + N_SENSORS   # 56
-STATE_FLAGS_OFFSET = HEADER_SIZE + 8 * STATE_VALUE_COUNT  # 464
+STATE_VALUE_COUNT = SENSORS_INDEX + N_SENSORS   # 59
+STATE_FLAGS_OFFSET = HEADER_SIZE + 8 * STATE_VALUE_COUNT  # 488
 _FRAME = struct.Struct("<Q")
 
 
@@ -389,7 +391,7 @@ def decode_state_reply(data: bytes, want_state: bool = True
     if ``want_state`` is False, without the true ``VehicleState`` (None in its place).
     None for any other well-formed datagram; LinkError (a ValueError) as ``decode``."""
     if len(data) == STATE_SIZE:
-        v = _unpack_state(data)   # any 468 bytes unpack; the header is v[0:4]
+        v = _unpack_state(data)   # any 492 bytes unpack; the header is v[0:4]
         if (v[0] == MAGIC and v[1] == VERSION and v[2] == MSG_STATE
                 and _all_finite(v[4:36])):  # else decode() says what is wrong
             frame = v[3]

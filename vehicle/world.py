@@ -80,6 +80,12 @@ WORLD_SPECS = (
     ParamSpec("SIM_GPS1_VERR_X", 0.0, 0.0, 100.0, "m/s", "GPS velocity error amplitude, north"),
     ParamSpec("SIM_GPS1_VERR_Y", 0.0, 0.0, 100.0, "m/s", "GPS velocity error amplitude, east"),
     ParamSpec("SIM_GPS1_VERR_Z", 0.0, 0.0, 100.0, "m/s", "GPS velocity error amplitude, down"),
+    ParamSpec("SIM_GPS1_ACC", 0.3, 0.0, 100.0, "m",
+              "the GPS's reported horizontal and vertical accuracy (hAcc, vAcc)"),
+    ParamSpec("SIM_GPS1_JAM", 0, 0, 1, "-",
+              "1: GPS jamming (ArduPilot's SIM_GPS::simulate_jamming: the fix lost for 1-6 s, "
+              "then a position wandering in 200 m steps and flickering satellites, fix, "
+              "velocity and accuracies)", I8),
     ParamSpec("SIM_MAG_RND", 0.0, 0.0, 10000.0, "mGauss", "compass noise amplitude (uniform)"),
     ParamSpec("SIM_OPOS_LAT", -35.363261, -90.0, 90.0, "deg",
               "latitude of the simulation's origin (fc-sim --home sets it)"),
@@ -94,7 +100,7 @@ N_WORLD = len(WORLD_SPECS)
  WP_GYR_RND, WP_GYR_BIAS, _, _, WP_ACC_RND, WP_ACC_BIAS, _, _, WP_DRIFT_SPEED, WP_DRIFT_TIME,
  WP_INS_THR_MIN, WP_BARO_RND, WP_BARO_DRIFT, WP_BARO_DISABLE, WP_BARO_GLITCH, WP_GPS_ENABLE,
  WP_GPS_LAG_MS, WP_GPS_HZ, WP_GPS_NUMSATS, WP_GPS_NOISE, WP_GPS_GLTCH, _, _, WP_GPS_VERR, _, _,
- WP_MAG_RND, WP_OPOS_LAT) = range(N_WORLD)
+ WP_GPS_ACC, WP_GPS_JAM, WP_MAG_RND, WP_OPOS_LAT) = range(N_WORLD)
 del _
 
 # The earth's magnetic field the simulated compass reads (and the estimator expects): at

@@ -42,8 +42,8 @@ from vehicle.sensor_layout import (GPS_FIX_3D, S_ACC, S_BARO_ALT, S_BARO_T, S_GP
 from fc.estimation.fusion import (M_SCR, fuse_baro, fuse_gps, fuse_mag, fuse_scalar,
                                   mag_heading, rot, set_quat)
 from fc.estimation.layout import (E_ACC_DT, E_ACC_F, E_ALIGN_T, E_ALIGNED, E_BA, E_BARO_T,
-                                  E_BG, E_COV, E_FAKE_E, E_FAKE_N, E_FAKE_T, E_GPS_T,
-                                  E_HAVE_POS, E_HGT_OK_T, E_HGT_REJ_T, E_HIST, E_HIST_HEAD,
+                                  E_BG, E_COV, E_FAKE_E, E_FAKE_N, E_FAKE_T, E_GPS_FAIL_T,
+                                  E_GPS_PASS_T, E_GPS_T, E_HAVE_POS, E_HGT_OK_T, E_HGT_REJ_T, E_HIST, E_HIST_HEAD,
                                   E_MAG_OK_T, E_MAG_T, E_OUT, E_P, E_POS_OK_T, E_POS_REJ_T,
                                   E_Q, E_SCR, E_SIZE, E_T, E_V, E_VEL_OK_T, E_VEL_REJ_T,
                                   HIST_N, HIST_STRIDE, NX, Q_ABIAS_NSE, Q_ACC_NSE, Q_DECL,
@@ -52,6 +52,7 @@ from fc.estimation.layout import (E_ACC_DT, E_ACC_F, E_ALIGN_T, E_ALIGNED, E_BA,
 
 FAKE_POS_DT_S = 0.2        # EKF3 fuses its constant position at 5 Hz (fuseFakePosition)
 FAKE_POS_NSE_M = 0.5       # before any GPS; after losing it EK3_NOAID_M_NSE
+NEVER_S = -1.0e9
 AID_LOST_S = 1.0           # no GPS position accepted this long: not aiding
 INIT_ATT_VAR = 0.1 ** 2    # rad², roll/pitch after the accelerometer's levelling
 INIT_YAW_VAR = 0.3 ** 2
@@ -70,6 +71,9 @@ def new_work() -> list:
     for k in (E_T, E_GPS_T, E_BARO_T, E_MAG_T, E_POS_OK_T, E_VEL_OK_T, E_HGT_OK_T,
               E_MAG_OK_T, E_POS_REJ_T, E_VEL_REJ_T, E_HGT_REJ_T, E_ALIGN_T):
         e[k] = -1.0
+    # no failed GPS check yet: the first reading that passes makes the GPS good (EKF3
+    # counts its start as a failure and waits 10 s of passes: docs/estimator.md)
+    e[E_GPS_FAIL_T] = e[E_GPS_PASS_T] = NEVER_S
     return e
 
 
@@ -215,7 +219,7 @@ def predict_covariance(e, q):
 
 @jitable
 def ekf_tick(e, q, s, t):
-    """One tick of the estimator on the readings s (vehicle.sensor_layout, float64[21])
+    """One tick of the estimator on the readings s (vehicle.sensor_layout, float64[N_SENSORS])
     at sample time t: align once, then strapdown with the IMU, the covariance at its
     rate, and every new reading fused. A repeated or out-of-order time only refreshes
     nothing; a gap over 0.1 s restarts the clock without integrating across it. Writes

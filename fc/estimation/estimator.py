@@ -132,7 +132,7 @@ class Estimator:
         if _isfinite(sum(raw)) or all(map(_isfinite, raw)):
             try:
                 o = self._tick(e, self._q, raw, t)
-            except TypeError:        # the compiled entry wants 21 floats: ints, a list
+            except TypeError:        # the compiled entry wants N_SENSORS floats: ints, a list
                 o = self._tick(e, self._q, tuple(map(float, raw)), float(t))
             self._out = o
             self.ran = True

@@ -8,19 +8,24 @@ import math
 
 from vehicle.frames import quat_to_euler, wrap_pi
 from vehicle.jit import jitable
-from vehicle.sensor_layout import (S_BARO_ALT, S_GPS_POS, S_GPS_T, S_GPS_VEL, S_MAG)
+from vehicle.sensor_layout import (S_BARO_ALT, S_GPS_HACC, S_GPS_POS, S_GPS_SACC, S_GPS_SATS,
+                                   S_GPS_T, S_GPS_VACC, S_GPS_VEL, S_MAG)
 
-from fc.estimation.layout import (E_BARO_T, E_COV, E_GPS_N, E_HAVE_POS, E_HGT_OK_T,
-                                  E_HGT_REJ_T, E_HIST, E_HIST_HEAD, E_MAG_OK_T, E_P,
-                                  E_POS_OK_T, E_POS_REJ_T, E_Q, E_R_HGT, E_R_MAG, E_R_POS,
-                                  E_R_VEL, E_RESETS, E_SCR, E_V, E_VEL_OK_T, E_VEL_REJ_T,
-                                  E_BA, E_BG, HIST_N, HIST_STRIDE, NX, Q_ALT, Q_DECL,
+from fc.estimation.layout import (E_BA, E_BARO_T, E_BG, E_COV, E_GPS_FAIL_T, E_GPS_GOOD,
+                                  E_GPS_N, E_GPS_PASS_T, E_HAVE_POS, E_HGT_OK_T, E_HGT_REJ_T,
+                                  E_HIST, E_HIST_HEAD, E_MAG_OK_T, E_P, E_POS_OK_T,
+                                  E_POS_REJ_T, E_Q, E_R_HGT, E_R_MAG, E_R_POS, E_R_VEL,
+                                  E_RESETS, E_SCR, E_V, E_VEL_OK_T, E_VEL_REJ_T, HIST_N,
+                                  HIST_STRIDE, NX, Q_ALT, Q_CHECK_SCALE, Q_DECL, Q_GPS_CHECK,
                                   Q_GPS_DELAY, Q_HGT_GATE, Q_HGT_RETRY_S, Q_MAG_GATE,
                                   Q_POS_GATE, Q_POSNE, Q_RETRY_S, Q_VEL_GATE, Q_VELD, Q_VELNE,
                                   Q_YAW, X_ATT, X_BA, X_BG, X_POS, X_VEL)
 
 BARO_TIMEOUT_S = 1.0       # no barometer reading this long: the GPS height instead
 GPS_HGT_NSE_SCALE = 1.5    # the GPS height's noise: this x EK3_POSNE_M_NSE
+GPS_GOOD_AFTER_S = 10.0    # EKF3: 10 s without a failed GPS check to be good,
+GPS_BAD_AFTER_S = 5.0      # 5 s without a passed one to be bad
+MAX_SACC_M_S, MAX_HACC_M = 50.0, 100.0   # EKF3's limits on the reported accuracies
 M_SCR = E_SCR + NX * NX    # M = A·P; A at E_SCR; P·Hᵀ at M_SCR + NX·NX
 PH_SCR = M_SCR + NX * NX
 
@@ -139,10 +144,66 @@ def reset_block(e, x0, n, var):
 
 
 @jitable
+def rejected_for(e, k, t):
+    """A reading rejected by its gate at t: how long (s) its kind has been rejected, from
+    the first rejection (kept in e[k]; -1 when the last was accepted)."""
+    if e[k] < 0.0:
+        e[k] = t
+    return t - e[k]
+
+
+@jitable
+def accepted(e, k_ok, k_rej, t):
+    """A reading of the kind whose acceptance time is e[k_ok] (rejection start e[k_rej])
+    passed its gate at t."""
+    e[k_ok] = t
+    e[k_rej] = -1.0
+
+
+@jitable
+def gps_quality(e, q, s, t):
+    """EKF3's GPS quality checks (calcGpsGoodToAlign) on a 3D-fix reading: EK3_GPS_CHECK's
+    satellites (>= 6), speed accuracy (<= 1 m/s), position accuracy (<= 5 m horizontal,
+    7.5 m vertical) and compass consistency (test ratio <= 1), thresholds scaled by
+    EK3_CHECK_SCALE and by 1.3 while the GPS is good; good after GPS_GOOD_AFTER_S without a
+    failed reading, bad after GPS_BAD_AFTER_S without a passed one (HDOP: the simulated
+    receiver's is always 1.21)."""
+    good = e[E_GPS_GOOD] != 0.0
+    scale = q[Q_CHECK_SCALE] * (1.3 if good else 1.0)
+    mask = int(q[Q_GPS_CHECK])
+    fail = ((mask & 1) != 0 and s[S_GPS_SATS] < 6.0) or (
+        (mask & 4) != 0 and s[S_GPS_SACC] > 1.0 * scale) or (
+        (mask & 8) != 0 and (s[S_GPS_HACC] > 5.0 * scale or s[S_GPS_VACC] > 7.5 * scale)) or (
+        (mask & 16) != 0 and e[E_R_MAG] > 1.0)
+    if fail:
+        e[E_GPS_FAIL_T] = t
+    else:
+        e[E_GPS_PASS_T] = t
+    if not good and t - e[E_GPS_FAIL_T] > GPS_GOOD_AFTER_S:
+        e[E_GPS_GOOD] = 1.0
+    elif good and t - e[E_GPS_PASS_T] > GPS_BAD_AFTER_S:
+        e[E_GPS_GOOD] = 0.0
+
+
+@jitable
+def reported_variance(nominal_var, acc, lo, hi, scaler):
+    """EKF3's measurement variance when the receiver reports an accuracy acc (> 0): acc
+    held within [lo, hi], squared; else the nominal; times the satellites' noise scale²."""
+    if acc > 0.0:
+        return (min(max(acc, lo), hi) * scaler) ** 2
+    return nominal_var * scaler * scaler
+
+
+@jitable
 def fuse_gps(e, q, s, t):
-    """GPS horizontal position and 3D velocity, against the state GPS1_DELAY_MS ago."""
+    """GPS horizontal position and 3D velocity, against the state GPS1_DELAY_MS ago;
+    only a GPS that passes the quality checks starts the position or resets it."""
+    gps_quality(e, q, s, t)
+    good = e[E_GPS_GOOD] != 0.0
     h = history_at(e, s[S_GPS_T] - q[Q_GPS_DELAY])
     if e[E_HAVE_POS] == 0.0:             # the first fix: the horizontal state from it
+        if not good:
+            return
         for j in range(2):
             e[E_P + j] = s[S_GPS_POS + j] + (e[E_P + j] - e[h + 1 + j])
         for j in range(3):
@@ -155,7 +216,11 @@ def fuse_gps(e, q, s, t):
         e[E_POS_OK_T] = e[E_VEL_OK_T] = t
         e[E_GPS_N] += 1.0
         return
-    # velocity: one test over the three axes, as EKF3 (velTestRatio)
+    # EKF3's gpsNoiseScaler: 1 with 6 satellites or more, 1.4 with 5, 2 with fewer
+    sats = s[S_GPS_SATS]
+    scaler = 1.0 if sats >= 6.0 else (1.4 if sats >= 5.0 else 2.0)
+    # velocity: one test over the three axes, as EKF3 (velTestRatio), on the nominal
+    # noise (a reported accuracy does not widen the gate); fused with the reported one
     r_ne, r_d = q[Q_VELNE] ** 2, q[Q_VELD] ** 2
     P = E_COV
     nu0 = s[S_GPS_VEL] - e[h + 4]
@@ -168,23 +233,21 @@ def fuse_gps(e, q, s, t):
     ratio = (nu0 * nu0 + nu1 * nu1 + nu2 * nu2) / (g * g * (s0 + s1 + s2))
     e[E_R_VEL] = ratio
     if ratio <= 1.0:
+        sacc = s[S_GPS_SACC]
+        rf_ne = reported_variance(r_ne, sacc, q[Q_VELNE], MAX_SACC_M_S, scaler)
+        rf_d = reported_variance(r_d, sacc, q[Q_VELD], MAX_SACC_M_S, scaler)
         for j in range(3):
             nu = s[S_GPS_VEL + j] - e[h + 4 + j]
-            fuse_scalar(e, X_VEL + j, 1.0, nu, r_d if j == 2 else r_ne)
-        e[E_VEL_OK_T] = t
-        e[E_VEL_REJ_T] = -1.0
-    else:
-        if e[E_VEL_REJ_T] < 0.0:
-            e[E_VEL_REJ_T] = t
-        if t - e[E_VEL_REJ_T] > q[Q_RETRY_S]:
-            for j in range(3):
-                e[E_V + j] = s[S_GPS_VEL + j] + (e[E_V + j] - e[h + 4 + j])
-            reset_block(e, X_VEL, 3, r_ne)
-            e[E_VEL_REJ_T] = -1.0
-            e[E_VEL_OK_T] = t
-            e[E_RESETS] += 1.0
-    # horizontal position (posTestRatio)
-    r_p = q[Q_POSNE] ** 2
+            fuse_scalar(e, X_VEL + j, 1.0, nu, rf_d if j == 2 else rf_ne)
+        accepted(e, E_VEL_OK_T, E_VEL_REJ_T, t)
+    elif rejected_for(e, E_VEL_REJ_T, t) > q[Q_RETRY_S] and good:
+        for j in range(3):
+            e[E_V + j] = s[S_GPS_VEL + j] + (e[E_V + j] - e[h + 4 + j])
+        reset_block(e, X_VEL, 3, r_ne)
+        accepted(e, E_VEL_OK_T, E_VEL_REJ_T, t)
+        e[E_RESETS] += 1.0
+    # horizontal position (posTestRatio), on the reported accuracy
+    r_p = reported_variance(q[Q_POSNE] ** 2, s[S_GPS_HACC], q[Q_POSNE], MAX_HACC_M, 1.0)
     h = history_at(e, s[S_GPS_T] - q[Q_GPS_DELAY])
     nu0 = s[S_GPS_POS] - e[h + 1]
     nu1 = s[S_GPS_POS + 1] - e[h + 2]
@@ -194,25 +257,23 @@ def fuse_gps(e, q, s, t):
     ratio = (nu0 * nu0 + nu1 * nu1) / (g * g * (s0 + s1))
     e[E_R_POS] = ratio
     if ratio <= 1.0:
-        fuse_scalar(e, X_POS, 1.0, nu0, r_p)
-        fuse_scalar(e, X_POS + 1, 1.0, s[S_GPS_POS + 1] - e[h + 2], r_p)
-        e[E_POS_OK_T] = t
-        e[E_POS_REJ_T] = -1.0
-    else:
-        if e[E_POS_REJ_T] < 0.0:
-            e[E_POS_REJ_T] = t
-        if t - e[E_POS_REJ_T] > q[Q_RETRY_S]:      # EKF3: reset to the GPS after the retry time
-            for j in range(2):
-                e[E_P + j] = s[S_GPS_POS + j] + (e[E_P + j] - e[h + 1 + j])
-            reset_block(e, X_POS, 2, r_p)
-            for m in range(HIST_N):
-                e[E_HIST + m * HIST_STRIDE] = -1.0
-            e[E_POS_REJ_T] = -1.0
-            e[E_POS_OK_T] = t
-            e[E_RESETS] += 1.0
+        rf_p = r_p * scaler * scaler
+        fuse_scalar(e, X_POS, 1.0, nu0, rf_p)
+        fuse_scalar(e, X_POS + 1, 1.0, s[S_GPS_POS + 1] - e[h + 2], rf_p)
+        accepted(e, E_POS_OK_T, E_POS_REJ_T, t)
+    elif rejected_for(e, E_POS_REJ_T, t) > q[Q_RETRY_S] and good:
+        # EKF3: reset to the GPS after the retry time, if the GPS passes its checks
+        for j in range(2):
+            e[E_P + j] = s[S_GPS_POS + j] + (e[E_P + j] - e[h + 1 + j])
+        reset_block(e, X_POS, 2, r_p)
+        for m in range(HIST_N):
+            e[E_HIST + m * HIST_STRIDE] = -1.0
+        accepted(e, E_POS_OK_T, E_POS_REJ_T, t)
+        e[E_RESETS] += 1.0
     e[E_GPS_N] += 1.0
     if t - e[E_BARO_T] > BARO_TIMEOUT_S:      # no barometer: the GPS height (EKF3's fallback)
-        r_h = (GPS_HGT_NSE_SCALE * q[Q_POSNE]) ** 2
+        lo = GPS_HGT_NSE_SCALE * q[Q_POSNE]
+        r_h = reported_variance(lo * lo, s[S_GPS_VACC], lo, MAX_HACC_M, 1.0)
         nu = -s[S_GPS_POS + 2] + e[h + 3]
         sv = e[P + (X_POS + 2) * (NX + 1)] + r_h
         g = q[Q_HGT_GATE]
@@ -234,17 +295,12 @@ def fuse_baro(e, q, s, t):
     e[E_R_HGT] = ratio
     if ratio <= 1.0:
         fuse_scalar(e, X_POS + 2, -1.0, nu, r)
-        e[E_HGT_OK_T] = t
-        e[E_HGT_REJ_T] = -1.0
-    else:
-        if e[E_HGT_REJ_T] < 0.0:
-            e[E_HGT_REJ_T] = t
-        if t - e[E_HGT_REJ_T] > q[Q_HGT_RETRY_S]:
-            e[E_P + 2] = -s[S_BARO_ALT]
-            reset_block(e, X_POS + 2, 1, r)
-            e[E_HGT_REJ_T] = -1.0
-            e[E_HGT_OK_T] = t
-            e[E_RESETS] += 1.0
+        accepted(e, E_HGT_OK_T, E_HGT_REJ_T, t)
+    elif rejected_for(e, E_HGT_REJ_T, t) > q[Q_HGT_RETRY_S]:
+        e[E_P + 2] = -s[S_BARO_ALT]
+        reset_block(e, X_POS + 2, 1, r)
+        accepted(e, E_HGT_OK_T, E_HGT_REJ_T, t)
+        e[E_RESETS] += 1.0
 
 
 @jitable

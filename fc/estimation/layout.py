@@ -24,7 +24,9 @@ E_FAKE_T = E_T + 18          # next constant-position fusion (no GPS yet)
 E_GPS_N = E_T + 19           # GPS readings fused
 E_RESETS = E_T + 20          # position/velocity/height resets to the sensors
 E_FAKE_N, E_FAKE_E = E_T + 21, E_T + 22   # the position held while not aiding
-E_OUT = E_T + 23             # roll, pitch, yaw, gyro - bias (3), accel - bias (3), p (3), v (3)
+E_GPS_GOOD = E_T + 23        # 1.0: the GPS passes EKF3's quality checks (gpsGoodToAlign)
+E_GPS_FAIL_T, E_GPS_PASS_T = E_T + 24, E_T + 25   # the last reading that failed / passed
+E_OUT = E_T + 26             # roll, pitch, yaw, gyro - bias (3), accel - bias (3), p (3), v (3)
 N_OUT = 15
 E_HIST_HEAD = E_OUT + N_OUT
 E_HIST = E_HIST_HEAD + 1     # HIST_N x (t, pn, pe, pd, vn, ve, vd) at the prediction rate
@@ -35,5 +37,5 @@ E_SIZE = E_SCR + 2 * NX * NX + NX
 # the packed parameters (EK3_* and GPS1_DELAY_MS, from fc.estimation.estimator)
 (Q_GYRO_NSE, Q_ACC_NSE, Q_GBIAS_NSE, Q_ABIAS_NSE, Q_POSNE, Q_VELNE, Q_VELD, Q_ALT, Q_YAW,
  Q_POS_GATE, Q_VEL_GATE, Q_HGT_GATE, Q_MAG_GATE, Q_GPS_DELAY, Q_G, Q_DECL, Q_PREDICT_DT,
- Q_RETRY_S, Q_HGT_RETRY_S, Q_NOAID) = range(20)
-N_Q = 20
+ Q_RETRY_S, Q_HGT_RETRY_S, Q_NOAID, Q_CHECK_SCALE, Q_GPS_CHECK) = range(22)
+N_Q = 22

@@ -11,7 +11,8 @@ from vehicle.world import MAG_DECLINATION_DEG, MAG_INCLINATION_DEG, MAG_INTENSIT
 from fc.estimation.layout import (N_Q, Q_ABIAS_NSE, Q_ACC_NSE, Q_ALT, Q_DECL, Q_G,
                                   Q_GBIAS_NSE, Q_GPS_DELAY, Q_GYRO_NSE, Q_HGT_GATE,
                                   Q_HGT_RETRY_S, Q_MAG_GATE, Q_POS_GATE, Q_POSNE, Q_PREDICT_DT,
-                                  Q_NOAID, Q_RETRY_S, Q_VEL_GATE, Q_VELD, Q_VELNE, Q_YAW)
+                                  Q_NOAID, Q_RETRY_S, Q_VEL_GATE, Q_VELD, Q_VELNE, Q_YAW,
+                                  Q_CHECK_SCALE, Q_GPS_CHECK)
 
 AHRS_EKF3, AHRS_SITL = 3, 10        # AHRS_EKF_TYPE: ArduPilot's EKF3, SITL's ideal AHRS
 EKF_SPECS = (
@@ -38,6 +39,13 @@ EKF_SPECS = (
               "height innovation gate, standard deviations x 100", I16),
     ParamSpec("EK3_MAG_I_GATE", 300, 100, 1000, "-",
               "magnetometer innovation gate, standard deviations x 100", I16),
+    ParamSpec("EK3_GPS_CHECK", 31, 0, 255, "-",
+              "GPS quality checks before the GPS is used (bitmask: 1 satellites >= 6, 2 HDOP "
+              "<= 2.5, 4 speed accuracy <= 1 m/s, 8 position accuracy <= 5 m horizontal and "
+              "7.5 m vertical, 16 compass consistent; 32, 64, 128 ArduPilot's on-ground "
+              "drift and speed checks, not made here)", I16),
+    ParamSpec("EK3_CHECK_SCALE", 100, 50, 200, "%",
+              "scale of the GPS quality checks' thresholds", I16),
     ParamSpec("GPS1_DELAY_MS", 0, 0, 250, "ms",
               "GPS delay (0: the receiver's own, 120 ms for a u-blox M8)", I16),
     ParamSpec("EK3_DRAG_MCOEF", 0.15, 0.0, 1.0, "1/s",
@@ -80,4 +88,6 @@ def pack(get, gravity_m_s2: float) -> list:
     q[Q_RETRY_S] = GPS_RETRY_S
     q[Q_HGT_RETRY_S] = HGT_RETRY_S
     q[Q_NOAID] = get("EK3_NOAID_M_NSE")
+    q[Q_CHECK_SCALE] = get("EK3_CHECK_SCALE") / 100.0
+    q[Q_GPS_CHECK] = float(get("EK3_GPS_CHECK"))
     return q

@@ -11,14 +11,16 @@ from scipy.spatial.transform import Rotation
 
 from fc.estimation import ekf
 from fc.estimation.estimator import Estimator
-from fc.estimation.fusion import rot
-from fc.estimation.layout import (E_ACC_DT, E_ACC_F, E_BG, E_COV, E_OUT, E_P, E_R_POS, E_T,
-                                  NX, Q_ABIAS_NSE, Q_ACC_NSE, Q_GBIAS_NSE, Q_GYRO_NSE)
+from fc.estimation.fusion import reported_variance, rot
+from fc.estimation.layout import (E_ACC_DT, E_ACC_F, E_BG, E_COV, E_GPS_GOOD, E_HAVE_POS,
+                                  E_OUT, E_P, E_R_POS, E_RESETS, E_T, NX, Q_ABIAS_NSE,
+                                  Q_ACC_NSE, Q_GBIAS_NSE, Q_GYRO_NSE)
 from fc.estimation.params import pack
 from fc.params import ParamStore
 from sitl.sensor_models import MAG_D, MAG_E, MAG_N
 from vehicle.sensor_layout import (N_SENSORS, S_ACC, S_BARO_ALT, S_BARO_T, S_GPS_FIX,
-                                   S_GPS_POS, S_GPS_SATS, S_GPS_T, S_GYRO, S_MAG, S_MAG_T)
+                                   S_GPS_HACC, S_GPS_POS, S_GPS_SACC, S_GPS_SATS, S_GPS_T,
+                                   S_GPS_VACC, S_GYRO, S_MAG, S_MAG_T)
 from vehicle.types import SensorSample
 
 G = 9.80665
@@ -26,7 +28,7 @@ DT = 0.002
 
 
 def reading(t, euler=(0.0, 0.0, 0.0), pos=(0.0, 0.0, -5.0), gyro_bias=(0.0, 0.0, 0.0),
-            gps_pos=None):
+            gps_pos=None, sats=10.0, hacc=0.3, sacc=0.0):
     """The sensors of a vehicle at rest at ``pos`` with attitude ``euler`` at time t: IMU now,
     barometer at 50 Hz, GPS at 5 Hz (no lag: at rest), compass at 100 Hz."""
     r = Rotation.from_euler("ZYX", euler[::-1]).as_matrix()        # R_nb
@@ -36,7 +38,8 @@ def reading(t, euler=(0.0, 0.0, 0.0), pos=(0.0, 0.0, -5.0), gyro_bias=(0.0, 0.0,
     s[S_BARO_T], s[S_BARO_ALT] = math.floor(t / 0.02 + 1e-9) * 0.02, -pos[2]
     s[S_GPS_T] = math.floor(t / 0.2 + 1e-9) * 0.2
     s[S_GPS_POS:S_GPS_POS + 3] = list(gps_pos if gps_pos is not None else pos)
-    s[S_GPS_SATS], s[S_GPS_FIX] = 10.0, 3.0
+    s[S_GPS_SATS], s[S_GPS_FIX] = sats, 3.0
+    s[S_GPS_HACC], s[S_GPS_VACC], s[S_GPS_SACC] = hacc, hacc, sacc
     s[S_MAG_T] = math.floor(t / 0.01 + 1e-9) * 0.01
     s[S_MAG:S_MAG + 3] = list(r.T @ (MAG_N, MAG_E, MAG_D))
     return s
@@ -101,6 +104,37 @@ def test_a_gps_jump_beyond_the_gate_is_rejected():
     e, _ = run(1.0, q=q, e=e, t0=5.0, gps_pos=(20.0, 0.0, -5.0))
     assert e[E_R_POS] > 1.0                              # the test ratio: rejected
     assert abs(e[E_P]) < 0.05                            # the estimate did not move
+
+
+def test_the_gps_is_first_used_after_10_s_of_passed_quality_checks():
+    """EKF3's calcGpsGoodToAlign: 4 satellites fail EK3_GPS_CHECK; once 10 of them, 10 s
+    without a failed reading before the GPS is good and gives the position."""
+    e, q = run(3.0, sats=4.0)
+    assert e[E_HAVE_POS] == 0.0 and e[E_GPS_GOOD] == 0.0
+    e, _ = run(9.6, q=q, e=e, t0=3.0)
+    assert e[E_HAVE_POS] == 0.0 and e[E_GPS_GOOD] == 0.0       # 9.6 s of passes
+    e, _ = run(0.8, q=q, e=e, t0=12.6)
+    assert e[E_HAVE_POS] == 1.0 and e[E_GPS_GOOD] == 1.0
+
+
+def test_a_rejected_gps_resets_the_position_only_if_it_passes_its_checks():
+    """After EKF3's 10 s of rejected positions the state is reset to the GPS, unless the
+    GPS fails its quality checks (here a speed accuracy of 5 m/s, limit 1 m/s, for more
+    than 5 s: not good): a jammed receiver does not drag the estimate away."""
+    for sacc, resets in ((0.0, 1.0), (5.0, 0.0)):
+        e, q = run(5.0)
+        e, _ = run(12.0, q=q, e=e, t0=5.0, gps_pos=(40.0, 0.0, -5.0), sacc=sacc)
+        assert e[E_GPS_GOOD] == (1.0 if sacc == 0.0 else 0.0)
+        assert e[E_RESETS] == resets, sacc
+        assert abs(e[E_P] - (40.0 if resets else 0.0)) < 1.0
+
+
+def test_reported_accuracies_set_the_measurement_noise_as_ekf3():
+    # EKF3: sq(constrain(accuracy, EK3_*_M_NSE, limit)) x gpsNoiseScaler²; 0: not reported
+    assert reported_variance(0.25, 0.3, 0.5, 100.0, 1.0) == 0.25      # floored at 0.5 m
+    assert reported_variance(0.25, 3.0, 0.5, 100.0, 1.0) == 9.0
+    assert reported_variance(0.25, 300.0, 0.5, 100.0, 1.0) == 1.0e4   # capped at 100 m
+    assert reported_variance(0.09, 0.0, 0.3, 50.0, 2.0) == pytest.approx(0.36)   # 4 sats
 
 
 def test_a_non_finite_reading_is_not_used_and_the_estimate_holds():

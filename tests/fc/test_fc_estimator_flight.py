@@ -1,7 +1,7 @@
 """The flight controller on its onboard estimator (the default, AHRS_EKF_TYPE 3), in closed
 loop with the plant's sensors (fcsim.estimator_flights): accuracy against the truth,
-pre-arm, and the reactions to GPS and barometer faults set by SIM_* parameter while
-flying, as ArduPilot's tests set them."""
+pre-arm, and the reactions to GPS (loss, glitch, jamming) and barometer faults set by
+SIM_* parameter while flying, as ArduPilot's tests set them."""
 from __future__ import annotations
 
 import math
@@ -54,6 +54,21 @@ def test_gps_glitch_of_20_m_is_rejected_by_the_gate_then_cleared():
     assert max(math.hypot(r[1], r[2]) for r in f.rows if r[0] > 10.0) < 1.0   # no fly-away
     assert f.fc.estimator.status().resets == 0
     assert "EKF Failsafe: changed to LAND Mode" not in f.pilot.texts
+
+
+def test_gps_jamming_in_guided_is_an_ekf_failsafe_land_and_no_fly_away():
+    """SIM_GPS1_JAM 1 for 20 s of a hover: the jammed positions (held, then 200 m steps)
+    fail the gate, the filter dead-reckons, the variances grow into the EKF failsafe and
+    it lands where it was; the jammed GPS never resets the estimate (it fails its checks)."""
+    f = fly([(1.5, arm_when_ready), (10.0, set_param("SIM_GPS1_JAM", 1)),
+             (30.0, set_param("SIM_GPS1_JAM", 0))], 40.0)
+    assert "GPS Glitch or Compass error" in f.pilot.texts
+    assert "EKF Failsafe: changed to LAND Mode" in f.pilot.texts
+    land_t = next(r[0] for r in f.rows if r[0] > 10.0 and r[MODE] == FlightMode.LAND)
+    assert 12.0 < land_t < 30.0
+    assert max(math.hypot(r[1], r[2]) for r in f.rows) < 3.0   # truth: no fly-away
+    assert f.fc.estimator.status().resets == 0
+    assert not f.fc.commander.armed and abs(f.rows[-1][3]) < 0.05   # landed, disarmed
 
 
 def test_baro_failure_is_announced_and_the_height_held_on_gps():

@@ -1,7 +1,8 @@
 """fc-sim on its estimator, seen by a pymavlink ground station over UDP: the sensor and
 estimator messages ArduCopter sends (GPS_RAW_INT, SCALED_PRESSURE, RAW_IMU, SIMSTATE,
 EKF_STATUS_REPORT at the EXTRA3 rate it is asked for), and the GPS switched off by
-PARAM_SET SIM_GPS1_ENABLE 0 while flying: fix lost, EKF failsafe, LAND, disarmed."""
+PARAM_SET SIM_GPS1_ENABLE 0 while flying: fix lost, EKF failsafe, LAND, disarmed; then
+SIM_GPS1_JAM 1 on the ground, checked as ArduPilot's own Rover.JammingSimulation checks it."""
 import math
 import time
 
@@ -43,6 +44,7 @@ def test_sensor_and_estimator_messages_then_gps_loss_lands(sitl_factory):
     assert 3.4 < rate < 4.6, rate
     gps = wait_for(m, lambda g: True, "GPS_RAW_INT", 10)
     assert gps.fix_type == 3 and gps.satellites_visible == 10 and gps.eph == 121
+    assert gps.h_acc == gps.v_acc == 300 and gps.vel_acc == 0      # SIM_GPS1_ACC 0.3 m
     assert abs(gps.lat * 1e-7 + 35.363261) < 1e-5 and abs(gps.lon * 1e-7 - 149.16523) < 1e-5
     press = wait_for(m, lambda p: True, "SCALED_PRESSURE", 10)
     assert 940.0 < press.press_abs < 948.0         # ISA at 584 m AMSL: 944 hPa
@@ -68,3 +70,25 @@ def test_sensor_and_estimator_messages_then_gps_loss_lands(sitl_factory):
     assert not ekf.flags & MAV.EKF_POS_HORIZ_ABS
     wait_for(m, lambda h: not h.base_mode & MAV.MAV_MODE_FLAG_SAFETY_ARMED, "HEARTBEAT", 60)
     assert time.time() - t0 < 60
+    # on the ground, the GPS back and jammed: ArduPilot's Rover.JammingSimulation, as written
+    m.mav.param_set_send(m.target_system, m.target_component, b"SIM_GPS1_ENABLE", 1.0,
+                         MAV.MAV_PARAM_TYPE_INT8)
+    start = wait_for(m, lambda g: g.fix_type == 3, "GPS_RAW_INT", 10)
+    m.mav.param_set_send(m.target_system, m.target_component, b"SIM_GPS1_JAM", 1.0,
+                         MAV.MAV_PARAM_TYPE_INT8)
+    need = {"v_acc": 50000, "h_acc": 50000, "vel_acc": 1000, "vel": 10000}
+    low_sats = bad_loc = False
+    t0 = time.time()
+    while need or not (low_sats and bad_loc):
+        assert time.time() - t0 < 60, (need, low_sats, bad_loc)
+        g = wait_for(m, lambda g: True, "GPS_RAW_INT", 5)
+        need = {k: v for k, v in need.items() if getattr(g, k) <= v}
+        low_sats |= g.satellites_visible < 6
+        bad_loc |= g.fix_type >= 3 and _distance_m(start, g) > 100.0
+
+
+def _distance_m(a, b):
+    dn = (b.lat - a.lat) * 1e-7 * math.pi / 180.0 * 6378137.0
+    de = ((b.lon - a.lon) * 1e-7 * math.pi / 180.0 * 6378137.0
+          * math.cos(a.lat * 1e-7 * math.pi / 180.0))
+    return math.hypot(dn, de)

@@ -11,8 +11,9 @@ from scipy.spatial.transform import Rotation
 from sitl import Plant
 from sitl.sensor_models import (GYRO_FLOOR_RAD_S, MAG_D, MAG_E, MAG_N, N_SENS_STATE, SS_OUT,
                                 gyro_drift, init_sensors, sensor_step)
-from vehicle.sensor_layout import (S_ACC, S_BARO_ALT, S_BARO_T, S_GPS_FIX, S_GPS_POS,
-                                   S_GPS_SATS, S_GPS_T, S_GPS_VEL, S_GYRO, S_MAG, S_MAG_T)
+from vehicle.sensor_layout import (S_ACC, S_BARO_ALT, S_BARO_T, S_GPS_FIX, S_GPS_HACC,
+                                   S_GPS_POS, S_GPS_SACC, S_GPS_SATS, S_GPS_T, S_GPS_VACC,
+                                   S_GPS_VEL, S_GYRO, S_MAG, S_MAG_T)
 from vehicle.plant_link import sensors_of
 from vehicle.types import VehicleState
 from vehicle.world import WORLD_DEFAULTS, WORLD_PARAMS
@@ -115,6 +116,56 @@ def test_gps_off_and_baro_off_stop_their_readings():
     assert set(out[:, S_GPS_SATS]) == {0.0} and set(out[:, S_BARO_T]) == {-1.0}
     baro = fly(world(SIM_BARO_GLITCH=-7.5, SIM_BARO_RND=0.0, SIM_BARO_DRIFT=0.5), 2.0)
     assert baro[-1, S_BARO_ALT] == pytest.approx(10.0 - 7.5 + 0.5 * 2.0, abs=1e-9)
+
+
+def test_gps_reports_sim_gps1_acc_and_the_velocity_error_as_its_accuracies():
+    out = fly(world(SIM_GPS1_ACC=0.7, SIM_GPS1_VERR_X=0.3, SIM_GPS1_VERR_Y=0.4), 1.0)
+    assert out[-1, S_GPS_HACC] == out[-1, S_GPS_VACC] == 0.7
+    assert out[-1, S_GPS_SACC] == pytest.approx(0.5)
+    off = fly(world(SIM_GPS1_ENABLE=0), 0.5)
+    assert off[-1, S_GPS_HACC] == off[-1, S_GPS_SACC] == 0.0
+
+
+def gps_readings(out):
+    """The rows at which a new GPS reading was output."""
+    t = out[:, S_GPS_T]
+    return out[np.r_[True, t[1:] != t[:-1]] & (t >= 0.0)]
+
+
+def test_gps_jamming_is_arduPilots_simulate_jamming():
+    """SIM_GPS1_JAM 1 (ArduPilot's SIM_GPS::simulate_jamming, whose autotest
+    Rover.JammingSimulation asks GPS_RAW_INT for the same): no fix (3 satellites, as a
+    u-blox without a lock reports) for 1-6 s, then a position held and moved in steps of
+    up to 200 m, and single readings with few satellites, no lock, a velocity up to 400
+    m/s and accuracies up to 300 m and 50 m/s; the true readings again when it stops."""
+    p = world(SIM_GPS1_JAM=1, SIM_GPS1_HZ=10, SIM_GPS1_LAG_MS=0)
+    g = gps_readings(fly(p, 40.0, seed=3))
+    assert len(g) == pytest.approx(400, abs=2)
+    t = g[:, S_GPS_T]
+    lost = t[g[:, S_GPS_FIX] == 1.0]
+    first_fix = t[g[:, S_GPS_FIX] == 3.0][0]
+    assert 1.0 <= first_fix <= 6.2 and set(g[t < first_fix, S_GPS_SATS]) == {3.0}
+    assert len(lost[lost > first_fix]) > 5                # the lock flickers afterwards
+    later = g[t > first_fix]
+    assert set(later[:, S_GPS_SATS]) - {10.0} and later[:, S_GPS_SATS].min() >= 2.0
+    assert np.abs(later[:, S_GPS_VEL:S_GPS_VEL + 3]).max() > 100.0
+    assert np.abs(later[:, S_GPS_VEL:S_GPS_VEL + 3]).max() <= 400.0
+    assert later[:, S_GPS_HACC].max() > 50.0 and later[:, S_GPS_HACC].max() <= 300.0
+    assert later[:, S_GPS_VACC].max() > 50.0 and 1.0 < later[:, S_GPS_SACC].max() <= 50.0
+    assert (np.median(later[:, S_GPS_VEL:S_GPS_VEL + 3], axis=0) == 0.0).all()  # mostly true
+    steps = np.hypot(*np.diff(later[:, S_GPS_POS:S_GPS_POS + 2], axis=0).T)
+    assert 0.0 < steps.max() <= 200.0 * math.sqrt(2) and (steps == 0.0).mean() > 0.5
+    assert np.hypot(*later[-1, S_GPS_POS:S_GPS_POS + 2]) > 20.0   # it wandered away
+    assert (gps_readings(fly(p, 40.0, seed=3)) == g).all()         # seeded
+    # switched off, the next reading is the truth again
+    w = [0.0] * N_SENS_STATE
+    init_sensors(w, 0, 3)
+    for k in range(1, 5001):
+        sensor_step(w, 0, p if k <= 4000 else world(SIM_GPS1_HZ=10, SIM_GPS1_LAG_MS=0),
+                    0, k * DT, truth(k * DT), 0, 0.0, 0.0, -9.80665, 0.5)
+    o = w[SS_OUT:]
+    assert o[S_GPS_FIX] == 3.0 and o[S_GPS_SATS] == 10.0 and o[S_GPS_HACC] == 0.3
+    assert o[S_GPS_POS:S_GPS_POS + 3] == [0.0, 0.0, -10.0]
 
 
 def test_compass_reads_the_field_rotated_into_the_body():

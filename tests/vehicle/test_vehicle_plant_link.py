@@ -46,8 +46,8 @@ def test_state_round_trip(frame, t, pos, vel, eul, rates, rotor, on_ground,
     state = VehicleState(t, pos, vel, eul, rates, rotor, on_ground)
     sample = SensorSample(t, s_pos, s_vel, s_eul, s_gyro, s_acc, rotor, on_ground, *batt)
     data = encode_state(frame, state, sample)
-    assert VERSION == 4
-    assert len(data) == STATE_SIZE == struct.calcsize(STATE) == 468
+    assert VERSION == 5
+    assert len(data) == STATE_SIZE == struct.calcsize(STATE) == 492
     msg = decode(data)
     assert msg == StateFrame(frame, state, sample)
     # bit-exact, including the sign of zero
@@ -66,16 +66,16 @@ def test_state_field_order_matches_the_spec():
     data = encode_state(9, state, sample)
     v = struct.unpack(STATE, data)
     assert v[:4] == (MAGIC, VERSION, 2, 9)
-    assert v[4:39] == tuple(float(i) for i in range(1, 36)) and v[60] == 1
+    assert v[4:39] == tuple(float(i) for i in range(1, 36)) and v[63] == 1
     # the battery fields at the documented offsets 272, 280, 288; no raw sensors: NaN
-    # from 296; flags at 464
+    # from 296; flags at 488
     assert struct.unpack_from("<3d", data, 272) == (33.0, 34.0, 35.0)
-    assert all(math.isnan(x) for x in struct.unpack_from("<21d", data, 296))
-    assert struct.unpack_from("<I", data, 464) == (1,)
-    raw = tuple(100.0 + i for i in range(21))
+    assert all(math.isnan(x) for x in struct.unpack_from("<24d", data, 296))
+    assert struct.unpack_from("<I", data, 488) == (1,)
+    raw = tuple(100.0 + i for i in range(24))
     with_raw = replace(sample, sensors=raw)
     data = encode_state(9, state, with_raw)
-    assert struct.unpack_from("<21d", data, 296) == raw
+    assert struct.unpack_from("<24d", data, 296) == raw
     assert decode(data).sample == with_raw and decode(data).sample.sensors == raw
 
 
@@ -110,15 +110,16 @@ def test_hello_and_bye():
     (_servo_raw(0.002, (1.0,) * 4, version=1), "version mismatch"),
     (_servo_raw(0.002, (1.0,) * 4, version=2), "version mismatch"),   # a v2 peer (no WORLD)
     (_servo_raw(0.002, (1.0,) * 4, version=3), "version mismatch"),   # a v3 peer (no sensors)
-    (_servo_raw(0.002, (1.0,) * 4, version=5), "version mismatch"),
+    (_servo_raw(0.002, (1.0,) * 4, version=4), "version mismatch"),   # a v4 peer (no accuracies)
+    (_servo_raw(0.002, (1.0,) * 4, version=6), "version mismatch"),
     (_servo_raw(0.002, (1.0,) * 4, msg_type=4), "unknown"),
     (_servo_raw(0.002, (1.0,) * 4, msg_type=99), "unknown"),
     (_servo_raw(0.002, (1.0,) * 4)[:-1], "60 bytes"),
     (_servo_raw(0.002, (1.0,) * 4) + b"\0", "60 bytes"),
-    (_servo_raw(0.002, (1.0,) * 4, msg_type=2), "468 bytes"),  # a SERVO-sized STATE
-    (struct.pack(STATE_V1, MAGIC, VERSION, 2, 4, *([0.0] * 32), 0), "468 bytes"),  # v1 size, this header
+    (_servo_raw(0.002, (1.0,) * 4, msg_type=2), "492 bytes"),  # a SERVO-sized STATE
+    (struct.pack(STATE_V1, MAGIC, VERSION, 2, 4, *([0.0] * 32), 0), "492 bytes"),  # v1 size, this header
     (struct.pack("<IHHQ" + "d" * 35 + "I", MAGIC, VERSION, 2, 4, *([0.0] * 35), 0),
-     "468 bytes"),                                              # v3 size, this header
+     "492 bytes"),                                              # v3 size, this header
     (struct.pack(HEADER, MAGIC, VERSION, 3, 0) + b"\0", "HELLO"),
     (struct.pack(HEADER, MAGIC, VERSION, 5, 0)[:-1], "shorter"),
 ])
@@ -188,7 +189,7 @@ def test_decode_state_reply_of_other_datagrams():
     for bad, match in ((struct.pack("<I", 0x12345678) + good[4:], "magic"),
                        (good[:4] + struct.pack("<H", 1) + good[6:], "version mismatch"),
                        (good[:6] + struct.pack("<H", 9) + good[8:], "unknown"),
-                       (good[:-1], "468 bytes")):
+                       (good[:-1], "492 bytes")):
         with pytest.raises(LinkError, match=match):
             decode_state_reply(bad)
 
