@@ -88,11 +88,12 @@ class Flight:
 
 
 def fly(actions, duration_s: float, seed: int = 1, backend: str = "auto",
-        plant_airframe: Airframe | None = None, **params: float) -> Flight:
+        plant_airframe: Airframe | None = None, extra=None, **params: float) -> Flight:
     """Fly ``actions`` for ``duration_s`` of simulated time with the default parameters
     (``params`` on top: SIM_* for the world, AHRS_EKF_TYPE, ...); the controller believes
     Table 3-1, the plant flies ``plant_airframe`` (default: fc-sim's, with rotor drag).
-    Every tick's true and estimated state, the mode and the arming go into rows."""
+    Every tick's true and estimated state, the mode and the arming go into rows, then
+    ``extra(fc)``'s tuple if given."""
     plant_af = plant_airframe or load_airframe(DEFAULT_PLANT_AIRFRAME_FILE)
     fc = FlightController(ParamStore(overrides=params), THESIS_AIRFRAME, backend=backend)
     port = InProcessPlantPort(Plant("rigid_body", plant_af, backend=backend, seed=seed))
@@ -103,6 +104,6 @@ def fly(actions, duration_s: float, seed: int = 1, backend: str = "auto",
         est = fc.last_sample
         rows.append((t, *state.pos_ned_m, *state.vel_ned_m_s, *state.euler_rad,
                      *est.pos_ned_m, *est.vel_ned_m_s, *est.euler_rad, fc.commander.mode,
-                     fc.commander.armed))
+                     fc.commander.armed, *(extra(fc) if extra is not None else ())))
     FlightLoop(fc, port, [flight.pilot], speedup=0, on_tick=on_tick).run(duration_s)
     return flight

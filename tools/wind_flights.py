@@ -186,7 +186,9 @@ def main(speed: float, turb: float, out: str) -> None:
               "plant step), calm air. Hover: set while hovering at 10 m; the tilt is over the "
               "60 s from the set (the transient included), the position error over the last "
               "40 s. Square: set before arming. ABS_ADAPT 0 flies the same gains with the "
-              "estimates frozen at zero.", "",
+              "estimates frozen at zero. The two rows agree to the centimetre and the "
+              "tenth of a degree: why, with the attitude error and the estimates over "
+              "time, in docs/results/adaptation.md.", "",
               "| ABS_ADAPT | hover: position error RMS | max | tilt RMS | tilt max | "
               "square: corners reached | cross-track RMS | max | ended |",
               "|---|---|---|---|---|---|---|---|---|"]

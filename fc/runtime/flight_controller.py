@@ -26,7 +26,7 @@ from fc.flight.demands import (NO_FEEDBACK, ControlFeedback, Demand, FlyAttitude
 from fc.laws import tick as laws
 from fc.laws.controller import FlightMemory, initial_memory, memory_from_state, memory_to_state
 from fc.laws.estimates import AdaptiveEstimates
-from fc.laws.layout import P_MASS, S_ALT, S_PITCH, S_ROLL
+from fc.laws.layout import P_MASS, S_ALT, S_PITCH, S_ROLL, S_TGT
 from fc.params import ParamStore, controller_gains
 from fc.status import FlightStatus, LoopTiming, SystemStatus
 from mixer import Mixer
@@ -216,11 +216,19 @@ class FlightController:
             memory_to_state(mem, self._state)
             self._mem_src = _MEM_ARRAYS
 
-    def _estimates(self) -> AdaptiveEstimates:
+    def estimates(self) -> AdaptiveEstimates:
         """memory.estimates without building the whole memory (status, every few ticks)."""
         if self._mem_src == _MEM_ARRAYS:
             return AdaptiveEstimates(*(float(x) for x in self._state[:5]))
         return AdaptiveEstimates()
+
+    def shaped_targets(self) -> tuple[float, float, float, float]:
+        """The shaped targets the laws tracked on the last flying tick: altitude (m up),
+        roll, pitch, yaw (rad); zeros before the first (for logging and figures)."""
+        if self._mem_src != _MEM_ARRAYS:
+            return (0.0, 0.0, 0.0, 0.0)
+        S = self._state
+        return tuple(float(S[S_TGT + 3 * j]) for j in range(4))
 
     def _idle_speed(self) -> float:
         """Armed idle rotor speed (MOT_SPIN_ARM), recomputed only when the store changed."""
@@ -365,7 +373,7 @@ class FlightController:
             motor_omega_rad_s=cmd.omega_rad_s, limits=cmd.limits, prearm_ok=ok,
             prearm_reason=reason, plant_link_ok=plant_link_ok,
             target_pos_ned_m=c.target_pos_ned_m, target_yaw_rad=c.target_yaw_rad,
-            estimates=self._estimates(),
+            estimates=self.estimates(),
             timing=timing, speed_m_s=c.speed_m_s, mission_count=len(c.mission),
             mission_current=c.mission_current,
             battery_remaining_pct=self._battery_remaining(s),
