@@ -22,7 +22,7 @@ u64 = st.integers(min_value=0, max_value=2**64 - 1)
 # The layout, written out again from docs/plant_link.md (independent of the codec).
 HEADER = "<IHHQ"
 SERVO = "<IHHQdddddI"
-STATE = "<IHHQ" + "d" * 56 + "I"   # v4: 35 values, then 21 raw sensor values
+STATE = "<IHHQ" + "d" * 59 + "I"   # v5: 35 values, then 24 raw sensor values
 STATE_V1 = "<IHHQ" + "d" * 32 + "I"   # version 1: no battery fields
 
 
@@ -204,8 +204,8 @@ def test_decode_state_reply_never_raises_anything_but_link_error(data):
 
 # ------------------------------------------------------------ non-finite STATE refused
 def _state_values():
-    from vehicle.plant_link import decode, encode_state_values
-    good = [0.5 + 0.01 * i for i in range(56)]
+    from vehicle.plant_link import STATE_VALUE_COUNT, decode, encode_state_values
+    good = [0.5 + 0.01 * i for i in range(STATE_VALUE_COUNT)]
     good[32:35] = [math.nan] * 3                       # no battery monitor: allowed
     return good, decode, encode_state_values
 
