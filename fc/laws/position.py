@@ -31,8 +31,9 @@ from vehicle.jit_math import py_hypot, py_max
 from vehicle.types import PositionSetpoint, SensorSample
 
 
-HOLD_RADIUS_M = 0.2  # the velocity integrator runs only this close to a position target,
-HOLD_SPEED_M_S = 0.2  # and this slow (it trims steady disturbances, it must not wind up in transit)
+HOLD_RADIUS_M = 2.0  # the velocity integrator runs only this close to a position target,
+HOLD_SPEED_M_S = 0.2  # and this slow (it trims steady disturbances, it must not wind up in
+# transit; the radius holds the offset a steady wind pushes without it: 0.4 m at 5 m/s)
 
 
 @dataclass(frozen=True, slots=True)

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from fc.commands import Arm, FlightMode, SetMode
-from fcsim.estimator_flights import MISSION, MODE, arm_when_ready, fly, set_param
+from fcsim.estimator_flights import EST_POS, MISSION, MODE, arm_when_ready, fly, set_param
 
 
 def test_prearm_waits_for_the_estimator_then_it_flies_on_it_within_centimetres():
@@ -69,6 +69,17 @@ def test_gps_jamming_in_guided_is_an_ekf_failsafe_land_and_no_fly_away():
     assert max(math.hypot(r[1], r[2]) for r in f.rows) < 3.0   # truth: no fly-away
     assert f.fc.estimator.status().resets == 0
     assert not f.fc.commander.armed and abs(f.rows[-1][3]) < 0.05   # landed, disarmed
+
+
+def test_a_steady_wind_is_trimmed_out_by_the_velocity_integrator():
+    """5 m/s from the north while hovering: the proportional loops alone balance the drag
+    0.4 m downwind; the velocity integrator (PSC_VELXY_I, which holds within 2 m of the
+    target) takes that out, as ArduCopter's does."""
+    f = fly([(1.5, arm_when_ready), (8.0, set_param("SIM_WIND_T", 1)),
+             (8.0, set_param("SIM_WIND_SPD", 5.0))], 50.0, backend="numba")
+    late = [r for r in f.rows if r[0] > 35.0]
+    assert max(math.hypot(r[EST_POS], r[EST_POS + 1]) for r in late) < 0.1
+    assert max(math.hypot(r[1], r[2]) for r in late) < 0.15          # the truth too
 
 
 def test_baro_failure_is_announced_and_the_height_held_on_gps():

@@ -37,7 +37,7 @@ from vehicle.types import PositionSetpoint
 from truth import truth_params  # noqa: E402 - the logic flies on the truth
 
 GOLDEN = {
-    "fc_modes": "193e3eddfbafacafbde0f25ecaef4ec65ae438777d21de5c89facbbd362620d8",
+    "fc_modes": "1591c20bd2ddb190018198f53ce41dbc2a70be3c587fd9180ee086561e4b2fff",
     "fc_attitude_modes": "5f83a13c1348be8330e4f523b3cd96f29735bf2fa8db2d836548382c09b7a593",
     "closed_loop_position": "f7273b7592e1c751554a9f6425ab11735df403a1a10a49532d52ec863bd5b294",
     "thesis_alt_1_thesis_ideal": "bd01a3472e89af0d3ce8b185c5dc8f9e945851615ac7c92079266bedc7df5433",
