@@ -1,0 +1,129 @@
+"""Running a campaign: its samples in chunks (a chunk is a task and a result file), on
+this process or on a Dask cluster (``dask.distributed``: a LocalCluster on 127.0.0.1, or
+an existing scheduler). Each chunk's rows are written to DIR/chunk-NNNNN.csv the moment
+it arrives (atomically: a temporary file renamed), so an interrupted campaign resumes
+where it stopped and loses nothing it had finished; a chunk already on disk is not run
+again. A worker that dies has its chunks rerun by the scheduler (Dask retries a task
+whose worker was lost); every chunk is a pure function of (campaign, chunk index), so
+the result is the same wherever and however often it ran.
+"""
+from __future__ import annotations
+
+import csv
+import math
+import os
+import time
+from pathlib import Path
+from typing import Callable
+
+from fcsim.campaign.flight import CONTROLLERS, METRICS, SCENARIOS, fly
+from fcsim.campaign.sampling import draw
+from fcsim.campaign.spec import FACTORS, Campaign, parse_campaign
+
+COLUMNS = ("index", "scenario", "controller", *FACTORS, *METRICS)
+
+
+def chunk_count(c: Campaign) -> int:
+    return math.ceil(c.samples / c.chunk)
+
+
+def run_chunk(campaign: dict, k: int, backend: str = "auto") -> list[dict]:
+    """The rows of chunk k: every sample of it × scenario × controller (a task: the
+    campaign as a plain dict, so it pickles anywhere)."""
+    c = parse_campaign(campaign, SCENARIOS, CONTROLLERS)
+    rows = []
+    for index in range(k * c.chunk, min((k + 1) * c.chunk, c.samples)):
+        sample = draw(c, index)
+        for scenario in c.scenarios:
+            for controller in c.controllers:
+                m = fly(sample, scenario, controller, backend)
+                rows.append({"index": index, "scenario": scenario, "controller": controller,
+                             **sample, **m})
+    return rows
+
+
+def chunk_path(out: Path, k: int) -> Path:
+    return out / f"chunk-{k:05d}.csv"
+
+
+def write_chunk(out: Path, k: int, rows: list[dict]) -> None:
+    tmp = out / f".chunk-{k:05d}.csv.tmp"
+    with open(tmp, "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=COLUMNS)
+        w.writeheader()
+        for r in rows:
+            w.writerow({key: (repr(v) if isinstance(v, float) else v) for key, v in r.items()})
+        fh.flush()
+        os.fsync(fh.fileno())
+    os.replace(tmp, chunk_path(out, k))
+
+
+def read_results(out: Path) -> list[dict]:
+    """Every row of the chunk files in ``out``, in chunk order; numbers as floats."""
+    rows = []
+    for path in sorted(Path(out).glob("chunk-*.csv")):
+        with open(path, newline="") as fh:
+            for r in csv.DictReader(fh):
+                rows.append({k: (v if k in ("scenario", "controller") else
+                                 int(v) if k == "index" else float(v)) for k, v in r.items()})
+    return rows
+
+
+def pending(c: Campaign, out: Path) -> list[int]:
+    return [k for k in range(chunk_count(c)) if not chunk_path(out, k).exists()]
+
+
+class Progress:
+    """Samples done and the rate, on one line (``log`` gets each line)."""
+
+    def __init__(self, c: Campaign, done_chunks: int, log: Callable[[str], None]) -> None:
+        self.c, self.log, self.t0 = c, log, time.monotonic()
+        self.flights_per_sample = len(c.scenarios) * len(c.controllers)
+        self.done = min(done_chunks * c.chunk, c.samples)
+        self.new = 0
+
+    def chunk_done(self, rows: list[dict]) -> None:
+        n = len(rows) // self.flights_per_sample
+        self.done += n
+        self.new += n
+        rate = self.new / max(time.monotonic() - self.t0, 1e-9)
+        self.log(f"{self.done}/{self.c.samples} samples ({rate:.1f} samples/s, "
+                 f"{rate * self.flights_per_sample:.0f} flights/s)")
+
+
+def run(c: Campaign, out: str | Path, scheduler: str | None = None, workers: int = 0,
+        backend: str = "auto", log: Callable[[str], None] = print) -> Path:
+    """Run what is not on disk yet. workers 0 and no scheduler: in this process; else a
+    Dask LocalCluster of ``workers`` processes on 127.0.0.1, or the scheduler's cluster."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    todo = pending(c, out)
+    progress = Progress(c, chunk_count(c) - len(todo), log)
+    if not todo:
+        log(f"all {chunk_count(c)} chunks already in {out}")
+        return out
+    if scheduler is None and workers == 0:
+        for k in todo:
+            rows = run_chunk(c.to_dict(), k, backend)
+            write_chunk(out, k, rows)
+            progress.chunk_done(rows)
+        return out
+    from dask.distributed import Client, LocalCluster, as_completed
+    cluster = None
+    if scheduler is None:
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                               host="127.0.0.1", dashboard_address=None)
+    client = Client(scheduler if scheduler is not None else cluster)
+    try:
+        d = c.to_dict()
+        futures = {client.submit(run_chunk, d, k, backend, key=f"{c.name}-chunk-{k}",
+                                 pure=False): k for k in todo}
+        for fut in as_completed(futures):
+            rows = fut.result()
+            write_chunk(out, futures[fut], rows)
+            progress.chunk_done(rows)
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+    return out

@@ -1,0 +1,141 @@
+"""A campaign file (TOML): what varies, which scenarios and controllers fly, how many
+samples. Parsed into a frozen ``Campaign``; anything malformed is a ``CampaignError``
+that names the key.
+
+    name = "airframes"
+    seed = 1
+    samples = 200          # sample indices 0 .. samples-1
+    chunk = 20             # samples per task (and per result file)
+    scenarios = ["takeoff_hover", "step_north"]
+    controllers = ["adaptive", "fixed"]
+
+    [vary]                 # factors on the controller's airframe (Table 3-1)
+    mass = {rel = 0.3}     # uniform in [0.7, 1.3]
+    inertia = {rel = 0.3}  # ix, iy, iz, each its own draw
+    kp = {rel = 0.2}       # kp1 .. kp4: each rotor's thrust constant
+    kd = {rel = 0.2}       # kd1 .. kd4: each rotor's drag constant
+    motor_lag = {range = [1.0, 3.0]}
+    arm = {rel = 0.1}
+"""
+from __future__ import annotations
+
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+
+# the factors a sample can draw, each on a field of the plant's airframe
+FACTORS = ("mass", "ix", "iy", "iz", "kp1", "kp2", "kp3", "kp4", "kd1", "kd2", "kd3", "kd4",
+           "motor_lag", "arm")
+GROUPS = {"inertia": ("ix", "iy", "iz"), "kp": ("kp1", "kp2", "kp3", "kp4"),
+          "kd": ("kd1", "kd2", "kd3", "kd4")}
+MAX_SAMPLES = 10_000_000
+
+
+class CampaignError(ValueError):
+    """A campaign file that cannot be flown, with the reason."""
+
+
+@dataclass(frozen=True)
+class Uniform:
+    """A factor uniform in [lo, hi]."""
+    lo: float
+    hi: float
+
+
+@dataclass(frozen=True)
+class Campaign:
+    name: str
+    seed: int
+    samples: int
+    chunk: int
+    scenarios: tuple[str, ...]
+    controllers: tuple[str, ...]
+    vary: tuple[tuple[str, Uniform], ...]      # in FACTORS order
+
+    def to_dict(self) -> dict:
+        """A plain dict that ``parse_campaign`` reads back to an equal Campaign (what a
+        task carries to a worker)."""
+        return {"name": self.name, "seed": self.seed, "samples": self.samples,
+                "chunk": self.chunk, "scenarios": list(self.scenarios),
+                "controllers": list(self.controllers),
+                "vary": {n: {"range": [u.lo, u.hi]} for n, u in self.vary}}
+
+
+def _dist(name: str, spec) -> Uniform:
+    if not isinstance(spec, dict) or len(spec) != 1 or not set(spec) <= {"rel", "range"}:
+        raise CampaignError(f"vary.{name}: give {{rel = r}} or {{range = [lo, hi]}}")
+    if "rel" in spec:
+        r = spec["rel"]
+        if not isinstance(r, (int, float)) or not 0.0 <= r < 1.0:
+            raise CampaignError(f"vary.{name}.rel must be a number in [0, 1), got {r!r}")
+        return Uniform(1.0 - float(r), 1.0 + float(r))
+    rng = spec["range"]
+    if (not isinstance(rng, list) or len(rng) != 2
+            or not all(isinstance(x, (int, float)) for x in rng)
+            or not 0.0 < rng[0] <= rng[1]):
+        raise CampaignError(f"vary.{name}.range must be [lo, hi] with 0 < lo <= hi, got {rng!r}")
+    return Uniform(float(rng[0]), float(rng[1]))
+
+
+def parse_campaign(d: dict, scenarios=(), controllers=()) -> Campaign:
+    """The Campaign of a parsed TOML table; ``scenarios``/``controllers``: the names that
+    exist (checked when given)."""
+    if not isinstance(d, dict):
+        raise CampaignError("a campaign is a table")
+    known = {"name", "seed", "samples", "chunk", "scenarios", "controllers", "vary"}
+    extra = set(d) - known
+    if extra:
+        raise CampaignError(f"unknown key {sorted(extra)[0]!r} (known: {', '.join(sorted(known))})")
+
+    def integer(key, lo, default=None):
+        v = d.get(key, default)
+        if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= MAX_SAMPLES:
+            raise CampaignError(f"{key} must be an integer in [{lo}, {MAX_SAMPLES}], got {v!r}")
+        return v
+
+    def names(key, allowed):
+        v = d.get(key)
+        if not isinstance(v, list) or not v or not all(isinstance(x, str) for x in v):
+            raise CampaignError(f"{key} must be a non-empty list of names")
+        bad = [x for x in v if allowed and x not in allowed]
+        if bad:
+            raise CampaignError(f"unknown {key[:-1]} {bad[0]!r} (known: {', '.join(allowed)})")
+        if len(set(v)) != len(v):
+            raise CampaignError(f"{key} names one twice")
+        return tuple(v)
+
+    name = d.get("name", "campaign")
+    if not isinstance(name, str) or not name:
+        raise CampaignError("name must be a non-empty string")
+    seed = d.get("seed", 0)
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise CampaignError(f"seed must be a non-negative integer, got {seed!r}")
+    samples = integer("samples", 1)
+    chunk = integer("chunk", 1, default=min(samples, 50))
+    vary_in = d.get("vary", {})
+    if not isinstance(vary_in, dict):
+        raise CampaignError("vary must be a table")
+    vary: dict[str, Uniform] = {}
+    for key, spec in vary_in.items():
+        if key not in FACTORS and key not in GROUPS:
+            raise CampaignError(f"vary.{key}: unknown factor (known: "
+                                f"{', '.join((*GROUPS, *FACTORS))})")
+        u = _dist(key, spec)
+        for member in GROUPS.get(key, (key,)):
+            if member in vary:
+                raise CampaignError(f"vary.{key}: {member} is varied twice")
+            vary[member] = u
+    return Campaign(name, seed, samples, chunk, names("scenarios", tuple(scenarios)),
+                    names("controllers", tuple(controllers)),
+                    tuple((f, vary[f]) for f in FACTORS if f in vary))
+
+
+def load_campaign(path: str | Path, scenarios=(), controllers=()) -> Campaign:
+    try:
+        with open(path, "rb") as fh:
+            d = tomllib.load(fh)
+    except OSError as exc:
+        raise CampaignError(f"cannot read {path}: {exc.strerror}") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise CampaignError(f"{path}: not TOML: {exc}") from None
+    return parse_campaign(d, scenarios, controllers)

@@ -1,0 +1,161 @@
+"""Robustness campaigns (fcsim.campaign, tools/robustness.py): the campaign file and its
+errors, samples reproducible from (campaign, seed, index), the metrics, and the engine:
+in this process, resumed, and on a two-worker Dask LocalCluster on 127.0.0.1 giving the
+same rows, also when a worker is killed mid-campaign."""
+from __future__ import annotations
+
+import os
+import signal
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from fcsim.campaign import engine
+from fcsim.campaign.flight import CONTROLLERS, SCENARIOS, Scenario, fly, metrics
+from fcsim.campaign.sampling import airframe_of, draw
+from fcsim.campaign.spec import FACTORS, CampaignError, parse_campaign
+from vehicle.airframe import THESIS_AIRFRAME
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "tools"))
+import robustness  # noqa: E402
+
+BASE = {"name": "t", "seed": 3, "samples": 8, "chunk": 2,
+        "scenarios": ["takeoff_hover", "step_north"], "controllers": ["adaptive", "fixed"],
+        "vary": {"mass": {"rel": 0.3}, "kp": {"rel": 0.2}, "motor_lag": {"range": [1.0, 3.0]}}}
+
+
+def campaign(**kw):
+    return parse_campaign({**BASE, **kw}, SCENARIOS, CONTROLLERS)
+
+
+@pytest.mark.parametrize("change, match", [
+    ({"samples": 0}, "samples must be an integer"),
+    ({"samples": True}, "samples must be an integer"),
+    ({"seed": -1}, "seed must be"),
+    ({"scenarios": ["hover"]}, "unknown scenario 'hover'"),
+    ({"controllers": []}, "controllers must be a non-empty list"),
+    ({"vary": {"mass": {"rel": 1.5}}}, r"vary.mass.rel must be a number in \[0, 1\)"),
+    ({"vary": {"weight": {"rel": 0.1}}}, "vary.weight: unknown factor"),
+    ({"vary": {"kp": {"rel": 0.1}, "kp2": {"rel": 0.1}}}, "kp2 is varied twice"),
+    ({"vary": {"arm": {"range": [2.0, 1.0]}}}, "range must be"),
+    ({"colour": "red"}, "unknown key 'colour'"),
+])
+def test_a_malformed_campaign_is_refused_with_the_key_named(change, match):
+    with pytest.raises(CampaignError, match=match):
+        campaign(**change)
+
+
+def test_a_sample_is_a_function_of_seed_and_index_alone():
+    c = campaign()
+    s = draw(c, 5)
+    assert s == draw(c, 5) and s != draw(c, 6) and draw(campaign(seed=4), 5) != s
+    assert set(s) == set(FACTORS) and s["ix"] == 1.0                 # not varied: nominal
+    assert 0.7 <= s["mass"] <= 1.3 and 1.0 <= s["motor_lag"] <= 3.0
+    assert len({s[f"kp{i}"] for i in range(1, 5)}) == 4              # each rotor its own
+    # varying one more factor leaves the others' draws as they were
+    more = campaign(vary={**BASE["vary"], "arm": {"rel": 0.1}})
+    assert {k: v for k, v in draw(more, 5).items() if k != "arm"} == {
+        k: v for k, v in s.items() if k != "arm"}
+    af = airframe_of(s)
+    assert af.mass_kg == pytest.approx(THESIS_AIRFRAME.mass_kg * s["mass"])
+    assert af.rotor_kp_scale == tuple(s[f"kp{i}"] for i in range(1, 5))
+    assert c.to_dict() and parse_campaign(c.to_dict(), SCENARIOS, CONTROLLERS) == c
+    with pytest.raises(IndexError):
+        draw(c, 8)
+    assert np.std([draw(c, i)["mass"] for i in range(8)]) > 0.05    # it does vary
+
+
+def test_metrics_of_a_known_response():
+    t = np.arange(0.0, 10.0, 0.01)
+    alt = np.where(t < 2.0, 2.5 * t, 5.0 + 0.5 * np.exp(-(t - 2.0)))  # 10 % over, decaying
+    log = {"t": t, "d": -alt, "n": 0 * t, "e": 0 * t, "roll": 0 * t, "pitch": 0 * t,
+           "sat": 0 * t, **{f"w{i}": 0 * t + 500.0 for i in range(1, 5)}}
+    m = metrics(log, Scenario(10.0, "alt", 0.0, 5.0, 5.0), 1000.0)
+    assert m["overshoot_pct"] == pytest.approx(10.0, abs=0.1)
+    assert m["settle_s"] == pytest.approx(2.0 + np.log(5.0), abs=0.02)   # 0.5 e^-x = 0.1
+    assert m["ok"] == 1.0 and m["demand_max"] == 0.5
+    log["roll"] = np.where(t > 5.0, 1.2, 0.0)                            # 69° of tilt
+    assert metrics(log, Scenario(10.0, "alt", 0.0, 5.0, 5.0), 1000.0)["ok"] == 0.0
+
+
+def test_the_nominal_airframe_flies_every_scenario():
+    pytest.importorskip("numba")
+    nominal = {f: 1.0 for f in FACTORS}
+    for scenario in SCENARIOS:
+        m = fly(nominal, scenario, "adaptive", "numba")
+        assert m["ok"] == 1.0 and m["settle_s"] < 6.0, (scenario, m)
+
+
+def test_local_run_writes_chunks_and_resumes_without_flying_them_again(tmp_path):
+    pytest.importorskip("numba")
+    c = campaign(samples=6, chunk=2)
+    engine.run(c, tmp_path, backend="numba", log=lambda s: None)
+    files = sorted(tmp_path.glob("chunk-*.csv"))
+    assert [f.name for f in files] == ["chunk-00000.csv", "chunk-00001.csv", "chunk-00002.csv"]
+    rows = engine.read_results(tmp_path)
+    assert len(rows) == 6 * 2 * 2 and [r["index"] for r in rows[::4]] == list(range(6))
+    stamps = {f: f.stat().st_mtime_ns for f in files}
+    files[1].unlink()                                  # an interrupted campaign
+    lines = []
+    engine.run(c, tmp_path, backend="numba", log=lines.append)
+    assert len(lines) == 1 and lines[0].startswith("6/6 samples")   # one chunk flown
+    assert engine.read_results(tmp_path) == rows
+    assert all(f.stat().st_mtime_ns == stamps[f] for f in (files[0], files[2]))
+
+
+def test_dask_local_cluster_gives_the_same_rows_even_with_a_worker_killed(tmp_path):
+    pytest.importorskip("numba")
+    distributed = pytest.importorskip("distributed")
+    c = campaign(samples=10, chunk=1)
+    engine.run(c, tmp_path / "local", backend="numba", log=lambda s: None)
+    want = engine.read_results(tmp_path / "local")
+    # a two-worker cluster given by its address (as --scheduler), a worker killed by its
+    # PID (SIGKILL) once the first chunk is in: the scheduler reruns what it held
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  host="127.0.0.1", dashboard_address=None) as cluster:
+        with distributed.Client(cluster) as client:
+            pids = client.run(os.getpid)
+        assert len(pids) == 2
+        out = tmp_path / "dask"
+        killed = []
+
+        def kill_one():
+            deadline = time.monotonic() + 120
+            while not list(out.glob("chunk-*.csv")) and time.monotonic() < deadline:
+                time.sleep(0.01)
+            pid = sorted(pids.values())[0]
+            os.kill(pid, signal.SIGKILL)
+            killed.append(pid)
+        killer = threading.Thread(target=kill_one)
+        killer.start()
+        engine.run(c, out, scheduler=cluster.scheduler_address, backend="numba",
+                   log=lambda s: None)
+        killer.join()
+    assert killed
+    assert engine.read_results(out) == want
+    # and a LocalCluster the engine makes itself
+    engine.run(c, tmp_path / "own", workers=2, backend="numba", log=lambda s: None)
+    assert engine.read_results(tmp_path / "own") == want
+
+
+def test_the_tool_refuses_bad_input_clearly(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text('name = "x"\nsamples = 3\nscenarios = ["hover"]\ncontrollers = ["fixed"]\n')
+    r = CliRunner().invoke(robustness.main, ["run", str(bad), "--out", str(tmp_path / "o")])
+    assert r.exit_code == 1 and "unknown scenario 'hover'" in r.output
+    good = tmp_path / "good.toml"
+    good.write_text('samples = 3\nscenarios = ["takeoff_hover"]\ncontrollers = ["fixed"]\n')
+    r = CliRunner().invoke(robustness.main, ["run", str(good), "--out", str(tmp_path / "o"),
+                                             "--scheduler", "localhost:8786"])
+    assert r.exit_code == 2 and "tcp://HOST:8786" in r.output
+    r = CliRunner().invoke(robustness.main, ["replay", str(good), "--index", "3",
+                                             "--scenario", "takeoff_hover",
+                                             "--controller", "fixed"])
+    assert r.exit_code == 2 and "samples 0..2" in r.output
+    r = CliRunner().invoke(robustness.main, ["report", str(good), "--out", str(tmp_path)])
+    assert r.exit_code == 1 and "1 of 1 chunks not flown yet" in r.output

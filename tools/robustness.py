@@ -1,0 +1,104 @@
+#!/usr/bin/env python3
+"""Robustness campaigns: thousands of closed-loop flights of airframes the controller does
+not know (``fcsim.campaign``; docs/robustness.md).
+
+    python tools/robustness.py run examples/campaigns/airframes.toml --out runs/airframes
+    python tools/robustness.py run CAMPAIGN --out DIR --workers 2          # a LocalCluster
+    python tools/robustness.py run CAMPAIGN --out DIR --scheduler tcp://HOST:8786
+    python tools/robustness.py report CAMPAIGN --out DIR [--md docs/results/robustness.md]
+    python tools/robustness.py replay CAMPAIGN --index 17 --scenario step_north --controller fixed
+
+``run`` resumes: chunks already in DIR are not flown again. ``replay`` flies one sample
+again and prints its factors and metrics (the same numbers as in DIR).
+"""
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import click
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+from fcsim.campaign import engine  # noqa: E402
+from fcsim.campaign.flight import CONTROLLERS, SCENARIOS, fly  # noqa: E402
+from fcsim.campaign.report import markdown  # noqa: E402
+from fcsim.campaign.sampling import draw  # noqa: E402
+from fcsim.campaign.spec import CampaignError, load_campaign  # noqa: E402
+
+
+def _load(path: str):
+    try:
+        return load_campaign(path, SCENARIOS, CONTROLLERS)
+    except CampaignError as exc:
+        raise click.ClickException(str(exc)) from None
+
+
+@click.group()
+def main() -> None:
+    """Robustness campaigns of closed-loop flights."""
+
+
+@main.command()
+@click.argument("campaign", type=click.Path(exists=True, dir_okay=False))
+@click.option("--out", required=True, type=click.Path(file_okay=False),
+              help="Folder of the result files (chunk-NNNNN.csv); resumed if it has some.")
+@click.option("--workers", type=click.IntRange(0, 512), default=0, show_default=True,
+              help="Dask LocalCluster worker processes on 127.0.0.1 (0: this process).")
+@click.option("--scheduler", default=None, metavar="tcp://HOST:PORT",
+              help="An existing Dask scheduler instead of a LocalCluster.")
+@click.option("--backend", type=click.Choice(["auto", "numba", "python"]), default="auto",
+              show_default=True, help="The laws' and the plant's backend (the same bits).")
+def run(campaign, out, workers, scheduler, backend) -> None:
+    """Fly every sample of CAMPAIGN not yet in OUT."""
+    c = _load(campaign)
+    if scheduler is not None and not scheduler.startswith(("tcp://", "tls://", "inproc://")):
+        raise click.BadParameter("a scheduler address like tcp://HOST:8786",
+                                 param_hint="--scheduler")
+    engine.run(c, out, scheduler=scheduler, workers=workers, backend=backend,
+               log=lambda s: click.echo(s, err=True))
+    click.echo(f"{len(engine.read_results(Path(out)))} flights in {out}")
+
+
+@main.command()
+@click.argument("campaign", type=click.Path(exists=True, dir_okay=False))
+@click.option("--out", required=True, type=click.Path(exists=True, file_okay=False))
+@click.option("--md", type=click.Path(dir_okay=False), default=None,
+              help="Write the report here (default: print it).")
+def report(campaign, out, md) -> None:
+    """The report of a campaign's results (markdown)."""
+    c = _load(campaign)
+    rows = engine.read_results(Path(out))
+    missing = engine.pending(c, Path(out))
+    if missing:
+        raise click.ClickException(f"{len(missing)} of {engine.chunk_count(c)} chunks not "
+                                   f"flown yet (run it again to resume)")
+    text = markdown(c, rows, campaign)
+    if md:
+        Path(md).write_text(text, encoding="utf-8")
+        click.echo(f"wrote {md}")
+    else:
+        click.echo(text)
+
+
+@main.command()
+@click.argument("campaign", type=click.Path(exists=True, dir_okay=False))
+@click.option("--index", type=click.IntRange(0), required=True)
+@click.option("--scenario", type=click.Choice(sorted(SCENARIOS)), required=True)
+@click.option("--controller", type=click.Choice(sorted(CONTROLLERS)), required=True)
+@click.option("--backend", type=click.Choice(["auto", "numba", "python"]), default="auto")
+def replay(campaign, index, scenario, controller, backend) -> None:
+    """Fly one sample again: its factors and metrics."""
+    c = _load(campaign)
+    if index >= c.samples:
+        raise click.BadParameter(f"the campaign has samples 0..{c.samples - 1}",
+                                 param_hint="--index")
+    sample = draw(c, index)
+    for k, v in sample.items():
+        click.echo(f"{k:10s} {v:.6f}")
+    for k, v in fly(sample, scenario, controller, backend).items():
+        click.echo(f"{k:14s} {v!r}")
+
+
+if __name__ == "__main__":
+    main()
