@@ -58,7 +58,9 @@ def run_sitl(store: ParamStore, airframe: Airframe, plant: str, frame: str, rate
     flight controller loads). The bridge takes the boot links over.
     """
     def compiled(seconds: float) -> None:
-        if seconds > 2.0:
+        # only a compile says so: a load from the cache that was slow (a busy machine) is
+        # not "the first run after an install", and must not print before the banner
+        if cold:
             click.echo(f"fc-sim: control-law kernels compiled in {seconds:.0f} s (first run "
                        "after an install; numba caches them for the next runs); flying on "
                        "them from the next tick", err=True)
