@@ -67,6 +67,7 @@ class SimConfig:
     seed: int = 0
     fc_backend: str = "python"
     plant_backend: str = "python"
+    world: tuple[float, ...] | None = None   # SIM_* (vehicle.world order); None: calm air
 
 
 @dataclass
@@ -90,9 +91,7 @@ def simulate(cfg: SimConfig, tick: TickFn, duration_s: float,
              initial: VehicleState | None = None) -> SimLog:
     """Run ``tick`` (one controller tick) against the plant for duration_s of simulated time."""
     dt = 1.0 / cfg.rate_hz
-    plant = Plant(cfg.plant_model, cfg.airframe, cfg.geometry, cfg.uncertainty, cfg.full_terms,
-                  cfg.ideal_actuator, cfg.plant_substeps, initial, backend=cfg.plant_backend,
-                  sensors=False)   # the laws fly on the ideal sample: no raw readings
+    plant = _plant(cfg, initial)
     rng = random.Random(cfg.seed)
     n_ticks = int(round(duration_s * cfg.rate_hz))
     if isinstance(tick, PositionTick):
@@ -102,14 +101,23 @@ def simulate(cfg: SimConfig, tick: TickFn, duration_s: float,
             if log is not None:
                 return SimLog({name: log[:, i] for i, name in enumerate(LOG_FIELDS)})
             # a tick needs the Python side: fly it again in Python (same ticks, same end)
-            plant = Plant(cfg.plant_model, cfg.airframe, cfg.geometry, cfg.uncertainty,
-                          cfg.full_terms, cfg.ideal_actuator, cfg.plant_substeps, initial,
-                          backend=cfg.plant_backend, sensors=False)
+            plant = _plant(cfg, initial)
         rows = _run_position(cfg, tick, plant, rng, n_ticks, dt)
     else:
         rows = _run(cfg, tick, plant, rng, n_ticks, dt)
     arr = np.array(rows, dtype=float).reshape(-1, len(LOG_FIELDS))
     return SimLog({name: arr[:, i] for i, name in enumerate(LOG_FIELDS)})
+
+
+def _plant(cfg: SimConfig, initial: VehicleState | None) -> Plant:
+    """The plant of a run: the laws fly on the ideal sample (no raw readings); the world's
+    SIM_* parameters (wind, ...) if the configuration has them."""
+    plant = Plant(cfg.plant_model, cfg.airframe, cfg.geometry, cfg.uncertainty, cfg.full_terms,
+                  cfg.ideal_actuator, cfg.plant_substeps, initial, backend=cfg.plant_backend,
+                  sensors=False)
+    if cfg.world is not None:
+        plant.set_world(cfg.world)
+    return plant
 
 
 def _run(cfg: SimConfig, tick: TickFn, plant: Plant, rng, n_ticks: int, dt: float) -> list[tuple]:

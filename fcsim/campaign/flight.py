@@ -5,15 +5,21 @@ the controller believes Table 3-1; compiled as one loop with numba, the same bit
 Python), on the ideal sample. Scenarios (``SCENARIOS``):
 
 * ``takeoff_hover``: from the ground to 5 m, held for 12 s;
-* ``step_north``: that, then at 6 s a 5 m step north, 12 s in all.
+* ``step_north``: that, then at 6 s a 5 m step north, 12 s in all;
+* ``hover_wind``: the take-off and a 40 s hover in the sample's wind (which rises from
+  5 s, ArduPilot's start delay, over SIM_WIND_TC), judged on the horizontal distance from
+  the hover point from 20 s. Only this scenario flies in the sample's wind; the others
+  fly in calm air, so their figures are the airframe's alone.
 
 Controllers (``CONTROLLERS``): the project's adaptive backstepping design (``adaptive``),
 the same gains with adaptation off (``fixed``), and the thesis's printed altitude law
 (corrected; ``thesis``): each a set of parameters of ``fc.params``.
 
-Metrics of the judged axis (altitude for take-off, north for the step), against the
-target: settling time into ±SETTLE_BAND_M for good (s from the command; inf: never),
-overshoot (% of the step), steady-state error (mean |error| over the last 2 s, m); the
+Metrics of the judged axis (altitude for take-off, north for the step, the horizontal
+distance for the hover in wind), against the target: settling time into the scenario's
+band for good (s from the command; inf: never), overshoot (% of the step; nan for a
+hover), steady-state error (mean |error| over the last 2 s, m), the largest |error| in
+the hold (m: from 6 s after the take-off, 4 s after the step, 20 s into the wind); the
 largest tilt (deg), the highest rotor demand (fraction of omega_max) and the share of
 ticks the mixer saturated; ``ok``: settled, no crash (tilt under 60°, never below the
 ground after the take-off), all finite.
@@ -30,7 +36,7 @@ from fcsim.closed_loop import SimConfig, position_tick, simulate
 from vehicle.airframe import THESIS_AIRFRAME
 from vehicle.types import PositionSetpoint
 
-from fcsim.campaign.sampling import airframe_of
+from fcsim.campaign.sampling import airframe_of, world_of
 
 SETTLE_BAND_M = 0.1
 CRASH_TILT_DEG = 60.0
@@ -40,28 +46,33 @@ ALT_M, STEP_M, STEP_T_S = 5.0, 5.0, 6.0
 @dataclass(frozen=True)
 class Scenario:
     duration_s: float
-    axis: str            # the judged log column: "alt" (-d) or "n"
+    axis: str            # the judged quantity: "alt" (-d), "n", or "horiz" (hypot(n, e))
     start_s: float       # when the judged command was given
-    step: float          # its size (m), for the overshoot
+    step: float          # its size (m), for the overshoot (0: a hold, no overshoot)
     target: float
+    band_m: float = SETTLE_BAND_M
+    judged_from_s: float = 0.0    # the largest error counts from here
+    windy: bool = False           # the sample's wind blows (else calm air)
 
 
 SCENARIOS = {
-    "takeoff_hover": Scenario(12.0, "alt", 0.0, ALT_M, ALT_M),
-    "step_north": Scenario(12.0, "n", STEP_T_S, STEP_M, STEP_M),
+    "takeoff_hover": Scenario(12.0, "alt", 0.0, ALT_M, ALT_M, judged_from_s=6.0),
+    "step_north": Scenario(12.0, "n", STEP_T_S, STEP_M, STEP_M, judged_from_s=STEP_T_S + 4.0),
+    "hover_wind": Scenario(40.0, "horiz", 0.0, 0.0, 0.0, band_m=0.5, judged_from_s=20.0,
+                           windy=True),
 }
 CONTROLLERS = {
     "adaptive": {},
     "fixed": {"ABS_ADAPT": 0},
     "thesis": {"ABS_ALT_LAW": 0},
 }
-METRICS = ("ok", "settle_s", "overshoot_pct", "sse_m", "tilt_max_deg", "demand_max",
-           "saturated_pct")
+METRICS = ("ok", "settle_s", "overshoot_pct", "sse_m", "err_max_m", "tilt_max_deg",
+           "demand_max", "saturated_pct")
 
 
 def _setpoint(scenario: str):
     hover = PositionSetpoint((0.0, 0.0, -ALT_M), yaw_rad=0.0)
-    if scenario == "takeoff_hover":
+    if scenario in ("takeoff_hover", "hover_wind"):
         return lambda t: hover
     step = PositionSetpoint((STEP_M, 0.0, -ALT_M), yaw_rad=0.0)
     return lambda t: hover if t < STEP_T_S else step
@@ -73,7 +84,7 @@ def fly(sample: dict[str, float], scenario: str, controller: str,
     sc = SCENARIOS[scenario]
     plant = airframe_of(sample)
     cfg = SimConfig(airframe=plant, controller_model=THESIS_AIRFRAME, fc_backend=backend,
-                    plant_backend=backend)
+                    plant_backend=backend, world=world_of(sample) if sc.windy else None)
     gains = controller_gains(ParamStore(overrides=CONTROLLERS[controller]))
     log = simulate(cfg, position_tick(cfg, gains, _setpoint(scenario)), sc.duration_s).columns
     return metrics(log, sc, plant.omega_max_rad_s)
@@ -81,18 +92,23 @@ def fly(sample: dict[str, float], scenario: str, controller: str,
 
 def metrics(log: dict[str, np.ndarray], sc: Scenario, omega_max: float) -> dict[str, float]:
     t = log["t"]
-    x = -log["d"] if sc.axis == "alt" else log[sc.axis]
+    if sc.axis == "horiz":
+        x = np.hypot(log["n"], log["e"])
+    else:
+        x = -log["d"] if sc.axis == "alt" else log[sc.axis]
     err = x - sc.target
     after = t >= sc.start_s
-    outside = np.nonzero(after & (np.abs(err) > SETTLE_BAND_M))[0]
+    outside = np.nonzero(after & (np.abs(err) > sc.band_m))[0]
     if len(outside) == 0:
         settle = 0.0
     elif outside[-1] == len(t) - 1:
         settle = math.inf
     else:
         settle = float(t[outside[-1] + 1] - sc.start_s)
-    overshoot = max(0.0, float(np.max(err[after]))) / sc.step * 100.0
+    overshoot = (max(0.0, float(np.max(err[after]))) / sc.step * 100.0 if sc.step > 0.0
+                 else math.nan)
     sse = float(np.mean(np.abs(err[t >= t[-1] - 2.0])))
+    err_max = float(np.max(np.abs(err[t >= sc.judged_from_s])))
     tilt = np.degrees(np.arccos(np.clip(np.cos(log["roll"]) * np.cos(log["pitch"]), -1, 1)))
     demand = np.max(np.stack([log[f"w{i}"] for i in range(1, 5)])) / omega_max
     airborne = t > 3.0
@@ -100,5 +116,5 @@ def metrics(log: dict[str, np.ndarray], sc: Scenario, omega_max: float) -> dict[
     finite = all(np.all(np.isfinite(log[k])) for k in ("n", "e", "d", "roll", "pitch"))
     ok = finite and not crashed and math.isfinite(settle)
     return {"ok": float(ok), "settle_s": settle, "overshoot_pct": overshoot, "sse_m": sse,
-            "tilt_max_deg": float(np.max(tilt)), "demand_max": float(demand),
+            "err_max_m": err_max, "tilt_max_deg": float(np.max(tilt)), "demand_max": float(demand),
             "saturated_pct": float(np.mean(log["sat"]) * 100.0)}

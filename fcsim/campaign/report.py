@@ -14,6 +14,8 @@ PCTS = (50, 95)
 
 
 def _fmt(x: float) -> str:
+    if math.isnan(x):
+        return "—"
     return "∞" if math.isinf(x) else f"{x:.3g}"
 
 
@@ -39,9 +41,9 @@ def markdown(c: Campaign, rows: list[dict], campaign_file: str) -> str:
              "Varied, as factors on the airframe the controller believes (Table 3-1): "
              + (", ".join(f"{n} [{u.lo:g}, {u.hi:g}]" for n, u in c.vary) or "nothing") + ".",
              "", "| scenario | controller | flights | ok | settling s (median, p95, max) | "
-             "overshoot % (median, p95) | steady error m (median, p95) | tilt max ° (p95) | "
-             "rotor demand (p95) | saturated % (median) |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+             "overshoot % (median, p95) | steady error m (median, p95) | largest error m (p95, "
+             "max) | tilt max ° (p95) | rotor demand (p95) | saturated % (median) |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
     worst_lines, sens_lines = [], []
     for scenario in c.scenarios:
         for controller in c.controllers:
@@ -59,6 +61,7 @@ def markdown(c: Campaign, rows: list[dict], campaign_file: str) -> str:
                 f"{_fmt(pct(settle, 50))}, {_fmt(pct(settle, 95))}, {_fmt(settle.max())} | "
                 f"{_fmt(pct(col['overshoot_pct'], 50))}, {_fmt(pct(col['overshoot_pct'], 95))} | "
                 f"{_fmt(pct(col['sse_m'], 50))}, {_fmt(pct(col['sse_m'], 95))} | "
+                f"{_fmt(pct(col['err_max_m'], 95))}, {_fmt(col['err_max_m'].max())} | "
                 f"{_fmt(pct(col['tilt_max_deg'], 95))} | {_fmt(pct(col['demand_max'], 95))} | "
                 f"{_fmt(pct(col['saturated_pct'], 50))} |")
             order = sorted(g, key=lambda r: (r["ok"], -r["settle_s"], -r["overshoot_pct"]))

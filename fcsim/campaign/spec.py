@@ -16,6 +16,8 @@ that names the key.
     kd = {rel = 0.2}       # kd1 .. kd4: each rotor's drag constant
     motor_lag = {range = [1.0, 3.0]}
     arm = {rel = 0.1}
+    wind_speed = {range = [0.0, 8.0]}    # m/s, from wind_dir (deg), turbulence (m/s):
+    wind_dir = {range = [0.0, 360.0]}    # absolute values (not factors), 0 when not varied
 """
 from __future__ import annotations
 
@@ -23,9 +25,12 @@ import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
-# the factors a sample can draw, each on a field of the plant's airframe
-FACTORS = ("mass", "ix", "iy", "iz", "kp1", "kp2", "kp3", "kp4", "kd1", "kd2", "kd3", "kd4",
-           "motor_lag", "arm")
+# what a sample can draw: factors on a field of the plant's airframe (1 when not varied),
+# then the world's absolute values (0 when not varied: calm air)
+AIRFRAME_FACTORS = ("mass", "ix", "iy", "iz", "kp1", "kp2", "kp3", "kp4", "kd1", "kd2", "kd3",
+                    "kd4", "motor_lag", "arm")
+WORLD_VALUES = ("wind_speed", "wind_dir", "turbulence")     # m/s, deg (from), m/s
+FACTORS = AIRFRAME_FACTORS + WORLD_VALUES
 GROUPS = {"inertia": ("ix", "iy", "iz"), "kp": ("kp1", "kp2", "kp3", "kp4"),
           "kd": ("kd1", "kd2", "kd3", "kd4")}
 MAX_SAMPLES = 10_000_000
@@ -65,6 +70,8 @@ def _dist(name: str, spec) -> Uniform:
     if not isinstance(spec, dict) or len(spec) != 1 or not set(spec) <= {"rel", "range"}:
         raise CampaignError(f"vary.{name}: give {{rel = r}} or {{range = [lo, hi]}}")
     if "rel" in spec:
+        if name in WORLD_VALUES:
+            raise CampaignError(f"vary.{name} is a value, not a factor: give {{range = [lo, hi]}}")
         r = spec["rel"]
         if not isinstance(r, (int, float)) or not 0.0 <= r < 1.0:
             raise CampaignError(f"vary.{name}.rel must be a number in [0, 1), got {r!r}")
@@ -72,8 +79,9 @@ def _dist(name: str, spec) -> Uniform:
     rng = spec["range"]
     if (not isinstance(rng, list) or len(rng) != 2
             or not all(isinstance(x, (int, float)) for x in rng)
-            or not 0.0 < rng[0] <= rng[1]):
-        raise CampaignError(f"vary.{name}.range must be [lo, hi] with 0 < lo <= hi, got {rng!r}")
+            or not (0.0 <= rng[0] if name in WORLD_VALUES else 0.0 < rng[0]) or rng[0] > rng[1]):
+        low = "0 <= lo" if name in WORLD_VALUES else "0 < lo"
+        raise CampaignError(f"vary.{name}.range must be [lo, hi] with {low} <= hi, got {rng!r}")
     return Uniform(float(rng[0]), float(rng[1]))
 
 

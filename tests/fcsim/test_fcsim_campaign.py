@@ -17,9 +17,9 @@ from click.testing import CliRunner
 
 from fcsim.campaign import engine
 from fcsim.campaign.flight import CONTROLLERS, SCENARIOS, Scenario, fly, metrics
-from fcsim.campaign.sampling import airframe_of, draw
+from fcsim.campaign.sampling import BASE_AIRFRAME, airframe_of, draw, world_of
 from fcsim.campaign.spec import FACTORS, CampaignError, parse_campaign
-from vehicle.airframe import THESIS_AIRFRAME
+from vehicle.world import WORLD_PARAMS
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "tools"))
 import robustness  # noqa: E402
@@ -44,6 +44,8 @@ def campaign(**kw):
     ({"vary": {"kp": {"rel": 0.1}, "kp2": {"rel": 0.1}}}, "kp2 is varied twice"),
     ({"vary": {"arm": {"range": [2.0, 1.0]}}}, "range must be"),
     ({"colour": "red"}, "unknown key 'colour'"),
+    ({"vary": {"wind_speed": {"rel": 0.2}}}, "wind_speed is a value, not a factor"),
+    ({"vary": {"turbulence": {"range": [-1.0, 1.0]}}}, "0 <= lo"),
 ])
 def test_a_malformed_campaign_is_refused_with_the_key_named(change, match):
     with pytest.raises(CampaignError, match=match):
@@ -55,6 +57,7 @@ def test_a_sample_is_a_function_of_seed_and_index_alone():
     s = draw(c, 5)
     assert s == draw(c, 5) and s != draw(c, 6) and draw(campaign(seed=4), 5) != s
     assert set(s) == set(FACTORS) and s["ix"] == 1.0                 # not varied: nominal
+    assert s["wind_speed"] == 0.0 and world_of(s) is None            # and calm air
     assert 0.7 <= s["mass"] <= 1.3 and 1.0 <= s["motor_lag"] <= 3.0
     assert len({s[f"kp{i}"] for i in range(1, 5)}) == 4              # each rotor its own
     # varying one more factor leaves the others' draws as they were
@@ -62,7 +65,7 @@ def test_a_sample_is_a_function_of_seed_and_index_alone():
     assert {k: v for k, v in draw(more, 5).items() if k != "arm"} == {
         k: v for k, v in s.items() if k != "arm"}
     af = airframe_of(s)
-    assert af.mass_kg == pytest.approx(THESIS_AIRFRAME.mass_kg * s["mass"])
+    assert af.mass_kg == pytest.approx(BASE_AIRFRAME.mass_kg * s["mass"])
     assert af.rotor_kp_scale == tuple(s[f"kp{i}"] for i in range(1, 5))
     assert c.to_dict() and parse_campaign(c.to_dict(), SCENARIOS, CONTROLLERS) == c
     with pytest.raises(IndexError):
@@ -70,25 +73,39 @@ def test_a_sample_is_a_function_of_seed_and_index_alone():
     assert np.std([draw(c, i)["mass"] for i in range(8)]) > 0.05    # it does vary
 
 
+def test_a_windy_sample_sets_the_world():
+    c = campaign(vary={"wind_speed": {"range": [2.0, 8.0]}, "wind_dir": {"range": [0, 360]}})
+    s = draw(c, 1)
+    w = dict(zip(WORLD_PARAMS, world_of(s)))
+    assert 2.0 <= w["SIM_WIND_SPD"] == s["wind_speed"] <= 8.0
+    assert w["SIM_WIND_DIR"] == s["wind_dir"] and w["SIM_WIND_T"] == 1.0
+    assert w["SIM_WIND_TURB"] == 0.0
+
+
 def test_metrics_of_a_known_response():
     t = np.arange(0.0, 10.0, 0.01)
     alt = np.where(t < 2.0, 2.5 * t, 5.0 + 0.5 * np.exp(-(t - 2.0)))  # 10 % over, decaying
     log = {"t": t, "d": -alt, "n": 0 * t, "e": 0 * t, "roll": 0 * t, "pitch": 0 * t,
            "sat": 0 * t, **{f"w{i}": 0 * t + 500.0 for i in range(1, 5)}}
-    m = metrics(log, Scenario(10.0, "alt", 0.0, 5.0, 5.0), 1000.0)
+    m = metrics(log, Scenario(10.0, "alt", 0.0, 5.0, 5.0, judged_from_s=6.0), 1000.0)
     assert m["overshoot_pct"] == pytest.approx(10.0, abs=0.1)
     assert m["settle_s"] == pytest.approx(2.0 + np.log(5.0), abs=0.02)   # 0.5 e^-x = 0.1
     assert m["ok"] == 1.0 and m["demand_max"] == 0.5
+    assert m["err_max_m"] == pytest.approx(0.5 * np.exp(-4.0), rel=0.01)
     log["roll"] = np.where(t > 5.0, 1.2, 0.0)                            # 69° of tilt
     assert metrics(log, Scenario(10.0, "alt", 0.0, 5.0, 5.0), 1000.0)["ok"] == 0.0
 
 
-def test_the_nominal_airframe_flies_every_scenario():
+def test_the_nominal_airframe_flies_every_scenario_and_the_wind_moves_it():
     pytest.importorskip("numba")
-    nominal = {f: 1.0 for f in FACTORS}
+    nominal = draw(campaign(vary={}), 0)
     for scenario in SCENARIOS:
         m = fly(nominal, scenario, "adaptive", "numba")
         assert m["ok"] == 1.0 and m["settle_s"] < 6.0, (scenario, m)
+    calm = fly(nominal, "hover_wind", "adaptive", "numba")
+    gusty = fly(dict(nominal, wind_speed=6.0, wind_dir=45.0, turbulence=2.0), "hover_wind",
+                "adaptive", "numba")
+    assert calm["err_max_m"] < 0.01 and 0.05 < gusty["err_max_m"] < 0.5, (calm, gusty)
 
 
 def test_local_run_writes_chunks_and_resumes_without_flying_them_again(tmp_path):
