@@ -15,7 +15,7 @@ from fc.laws.pid import PidGains
 from fcsim.closed_loop import SimConfig, SimLog, attitude_tick, simulate
 from fcsim.metrics import StepFigures, step_figures
 from sitl import Uncertainty
-from vehicle.airframe import THESIS_AIRFRAME
+from vehicle.airframe import THESIS_AIRFRAME, Airframe
 from vehicle.types import VehicleState
 
 DURATION_S = 5.0
@@ -103,8 +103,10 @@ class CaseResult:
 def run_case(case: ThesisCase, design: str = "project", plant: str = "thesis",
              ideal_actuator: bool = True, uncertainty: Uncertainty = Uncertainty(),
              controller: str = "backstepping", adapt: bool = True,
-             duration_s: float = DURATION_S, rate_hz: float = 500.0) -> CaseResult:
-    """Fly one §5.5 case and measure it (2 % settling band)."""
+             duration_s: float = DURATION_S, rate_hz: float = 500.0,
+             airframe: Airframe | None = None) -> CaseResult:
+    """Fly one §5.5 case and measure it (2 % settling band). airframe: what the plant
+    flies (None: Table 3-1, what the controller believes either way)."""
     gains, shaped = DESIGNS[design]
     if shaped and not ideal_actuator:  # the project design asks only for what the motors give
         gains = with_feasible_accel_limits(gains, THESIS_AIRFRAME)
@@ -125,7 +127,8 @@ def run_case(case: ThesisCase, design: str = "project", plant: str = "thesis",
     target[{"alt": 0, "roll": 1, "pitch": 2, "yaw": 3}[case.axis]] = case.setpoint
     target_t = tuple(target)
     cfg = SimConfig(plant_model=plant, rate_hz=rate_hz, ideal_actuator=ideal_actuator,
-                    uncertainty=uncertainty)
+                    uncertainty=uncertainty, airframe=airframe or THESIS_AIRFRAME,
+                    controller_model=THESIS_AIRFRAME)
     law_gains = gains if controller == "backstepping" else PidGains()
     tick = attitude_tick(cfg, lambda _t: target_t, law_gains, controller,
                          gains if shaped else None)

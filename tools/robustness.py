@@ -21,7 +21,7 @@ import click
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 from fcsim.campaign import engine  # noqa: E402
-from fcsim.campaign.flight import CONTROLLERS, SCENARIOS, fly  # noqa: E402
+from fcsim.campaign.flight import CONTROLLERS, SCENARIOS, check_pairs, flies, fly  # noqa: E402
 from fcsim.campaign.report import markdown  # noqa: E402
 from fcsim.campaign.sampling import draw  # noqa: E402
 from fcsim.campaign.spec import CampaignError, load_campaign  # noqa: E402
@@ -29,7 +29,9 @@ from fcsim.campaign.spec import CampaignError, load_campaign  # noqa: E402
 
 def _load(path: str):
     try:
-        return load_campaign(path, SCENARIOS, CONTROLLERS)
+        c = load_campaign(path, SCENARIOS, CONTROLLERS)
+        check_pairs(c)
+        return c
     except CampaignError as exc:
         raise click.ClickException(str(exc)) from None
 
@@ -84,7 +86,7 @@ def report(campaign, out, md) -> None:
 @main.command()
 @click.argument("campaign", type=click.Path(exists=True, dir_okay=False))
 @click.option("--index", type=click.IntRange(0), required=True)
-@click.option("--scenario", type=click.Choice(sorted(SCENARIOS)), required=True)
+@click.option("--scenario", type=click.Choice(list(SCENARIOS)), required=True)
 @click.option("--controller", type=click.Choice(sorted(CONTROLLERS)), required=True)
 @click.option("--backend", type=click.Choice(["auto", "numba", "python"]), default="auto")
 def replay(campaign, index, scenario, controller, backend) -> None:
@@ -93,6 +95,9 @@ def replay(campaign, index, scenario, controller, backend) -> None:
     if index >= c.samples:
         raise click.BadParameter(f"the campaign has samples 0..{c.samples - 1}",
                                  param_hint="--index")
+    if not flies(scenario, controller):
+        raise click.BadParameter(f"{controller} does not fly {scenario}",
+                                 param_hint="--controller")
     sample = draw(c, index)
     for k, v in sample.items():
         click.echo(f"{k:10s} {v:.6f}")

@@ -16,7 +16,7 @@ import time
 from pathlib import Path
 from typing import Callable
 
-from fcsim.campaign.flight import CONTROLLERS, METRICS, SCENARIOS, fly
+from fcsim.campaign.flight import CONTROLLERS, METRICS, SCENARIOS, check_pairs, flies, fly
 from fcsim.campaign.sampling import draw
 from fcsim.campaign.spec import FACTORS, Campaign, parse_campaign
 
@@ -36,6 +36,8 @@ def run_chunk(campaign: dict, k: int, backend: str = "auto") -> list[dict]:
         sample = draw(c, index)
         for scenario in c.scenarios:
             for controller in c.controllers:
+                if not flies(scenario, controller):
+                    continue
                 m = fly(sample, scenario, controller, backend)
                 rows.append({"index": index, "scenario": scenario, "controller": controller,
                              **sample, **m})
@@ -78,7 +80,7 @@ class Progress:
 
     def __init__(self, c: Campaign, done_chunks: int, log: Callable[[str], None]) -> None:
         self.c, self.log, self.t0 = c, log, time.monotonic()
-        self.flights_per_sample = len(c.scenarios) * len(c.controllers)
+        self.flights_per_sample = sum(flies(s, k) for s in c.scenarios for k in c.controllers)
         self.done = min(done_chunks * c.chunk, c.samples)
         self.new = 0
 
@@ -95,6 +97,7 @@ def run(c: Campaign, out: str | Path, scheduler: str | None = None, workers: int
         backend: str = "auto", log: Callable[[str], None] = print) -> Path:
     """Run what is not on disk yet. workers 0 and no scheduler: in this process; else a
     Dask LocalCluster of ``workers`` processes on 127.0.0.1, or the scheduler's cluster."""
+    check_pairs(c)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     todo = pending(c, out)

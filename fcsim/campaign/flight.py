@@ -9,11 +9,17 @@ Python), on the ideal sample. Scenarios (``SCENARIOS``):
 * ``hover_wind``: the take-off and a 40 s hover in the sample's wind (which rises from
   5 s, ArduPilot's start delay, over SIM_WIND_TC), judged on the horizontal distance from
   the hover point from 20 s. Only this scenario flies in the sample's wind; the others
-  fly in calm air, so their figures are the airframe's alone.
+  fly in calm air, so their figures are the airframe's alone;
+* ``thesis_<case>``: the ten step cases of thesis §5.5 (``fcsim.thesis_cases``: altitude,
+  yaw, pitch and roll steps, 5 s) on the rigid body with saturating motors, judged in a
+  2 % band as the reproduction judges them (the laws on the Python path: slower).
 
 Controllers (``CONTROLLERS``): the project's adaptive backstepping design (``adaptive``),
-the same gains with adaptation off (``fixed``), and the thesis's printed altitude law
-(corrected; ``thesis``): each a set of parameters of ``fc.params``.
+the same gains with adaptation off (``fixed``), the thesis's printed altitude law
+(corrected; ``thesis``): each a set of parameters of ``fc.params`` for the position
+scenarios, and the reproduction's designs for the thesis cases (``THESIS_DESIGNS``:
+"project" with and without adaptation, "thesis"); and the reproduction's PID baseline
+(``pid``), which flies the thesis cases only.
 
 Metrics of the judged axis (altitude for take-off, north for the step, the horizontal
 distance for the hover in wind), against the target: settling time into the scenario's
@@ -33,6 +39,7 @@ import numpy as np
 
 from fc.params import ParamStore, controller_gains
 from fcsim.closed_loop import SimConfig, position_tick, simulate
+from fcsim.thesis_cases import CASES, CASES_BY_KEY, run_case
 from vehicle.airframe import THESIS_AIRFRAME
 from vehicle.types import PositionSetpoint
 
@@ -53,6 +60,7 @@ class Scenario:
     band_m: float = SETTLE_BAND_M
     judged_from_s: float = 0.0    # the largest error counts from here
     windy: bool = False           # the sample's wind blows (else calm air)
+    case: str | None = None       # a thesis §5.5 case (fcsim.thesis_cases) instead
 
 
 SCENARIOS = {
@@ -61,11 +69,36 @@ SCENARIOS = {
     "hover_wind": Scenario(40.0, "horiz", 0.0, 0.0, 0.0, band_m=0.5, judged_from_s=20.0,
                            windy=True),
 }
+for _c in CASES:
+    _step = _c.setpoint - _c.initial
+    SCENARIOS[f"thesis_{_c.key}"] = Scenario(5.0, _c.axis, 0.0, _step, _c.setpoint,
+                                             band_m=0.02 * abs(_step), judged_from_s=4.0,
+                                             case=_c.key)
 CONTROLLERS = {
     "adaptive": {},
     "fixed": {"ABS_ADAPT": 0},
     "thesis": {"ABS_ALT_LAW": 0},
+    "pid": None,                  # the thesis cases only
 }
+# the thesis cases' (design, law, adaptation) per controller (fcsim.thesis_cases.DESIGNS)
+THESIS_DESIGNS = {"adaptive": ("project", "backstepping", True),
+                  "fixed": ("project", "backstepping", False),
+                  "thesis": ("thesis", "backstepping", True),
+                  "pid": ("project", "pid", False)}
+
+
+def flies(scenario: str, controller: str) -> bool:
+    """True if the controller flies the scenario (the PID baseline has no position loop)."""
+    return SCENARIOS[scenario].case is not None or CONTROLLERS[controller] is not None
+
+
+def check_pairs(c) -> None:
+    """CampaignError if a controller of campaign c flies none of its scenarios."""
+    from fcsim.campaign.spec import CampaignError
+    for k in c.controllers:
+        if not any(flies(s, k) for s in c.scenarios):
+            raise CampaignError(f"controller {k!r} flies none of the scenarios "
+                                f"({k} flies the thesis_* cases only)")
 METRICS = ("ok", "settle_s", "overshoot_pct", "sse_m", "err_max_m", "tilt_max_deg",
            "demand_max", "saturated_pct")
 
@@ -83,6 +116,13 @@ def fly(sample: dict[str, float], scenario: str, controller: str,
     """The metrics (METRICS) of one flight."""
     sc = SCENARIOS[scenario]
     plant = airframe_of(sample)
+    if sc.case is not None:
+        design, law, adapt = THESIS_DESIGNS[controller]
+        res = run_case(CASES_BY_KEY[sc.case], design, "rigid_body", ideal_actuator=False,
+                       controller=law, adapt=adapt, airframe=plant)
+        return metrics(res.log.columns, sc, plant.omega_max_rad_s)
+    if not flies(scenario, controller):
+        raise ValueError(f"controller {controller!r} does not fly scenario {scenario!r}")
     cfg = SimConfig(airframe=plant, controller_model=THESIS_AIRFRAME, fc_backend=backend,
                     plant_backend=backend, world=world_of(sample) if sc.windy else None)
     gains = controller_gains(ParamStore(overrides=CONTROLLERS[controller]))
@@ -105,13 +145,14 @@ def metrics(log: dict[str, np.ndarray], sc: Scenario, omega_max: float) -> dict[
         settle = math.inf
     else:
         settle = float(t[outside[-1] + 1] - sc.start_s)
-    overshoot = (max(0.0, float(np.max(err[after]))) / sc.step * 100.0 if sc.step > 0.0
-                 else math.nan)
+    sign = 1.0 if sc.step > 0.0 else -1.0          # a step down overshoots below
+    overshoot = (max(0.0, float(np.max(sign * err[after]))) / abs(sc.step) * 100.0
+                 if sc.step != 0.0 else math.nan)
     sse = float(np.mean(np.abs(err[t >= t[-1] - 2.0])))
     err_max = float(np.max(np.abs(err[t >= sc.judged_from_s])))
     tilt = np.degrees(np.arccos(np.clip(np.cos(log["roll"]) * np.cos(log["pitch"]), -1, 1)))
     demand = np.max(np.stack([log[f"w{i}"] for i in range(1, 5)])) / omega_max
-    airborne = t > 3.0
+    airborne = t > (3.0 if sc.case is None else 1.0)
     crashed = bool(np.max(tilt) > CRASH_TILT_DEG or np.any(-log["d"][airborne] < 0.05))
     finite = all(np.all(np.isfinite(log[k])) for k in ("n", "e", "d", "roll", "pitch"))
     ok = finite and not crashed and math.isfinite(settle)

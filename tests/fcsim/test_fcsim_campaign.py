@@ -99,13 +99,28 @@ def test_metrics_of_a_known_response():
 def test_the_nominal_airframe_flies_every_scenario_and_the_wind_moves_it():
     pytest.importorskip("numba")
     nominal = draw(campaign(vary={}), 0)
-    for scenario in SCENARIOS:
+    for scenario in (s for s in SCENARIOS if SCENARIOS[s].case is None):
         m = fly(nominal, scenario, "adaptive", "numba")
         assert m["ok"] == 1.0 and m["settle_s"] < 6.0, (scenario, m)
     calm = fly(nominal, "hover_wind", "adaptive", "numba")
     gusty = fly(dict(nominal, wind_speed=6.0, wind_dir=45.0, turbulence=2.0), "hover_wind",
                 "adaptive", "numba")
     assert calm["err_max_m"] < 0.01 and 0.05 < gusty["err_max_m"] < 0.5, (calm, gusty)
+
+
+def test_the_thesis_cases_fly_on_the_sample_and_pid_only_there():
+    nominal = draw(campaign(vary={}), 0)
+    assert len([s for s in SCENARIOS if s.startswith("thesis_")]) == 12
+    pid = fly(nominal, "thesis_pitch_0_from_0.4", "pid")    # a step down, 0.4 -> 0 rad
+    bs = fly(nominal, "thesis_pitch_0_from_0.4", "adaptive")
+    assert pid["ok"] == 1.0 and bs["ok"] == 1.0 and pid != bs
+    assert 0.0 < pid["overshoot_pct"] < 50.0                # measured below the target
+    heavy = fly(dict(nominal, ix=1.3, iy=1.3, iz=1.3), "thesis_pitch_0_from_0.4", "pid")
+    assert heavy["settle_s"] != pid["settle_s"]             # the plant's airframe flies
+    with pytest.raises(ValueError, match="does not fly"):
+        fly(nominal, "step_north", "pid")
+    with pytest.raises(CampaignError, match="'pid' flies none of the scenarios"):
+        engine.run(campaign(controllers=["pid"]), "/nonexistent-not-created")
 
 
 def test_local_run_writes_chunks_and_resumes_without_flying_them_again(tmp_path):
