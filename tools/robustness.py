@@ -51,14 +51,19 @@ def main() -> None:
               help="An existing Dask scheduler instead of a LocalCluster.")
 @click.option("--backend", type=click.Choice(["auto", "numba", "python"]), default="auto",
               show_default=True, help="The laws' and the plant's backend (the same bits).")
-def run(campaign, out, workers, scheduler, backend) -> None:
+@click.option("--connect-timeout", type=click.FloatRange(0.1, 600.0), default=10.0,
+              show_default=True, help="Seconds to reach the --scheduler before giving up.")
+def run(campaign, out, workers, scheduler, backend, connect_timeout) -> None:
     """Fly every sample of CAMPAIGN not yet in OUT."""
     c = _load(campaign)
     if scheduler is not None and not scheduler.startswith(("tcp://", "tls://", "inproc://")):
         raise click.BadParameter("a scheduler address like tcp://HOST:8786",
                                  param_hint="--scheduler")
-    engine.run(c, out, scheduler=scheduler, workers=workers, backend=backend,
-               log=lambda s: click.echo(s, err=True))
+    try:
+        engine.run(c, out, scheduler=scheduler, workers=workers, backend=backend,
+                   log=lambda s: click.echo(s, err=True), connect_s=connect_timeout)
+    except engine.SchedulerError as exc:
+        raise click.ClickException(str(exc)) from None
     click.echo(f"{len(engine.read_results(Path(out)))} flights in {out}")
 
 

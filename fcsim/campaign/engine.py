@@ -93,19 +93,24 @@ class Progress:
                  f"{rate * self.flights_per_sample:.0f} flights/s)")
 
 
+class SchedulerError(RuntimeError):
+    """The Dask scheduler given cannot be reached (nothing was run)."""
+
+
 def run(c: Campaign, out: str | Path, scheduler: str | None = None, workers: int = 0,
-        backend: str = "auto", log: Callable[[str], None] = print) -> Path:
+        backend: str = "auto", log: Callable[[str], None] = print,
+        connect_s: float = 10.0) -> Path:
     """Run what is not on disk yet. workers 0 and no scheduler: in this process; else a
     Dask LocalCluster of ``workers`` processes on 127.0.0.1, or the scheduler's cluster."""
     check_pairs(c)
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    todo = pending(c, out)
+    todo = pending(c, out)            # nothing on disk yet: every chunk
     progress = Progress(c, chunk_count(c) - len(todo), log)
     if not todo:
         log(f"all {chunk_count(c)} chunks already in {out}")
         return out
     if scheduler is None and workers == 0:
+        out.mkdir(parents=True, exist_ok=True)
         for k in todo:
             rows = run_chunk(c.to_dict(), k, backend)
             write_chunk(out, k, rows)
@@ -116,8 +121,14 @@ def run(c: Campaign, out: str | Path, scheduler: str | None = None, workers: int
     if scheduler is None:
         cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                                host="127.0.0.1", dashboard_address=None)
-    client = Client(scheduler if scheduler is not None else cluster)
     try:
+        client = Client(scheduler if scheduler is not None else cluster, timeout=connect_s)
+    except (OSError, TimeoutError) as exc:
+        if cluster is not None:
+            cluster.close()
+        raise SchedulerError(f"cannot reach the Dask scheduler {scheduler}: {exc}") from None
+    try:                              # connected: now the folder (an error changed nothing)
+        out.mkdir(parents=True, exist_ok=True)
         d = c.to_dict()
         futures = {client.submit(run_chunk, d, k, backend, key=f"{c.name}-chunk-{k}",
                                  pure=False): k for k in todo}

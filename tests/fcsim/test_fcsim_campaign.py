@@ -185,6 +185,16 @@ def test_the_tool_refuses_bad_input_clearly(tmp_path):
     r = CliRunner().invoke(robustness.main, ["run", str(good), "--out", str(tmp_path / "o"),
                                              "--scheduler", "localhost:8786"])
     assert r.exit_code == 2 and "tcp://HOST:8786" in r.output
+    import socket
+    with socket.socket() as sock:                     # a port nothing listens on
+        sock.bind(("127.0.0.1", 0))
+        port = sock.getsockname()[1]
+    pytest.importorskip("distributed")
+    r = CliRunner().invoke(robustness.main, ["run", str(good), "--out", str(tmp_path / "o"),
+                                             "--scheduler", f"tcp://127.0.0.1:{port}",
+                                             "--connect-timeout", "1"])
+    assert r.exit_code == 1 and "cannot reach the Dask scheduler" in r.output, r.output
+    assert not (tmp_path / "o").exists()                  # and it changed nothing
     r = CliRunner().invoke(robustness.main, ["replay", str(good), "--index", "3",
                                              "--scenario", "takeoff_hover",
                                              "--controller", "fixed"])
