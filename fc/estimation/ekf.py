@@ -43,7 +43,8 @@ from fc.estimation.fusion import (M_SCR, fuse_baro, fuse_gps, fuse_mag, fuse_sca
                                   mag_heading, rot, set_quat)
 from fc.estimation.layout import (E_ACC_DT, E_ACC_F, E_ALIGN_T, E_ALIGNED, E_BA, E_BARO_T,
                                   E_BG, E_COV, E_FAKE_E, E_FAKE_N, E_FAKE_T, E_GPS_FAIL_T,
-                                  E_GPS_PASS_T, E_GPS_T, E_HAVE_POS, E_HGT_OK_T, E_HGT_REJ_T, E_HIST, E_HIST_HEAD,
+                                  E_GPS_PASS_T, E_GPS_T, E_HAVE_POS, E_HGT_OK_T, E_HGT_REJ_T,
+                                  E_HIST, E_HIST_HEAD,
                                   E_MAG_OK_T, E_MAG_T, E_OUT, E_P, E_POS_OK_T, E_POS_REJ_T,
                                   E_Q, E_SCR, E_SIZE, E_T, E_V, E_VEL_OK_T, E_VEL_REJ_T,
                                   HIST_N, HIST_STRIDE, NX, Q_ABIAS_NSE, Q_ACC_NSE, Q_DECL,

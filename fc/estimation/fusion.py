@@ -195,6 +195,27 @@ def reported_variance(nominal_var, acc, lo, hi, scaler):
 
 
 @jitable
+def reset_to_gps_pos(e, s, h, var):
+    """The horizontal position reset to the GPS reading (its offset from the history sample
+    h carried over to now), its covariance to var; the history forgotten (it held the old
+    position)."""
+    for j in range(2):
+        e[E_P + j] = s[S_GPS_POS + j] + (e[E_P + j] - e[h + 1 + j])
+    reset_block(e, X_POS, 2, var)
+    for m in range(HIST_N):
+        e[E_HIST + m * HIST_STRIDE] = -1.0
+
+
+@jitable
+def reset_to_gps_vel(e, s, h, var):
+    """The velocity reset to the GPS reading (as ``reset_to_gps_pos``; the history's times
+    are kept)."""
+    for j in range(3):
+        e[E_V + j] = s[S_GPS_VEL + j] + (e[E_V + j] - e[h + 4 + j])
+    reset_block(e, X_VEL, 3, var)
+
+
+@jitable
 def fuse_gps(e, q, s, t):
     """GPS horizontal position and 3D velocity, against the state GPS1_DELAY_MS ago;
     only a GPS that passes the quality checks starts the position or resets it."""
@@ -204,14 +225,8 @@ def fuse_gps(e, q, s, t):
     if e[E_HAVE_POS] == 0.0:             # the first fix: the horizontal state from it
         if not good:
             return
-        for j in range(2):
-            e[E_P + j] = s[S_GPS_POS + j] + (e[E_P + j] - e[h + 1 + j])
-        for j in range(3):
-            e[E_V + j] = s[S_GPS_VEL + j] + (e[E_V + j] - e[h + 4 + j])
-        reset_block(e, X_POS, 2, q[Q_POSNE] ** 2)
-        reset_block(e, X_VEL, 3, q[Q_VELNE] ** 2)
-        for m in range(HIST_N):
-            e[E_HIST + m * HIST_STRIDE] = -1.0
+        reset_to_gps_pos(e, s, h, q[Q_POSNE] ** 2)
+        reset_to_gps_vel(e, s, h, q[Q_VELNE] ** 2)
         e[E_HAVE_POS] = 1.0
         e[E_POS_OK_T] = e[E_VEL_OK_T] = t
         e[E_GPS_N] += 1.0
@@ -241,14 +256,11 @@ def fuse_gps(e, q, s, t):
             fuse_scalar(e, X_VEL + j, 1.0, nu, rf_d if j == 2 else rf_ne)
         accepted(e, E_VEL_OK_T, E_VEL_REJ_T, t)
     elif rejected_for(e, E_VEL_REJ_T, t) > q[Q_RETRY_S] and good:
-        for j in range(3):
-            e[E_V + j] = s[S_GPS_VEL + j] + (e[E_V + j] - e[h + 4 + j])
-        reset_block(e, X_VEL, 3, r_ne)
+        reset_to_gps_vel(e, s, h, r_ne)
         accepted(e, E_VEL_OK_T, E_VEL_REJ_T, t)
         e[E_RESETS] += 1.0
     # horizontal position (posTestRatio), on the reported accuracy
     r_p = reported_variance(q[Q_POSNE] ** 2, s[S_GPS_HACC], q[Q_POSNE], MAX_HACC_M, 1.0)
-    h = history_at(e, s[S_GPS_T] - q[Q_GPS_DELAY])
     nu0 = s[S_GPS_POS] - e[h + 1]
     nu1 = s[S_GPS_POS + 1] - e[h + 2]
     s0 = e[P + X_POS * (NX + 1)] + r_p
@@ -263,11 +275,7 @@ def fuse_gps(e, q, s, t):
         accepted(e, E_POS_OK_T, E_POS_REJ_T, t)
     elif rejected_for(e, E_POS_REJ_T, t) > q[Q_RETRY_S] and good:
         # EKF3: reset to the GPS after the retry time, if the GPS passes its checks
-        for j in range(2):
-            e[E_P + j] = s[S_GPS_POS + j] + (e[E_P + j] - e[h + 1 + j])
-        reset_block(e, X_POS, 2, r_p)
-        for m in range(HIST_N):
-            e[E_HIST + m * HIST_STRIDE] = -1.0
+        reset_to_gps_pos(e, s, h, r_p)
         accepted(e, E_POS_OK_T, E_POS_REJ_T, t)
         e[E_RESETS] += 1.0
     e[E_GPS_N] += 1.0
