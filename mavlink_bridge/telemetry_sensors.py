@@ -75,7 +75,7 @@ def encode_gps_raw_int(mav, status: FlightStatus, ctx):
     acc = (0, 0, 0)
     if raw:
         fix, sats = int(raw[S_GPS_FIX]), int(raw[S_GPS_SATS])
-        acc = tuple(min(int(round(raw[k] * 1000.0)), 0xFFFFFFFF)
+        acc = tuple(u.clamp_int(raw[k] * 1000.0, 0, u.UINT32_MAX)
                     for k in (S_GPS_HACC, S_GPS_VACC, S_GPS_SACC))
         pos, vel = raw[S_GPS_POS:S_GPS_POS + 3], raw[S_GPS_VEL:S_GPS_VEL + 3]
         t = raw[S_GPS_T] if raw[S_GPS_T] >= 0.0 else status.time_s

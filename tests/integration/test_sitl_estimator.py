@@ -88,7 +88,7 @@ def test_sensor_and_estimator_messages_then_gps_loss_lands(sitl_factory):
 
 
 def _distance_m(a, b):
-    dn = (b.lat - a.lat) * 1e-7 * math.pi / 180.0 * 6378137.0
-    de = ((b.lon - a.lon) * 1e-7 * math.pi / 180.0 * 6378137.0
-          * math.cos(a.lat * 1e-7 * math.pi / 180.0))
-    return math.hypot(dn, de)
+    import pymap3d
+    n, e, _ = pymap3d.geodetic2ned(b.lat * 1e-7, b.lon * 1e-7, 0.0, a.lat * 1e-7,
+                                   a.lon * 1e-7, 0.0)
+    return math.hypot(n, e)
