@@ -39,6 +39,7 @@ import numpy as np
 
 from fc.params import ParamStore, controller_gains
 from fcsim.closed_loop import SimConfig, position_tick, simulate
+from fcsim.metrics import step_figures
 from fcsim.thesis_cases import CASES, CASES_BY_KEY, run_case
 from vehicle.airframe import THESIS_AIRFRAME
 from vehicle.types import PositionSetpoint
@@ -138,16 +139,12 @@ def metrics(log: dict[str, np.ndarray], sc: Scenario, omega_max: float) -> dict[
         x = -log["d"] if sc.axis == "alt" else log[sc.axis]
     err = x - sc.target
     after = t >= sc.start_s
-    outside = np.nonzero(after & (np.abs(err) > sc.band_m))[0]
-    if len(outside) == 0:
-        settle = 0.0
-    elif outside[-1] == len(t) - 1:
-        settle = math.inf
-    else:
-        settle = float(t[outside[-1] + 1] - sc.start_s)
-    sign = 1.0 if sc.step > 0.0 else -1.0          # a step down overshoots below
-    overshoot = (max(0.0, float(np.max(sign * err[after]))) / abs(sc.step) * 100.0
-                 if sc.step != 0.0 else math.nan)
+    # settling and overshoot as the reproduction measures them (fcsim.metrics), from the
+    # command on, in the scenario's band
+    figs = step_figures(t[after], x[after], sc.target, sc.target - sc.step,
+                        sc.band_m / abs(sc.step) if sc.step != 0.0 else 0.0, sc.band_m)
+    settle = figs.settling_s + float(t[after][0] - sc.start_s) if figs.settled else math.inf
+    overshoot = figs.overshoot_pct if sc.step != 0.0 else math.nan
     sse = float(np.mean(np.abs(err[t >= t[-1] - 2.0])))
     err_max = float(np.max(np.abs(err[t >= sc.judged_from_s])))
     tilt = np.degrees(np.arccos(np.clip(np.cos(log["roll"]) * np.cos(log["pitch"]), -1, 1)))
