@@ -83,7 +83,8 @@ def _parse_addr(text: str) -> tuple[str, int]:
 @click.option("--plant-airframe", "plant_airframe_file",
               type=click.Path(exists=True, dir_okay=False), default=None,
               help="Airframe TOML the plant flies, while the controller keeps --airframe's "
-                   "(model mismatch; per-rotor rotor_kp_scale/rotor_kd_scale allowed) "
+                   "(model mismatch; per-rotor rotor_kp_scale/rotor_kd_scale and a centre of "
+                   "mass offset cg_x_m/cg_y_m allowed) "
                    "[default: the --airframe file; without one, Table 3-1 with rotor drag, "
                    "vehicle/airframe_thesis_rotor_drag.toml].")
 @click.option("--home", "home_text", default=",".join(map(str, DEFAULT_HOME)), show_default=True,
@@ -130,7 +131,8 @@ def main(rate_hz, speedup, plant, frame, parm_file, params, airframe_file, home_
         raise click.BadParameter(str(exc), param_hint="--airframe") from None
     if not airframe.uniform_rotors:
         raise click.BadParameter(
-            f"{airframe_file}: rotor_kp_scale/rotor_kd_scale describe a plant, not the "
+            f"{airframe_file}: rotor_kp_scale/rotor_kd_scale and cg_x_m/cg_y_m describe a "
+            "plant, not the "
             "controller's model: pass this file with --plant-airframe", param_hint="--airframe")
     plant_airframe = airframe
     if plant_airframe_file is None and airframe_file is None and not plant_addr:

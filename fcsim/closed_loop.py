@@ -10,6 +10,12 @@ time. Every tick:
 
 and the limits the mixer hit are fed back to the next controller tick.
 
+Two things the loop can add between the plant and the laws (``SimConfig``): errors on the
+feedback (``feedback_errors``: a bias and white noise per channel of the sample,
+``sitl.feedback_errors``) and a control-loop latency (``latency_ticks``: the plant turns
+its rotors to the command of that many ticks ago; until then to the speeds it started
+with). The laws' mixer limits are their own command's, without the delay.
+
 Backends: ``SimConfig.fc_backend`` selects how the laws of ``position_tick`` run
 (``fc.laws.tick.fly_position``, laws and mixer in one call: "python" calls it as it
 is, "numba" compiled, the same source; "auto": numba if importable) and
@@ -19,6 +25,7 @@ compiled (``fcsim.fused_loop``); the log is the same bit for bit.
 """
 from __future__ import annotations
 
+import math
 import random
 from dataclasses import dataclass, field
 from typing import Callable
@@ -34,6 +41,7 @@ from fc.params import ControllerGains
 from mixer import Mixer
 from mixer.mix import limits_code
 from sitl import Plant, SensorNoise, Uncertainty, sense
+from sitl.feedback_errors import N_ERRORS, noise_state, perturb
 from vehicle.airframe import THESIS_AIRFRAME, Airframe
 from vehicle.geometry import PLUS, FrameGeometry
 from vehicle.types import (AttitudeAltitudeTarget, ControlOutput, MixerLimits, NO_LIMITS,
@@ -68,6 +76,22 @@ class SimConfig:
     fc_backend: str = "python"
     plant_backend: str = "python"
     world: tuple[float, ...] | None = None   # SIM_* (vehicle.world order); None: calm air
+    # errors on the laws' feedback (sitl.feedback_errors: 12 biases, 12 deviations) and
+    # the seed of their noise; None: the sample as it is
+    feedback_errors: tuple[float, ...] | None = None
+    feedback_seed: int = 0
+    latency_ticks: int = 0                   # the command reaches the rotors this late
+
+    def __post_init__(self) -> None:
+        if isinstance(self.latency_ticks, bool) or not isinstance(self.latency_ticks, int) \
+                or not 0 <= self.latency_ticks <= 100:
+            raise ValueError(f"latency_ticks must be an integer in [0, 100], got "
+                             f"{self.latency_ticks!r}")
+        e = self.feedback_errors
+        if e is not None and (len(e) != N_ERRORS or not all(map(math.isfinite, e))
+                              or min(e[N_ERRORS // 2:]) < 0.0):
+            raise ValueError(f"feedback_errors must be {N_ERRORS} finite numbers (12 biases, "
+                             "12 standard deviations >= 0)")
 
 
 @dataclass
@@ -97,7 +121,7 @@ def simulate(cfg: SimConfig, tick: TickFn, duration_s: float,
     if isinstance(tick, PositionTick):
         from fcsim import fused_loop as fused
         if fused.fused_possible(cfg, tick, plant):   # the whole loop compiled
-            log = fused.run(tick, plant, n_ticks, dt)
+            log = fused.run(cfg, tick, plant, n_ticks, dt)
             if log is not None:
                 return SimLog({name: log[:, i] for i, name in enumerate(LOG_FIELDS)})
             # a tick needs the Python side: fly it again in Python (same ticks, same end)
@@ -120,6 +144,36 @@ def _plant(cfg: SimConfig, initial: VehicleState | None) -> Plant:
     return plant
 
 
+class _Between:
+    """What the Python loop puts between the plant and the laws (SimConfig's
+    feedback_errors and latency_ticks), as ``fcsim.fused_loop`` does compiled."""
+
+    def __init__(self, cfg: SimConfig, plant: Plant) -> None:
+        self.errors = None if cfg.feedback_errors is None else list(cfg.feedback_errors)
+        self.w = noise_state(cfg.feedback_seed)
+        self.latency = cfg.latency_ticks
+        self.queue = [tuple(plant.state.rotor_omega_rad_s)] * self.latency
+        self.k = 0
+
+    def sample(self, s: SensorSample) -> SensorSample:
+        if self.errors is None:
+            return s
+        x = [*s.pos_ned_m, *s.vel_ned_m_s, *s.euler_rad, *s.gyro_b_rad_s]
+        perturb(x, self.errors, self.w)
+        return SensorSample(s.time_s, tuple(x[0:3]), tuple(x[3:6]), tuple(x[6:9]),
+                            tuple(x[9:12]), s.accel_b_m_s2, s.rotor_omega_rad_s, s.on_ground,
+                            s.battery_v, s.battery_a, s.battery_used_mah, s.sensors)
+
+    def command(self, omega):
+        """The command the plant turns its rotors to this tick."""
+        if self.latency == 0:
+            return omega
+        slot = self.k % self.latency
+        self.k += 1
+        out, self.queue[slot] = self.queue[slot], tuple(omega)
+        return out
+
+
 def _run(cfg: SimConfig, tick: TickFn, plant: Plant, rng, n_ticks: int, dt: float) -> list[tuple]:
     """The loop for any TickFn: laws, then the Python mixer (the controller's model, as in
     the FC: it cannot know the plant's Kp); one log row per tick."""
@@ -127,9 +181,10 @@ def _run(cfg: SimConfig, tick: TickFn, plant: Plant, rng, n_ticks: int, dt: floa
                                 ideal=cfg.ideal_actuator)
     limits = NO_LIMITS
     rows: list[tuple] = []
+    between = _Between(cfg, plant)
     for _ in range(n_ticks):
         state = plant.state
-        sample = sense(state, cfg.airframe, cfg.noise, rng, plant.accel_ned_m_s2)
+        sample = between.sample(sense(state, cfg.airframe, cfg.noise, rng, plant.accel_ned_m_s2))
         u, target, est = tick(sample, limits)
         cmd = mixer.mix(u)
         limits = cmd.limits
@@ -138,7 +193,7 @@ def _run(cfg: SimConfig, tick: TickFn, plant: Plant, rng, n_ticks: int, dt: floa
                      *state.rates_b_rad_s, *state.rotor_omega_rad_s, u.thrust_n, *u.torque_b_nm,
                      target.alt.value, target.roll.value, target.pitch.value, target.yaw.value,
                      e.eps1, e.eps2, e.rho, e.eta, e.mu, float(limits.any)))
-        plant.step(cmd.omega_rad_s, dt)
+        plant.step(between.command(cmd.omega_rad_s), dt)
     return rows
 
 
@@ -152,9 +207,10 @@ def _run_position(cfg: SimConfig, tick: "PositionTick", plant: Plant, rng, n_tic
     mix_step, state = tick.mix_step, tick.state
     t0, e0 = S_TGT, S_EPS1
     i_alt, i_roll, i_pitch, i_yaw = t0, t0 + 3, t0 + 6, t0 + 9
+    between = _Between(cfg, plant)
     for _ in range(n_ticks):
         st = plant.state
-        sample = sense(st, airframe, noise, rng, plant.accel_ned_m_s2)
+        sample = between.sample(sense(st, airframe, noise, rng, plant.accel_ned_m_s2))
         cmd, thrust, tx, ty, tz = mix_step(sample, limits)
         limits = cmd.limits
         s = list(state)
@@ -162,7 +218,7 @@ def _run_position(cfg: SimConfig, tick: "PositionTick", plant: Plant, rng, n_tic
                      *st.rates_b_rad_s, *st.rotor_omega_rad_s, thrust, tx, ty, tz,
                      s[i_alt], s[i_roll], s[i_pitch], s[i_yaw], *s[e0:e0 + 5],
                      float(limits.any)))
-        plant.step(cmd.omega_rad_s, dt)
+        plant.step(between.command(cmd.omega_rad_s), dt)
     return rows
 
 

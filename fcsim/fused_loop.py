@@ -7,9 +7,10 @@ sensor sample into its observation array), with no sensor noise and a saturating
 actuator. Per tick, in the same order as the Python loop:
 
     log the true state (observation[0:17])
-    laws + mixer on the noise-free sample (observation[17:29])   fc.laws.tick.fly_position
+    the feedback errors on the noise-free sample (observation[17:29], sitl.feedback_errors)
+    laws + mixer on that sample                                   fc.laws.tick.fly_position
     log U1..U4, the shaped target, the estimates, the saturation flag
-    plant step under the command                                  the plant's plant_tick
+    plant step under the command of latency_ticks ago             the plant's plant_tick
 
 The loop is wiring, not a model: it calls the one source of the laws and of the plant
 (vehicle/jit.py), compiled with them into one call. The setpoints are evaluated before
@@ -26,6 +27,7 @@ import numpy as np
 
 from fc.laws import tick as L
 from fc.laws.layout import S_EPS1, S_TGT
+from sitl.feedback_errors import N_CHANNELS, noise_state, perturb
 from sitl.plant_kernel import plant_tick
 from vehicle.jit import compiled, jitable
 
@@ -44,23 +46,36 @@ def setpoint_row(sp) -> tuple:
 
 @jitable
 def run_position_loop(w, obs, plant_params, dt, S, P, M, started, sp_table, sp_index,
-                      max_speed, descent, log):
+                      max_speed, descent, log, errors, fb_e, fb_w, fb_x, queue):
     """Fly ``sp_index.size`` ticks; fill ``log`` (ticks × 31, LOG_FIELDS order).
 
     w, obs, plant_params: the numba Plant's work array, observation and parameters;
     S, P, M: the laws' state and parameters, the mixer's (fc/laws/layout.py); started: S already holds
-    memory (else initial_memory of the first sample). Returns the number of ticks
-    flown; fewer (or negative) when a tick needs the Python side (module docstring).
+    memory (else initial_memory of the first sample). errors: perturb the sample with
+    ``fb_e`` (sitl.feedback_errors; noise state fb_w, scratch fb_x); queue: the commands
+    on their way to the rotors (latency × 4, oldest at tick k's slot k % latency; 0 rows: no
+    latency). Returns the number of ticks flown; fewer (or negative) when a tick needs the
+    Python side (module docstring).
     """
     lim = 0
     n = sp_index.size
+    latency = queue.shape[0]
     for k in range(n):
         for j in range(17):
             log[k, j] = obs[j]
-        pn, pe, pd = obs[17], obs[18], obs[19]
-        vn, ve, vd = obs[20], obs[21], obs[22]
-        roll, pitch, yaw = obs[23], obs[24], obs[25]
-        gp, gq, gr = obs[26], obs[27], obs[28]
+        if errors:
+            for j in range(N_CHANNELS):
+                fb_x[j] = obs[17 + j]
+            perturb(fb_x, fb_e, fb_w)
+            pn, pe, pd = fb_x[0], fb_x[1], fb_x[2]
+            vn, ve, vd = fb_x[3], fb_x[4], fb_x[5]
+            roll, pitch, yaw = fb_x[6], fb_x[7], fb_x[8]
+            gp, gq, gr = fb_x[9], fb_x[10], fb_x[11]
+        else:
+            pn, pe, pd = obs[17], obs[18], obs[19]
+            vn, ve, vd = obs[20], obs[21], obs[22]
+            roll, pitch, yaw = obs[23], obs[24], obs[25]
+            gp, gq, gr = obs[26], obs[27], obs[28]
         if k == 0 and not started:
             L.init_state(S, pd, roll, pitch, yaw)
         i = sp_index[k]
@@ -83,7 +98,13 @@ def run_position_loop(w, obs, plant_params, dt, S, P, M, started, sp_table, sp_i
         for j in range(5):
             log[k, 25 + j] = S[S_EPS1 + j]
         log[k, 30] = 1.0 if lim != 0 else 0.0
-        status = plant_tick(w, obs, plant_params, dt, r[1], r[2], r[3], r[4])
+        c1, c2, c3, c4 = r[1], r[2], r[3], r[4]
+        if latency > 0:
+            slot = k % latency
+            d1, d2, d3, d4 = queue[slot, 0], queue[slot, 1], queue[slot, 2], queue[slot, 3]
+            queue[slot, 0], queue[slot, 1], queue[slot, 2], queue[slot, 3] = c1, c2, c3, c4
+            c1, c2, c3, c4 = d1, d2, d3, d4
+        status = plant_tick(w, obs, plant_params, dt, c1, c2, c3, c4)
         if status > 1:
             return -1 - k            # the Python plant raises in this step
     return n
@@ -100,9 +121,10 @@ def fused_possible(cfg, tick, plant) -> bool:
             and noise.gyro_rad_s == 0.0 and noise.accel_m_s2 == 0.0)
 
 
-def run(tick, plant, n_ticks: int, dt: float):
+def run(cfg, tick, plant, n_ticks: int, dt: float):
     """The compiled loop on a fresh plant: the log array (n_ticks × 31), or None if a
-    tick needs the Python side (the tick's memory is then restored, the plant is spent)."""
+    tick needs the Python side (the tick's memory is then restored, the plant is spent).
+    cfg: the SimConfig (its feedback errors and latency)."""
     t = plant.time_s
     setpoint = tick.setpoint
     table: list[tuple] = []
@@ -118,10 +140,17 @@ def run(tick, plant, n_ticks: int, dt: float):
     sp_table = np.array(table, dtype=np.float64).reshape(-1, SP_SIZE)
     log = np.empty((n_ticks, N_LOG), dtype=np.float64)
     saved = tick.state.copy()
+    errors = cfg.feedback_errors is not None
+    fb_e = np.array(cfg.feedback_errors if errors else (0.0,) * (2 * N_CHANNELS))
+    fb_w = np.array(noise_state(cfg.feedback_seed))
+    # the commands on their way: the speeds the rotors start at (the observation's true
+    # state, log columns w1..w4), as the Python loop
+    queue = np.empty((cfg.latency_ticks, 4), dtype=np.float64)
+    queue[:] = plant._obs[13:17]
     done = compiled(run_position_loop)(
         plant._w, plant._obs, plant._jit_params, float(dt), tick.state, tick.params,
         tick.mixer_params, tick._started, sp_table, index, tick.speed_m_s,
-        tick.descent_m_s, log)
+        tick.descent_m_s, log, errors, fb_e, fb_w, np.zeros(N_CHANNELS), queue)
     if done != n_ticks:
         tick.state[:] = saved
         return None

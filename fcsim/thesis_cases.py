@@ -104,9 +104,10 @@ def run_case(case: ThesisCase, design: str = "project", plant: str = "thesis",
              ideal_actuator: bool = True, uncertainty: Uncertainty = Uncertainty(),
              controller: str = "backstepping", adapt: bool = True,
              duration_s: float = DURATION_S, rate_hz: float = 500.0,
-             airframe: Airframe | None = None) -> CaseResult:
+             airframe: Airframe | None = None, loop: dict | None = None) -> CaseResult:
     """Fly one §5.5 case and measure it (2 % settling band). airframe: what the plant
-    flies (None: Table 3-1, what the controller believes either way)."""
+    flies (None: Table 3-1, what the controller believes either way); loop: SimConfig's
+    feedback_errors, feedback_seed and latency_ticks (None: none)."""
     gains, shaped = DESIGNS[design]
     if shaped and not ideal_actuator:  # the project design asks only for what the motors give
         gains = with_feasible_accel_limits(gains, THESIS_AIRFRAME)
@@ -128,7 +129,7 @@ def run_case(case: ThesisCase, design: str = "project", plant: str = "thesis",
     target_t = tuple(target)
     cfg = SimConfig(plant_model=plant, rate_hz=rate_hz, ideal_actuator=ideal_actuator,
                     uncertainty=uncertainty, airframe=airframe or THESIS_AIRFRAME,
-                    controller_model=THESIS_AIRFRAME)
+                    controller_model=THESIS_AIRFRAME, **(loop or {}))
     law_gains = gains if controller == "backstepping" else PidGains()
     tick = attitude_tick(cfg, lambda _t: target_t, law_gains, controller,
                          gains if shaped else None)

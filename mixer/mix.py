@@ -126,7 +126,8 @@ class Mixer:
         and is refused (ValueError) rather than silently flown as a nominal one.
         """
         if not airframe.uniform_rotors:
-            raise ValueError("per-rotor factors (rotor_kp_scale, rotor_kd_scale) describe a "
+            raise ValueError("per-rotor factors (rotor_kp_scale, rotor_kd_scale) and a centre "
+                             "of mass off the frame's centre (cg_x_m, cg_y_m) describe a "
                              "plant, not the controller's model: give that airframe to the "
                              "plant (fc-sim --plant-airframe) and keep a nominal one for the "
                              "controller (--airframe)")

@@ -23,7 +23,7 @@ sys.path.insert(0, str(ROOT))
 from fcsim.campaign import engine  # noqa: E402
 from fcsim.campaign.flight import CONTROLLERS, SCENARIOS, check_pairs, flies, fly  # noqa: E402
 from fcsim.campaign.report import markdown  # noqa: E402
-from fcsim.campaign.sampling import draw  # noqa: E402
+from fcsim.campaign.sampling import draw, noise_seed  # noqa: E402
 from fcsim.campaign.spec import CampaignError, load_campaign  # noqa: E402
 
 
@@ -106,7 +106,7 @@ def replay(campaign, index, scenario, controller, backend) -> None:
     sample = draw(c, index)
     for k, v in sample.items():
         click.echo(f"{k:10s} {v:.6f}")
-    for k, v in fly(sample, scenario, controller, backend).items():
+    for k, v in fly(sample, scenario, controller, backend, noise_seed(c, index)).items():
         click.echo(f"{k:14s} {v!r}")
 
 

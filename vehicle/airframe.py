@@ -51,6 +51,12 @@ class Airframe:
     # motor or a worn prop; the controller's model has none (its mixer refuses them)
     rotor_kp_scale: tuple[float, float, float, float] = (1.0, 1.0, 1.0, 1.0)
     rotor_kd_scale: tuple[float, float, float, float] = (1.0, 1.0, 1.0, 1.0)
+    # centre of mass off the frame's centre (FRD body axes, m): a plant property, e.g. a
+    # battery mounted forward; the rotor arms are measured from the frame centre and the
+    # inertias are about the centre of mass. The controller's model has none (its mixer
+    # refuses it)
+    cg_x_m: float = 0.0
+    cg_y_m: float = 0.0
 
     @property
     def kt_m(self) -> float:
@@ -73,8 +79,10 @@ class Airframe:
 
     @property
     def uniform_rotors(self) -> bool:
-        """True when every rotor has the airframe's Kp and Kd (no per-rotor factor)."""
-        return self.rotor_kp_scale == UNIFORM and self.rotor_kd_scale == UNIFORM
+        """True when every rotor has the airframe's Kp and Kd (no per-rotor factor) and the
+        centre of mass is the frame's centre."""
+        return (self.rotor_kp_scale == UNIFORM and self.rotor_kd_scale == UNIFORM
+                and self.cg_x_m == 0.0 and self.cg_y_m == 0.0)
 
     def validate(self) -> "Airframe":
         """Raise ValueError unless every field is finite and physically possible."""
@@ -97,8 +105,12 @@ class Airframe:
             if getattr(self, name) <= 0.0:
                 raise ValueError(f"airframe field {name} must be > 0, got {getattr(self, name)}")
         for f in fields(self):
-            if f.name not in ROTOR_SCALE_FIELDS and getattr(self, f.name) < 0.0:
+            if (f.name not in ROTOR_SCALE_FIELDS and f.name not in SIGNED_FIELDS
+                    and getattr(self, f.name) < 0.0):
                 raise ValueError(f"airframe field {f.name} must be >= 0")
+        if math.hypot(self.cg_x_m, self.cg_y_m) >= 0.5 * self.arm_m:
+            raise ValueError("the centre of mass (cg_x_m, cg_y_m) must lie within half the "
+                             "arm of the frame's centre")
         if self.omega_min_rad_s >= self.omega_max_rad_s:
             raise ValueError("omega_min_rad_s must be below omega_max_rad_s")
         if self.max_thrust_n <= self.weight_n:
@@ -108,6 +120,7 @@ class Airframe:
 
 UNIFORM = (1.0, 1.0, 1.0, 1.0)
 ROTOR_SCALE_FIELDS = ("rotor_kp_scale", "rotor_kd_scale")
+SIGNED_FIELDS = ("cg_x_m", "cg_y_m")
 THESIS_AIRFRAME = Airframe()
 
 

@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Callable
 
 from fcsim.campaign.flight import CONTROLLERS, METRICS, SCENARIOS, check_pairs, flies, fly
-from fcsim.campaign.sampling import draw
+from fcsim.campaign.sampling import draw, noise_seed
 from fcsim.campaign.spec import FACTORS, Campaign, parse_campaign
 
 COLUMNS = ("index", "scenario", "controller", *FACTORS, *METRICS)
@@ -34,11 +34,12 @@ def run_chunk(campaign: dict, k: int, backend: str = "auto") -> list[dict]:
     rows = []
     for index in range(k * c.chunk, min((k + 1) * c.chunk, c.samples)):
         sample = draw(c, index)
+        seed = noise_seed(c, index)
         for scenario in c.scenarios:
             for controller in c.controllers:
                 if not flies(scenario, controller):
                     continue
-                m = fly(sample, scenario, controller, backend)
+                m = fly(sample, scenario, controller, backend, seed)
                 rows.append({"index": index, "scenario": scenario, "controller": controller,
                              **sample, **m})
     return rows

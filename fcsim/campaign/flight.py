@@ -10,6 +10,16 @@ Python), on the ideal sample. Scenarios (``SCENARIOS``):
   5 s, ArduPilot's start delay, over SIM_WIND_TC), judged on the horizontal distance from
   the hover point from 20 s. Only this scenario flies in the sample's wind; the others
   fly in calm air, so their figures are the airframe's alone;
+* ``gust``: the take-off and a hover in calm air until, at 5 s (ArduPilot's start delay),
+  a gust of GUST_M_S from the sample's wind direction (from the north when it is not
+  varied) arrives within a tenth of a second (SIM_WIND_TC 0.5 s) and stays, with the
+  sample's turbulence; judged on the horizontal distance from the hover point: the largest
+  and the time to come back within 0.25 m for good;
+* ``square``: the take-off, then from 6 s the corners of a SQUARE_M square at 5 m, one
+  every LEG_S seconds (the position loop's speed limit, 5 m/s), back to the start;
+  judged on the cross-track error (the distance from the leg being flown: mean and
+  largest), the overshoot past each corner along its leg (% of the leg), and the settling
+  into 0.1 m of the last corner;
 * ``thesis_<case>``: the ten step cases of thesis §5.5 (``fcsim.thesis_cases``: altitude,
   yaw, pitch and roll steps, 5 s) on the rigid body with saturating motors, judged in a
   2 % band as the reproduction judges them (the laws on the Python path: slower).
@@ -44,11 +54,14 @@ from fcsim.thesis_cases import CASES, CASES_BY_KEY, run_case
 from vehicle.airframe import THESIS_AIRFRAME
 from vehicle.types import PositionSetpoint
 
-from fcsim.campaign.sampling import airframe_of, world_of
+from fcsim.campaign.sampling import airframe_of, loop_of, world_of
 
 SETTLE_BAND_M = 0.1
 CRASH_TILT_DEG = 60.0
 ALT_M, STEP_M, STEP_T_S = 5.0, 5.0, 6.0
+GUST_M_S, GUST_T_S, GUST_TC_S = 6.0, 5.0, 0.5
+SQUARE_M, LEG_S = 10.0, 6.0
+SQUARE = ((0.0, 0.0), (SQUARE_M, 0.0), (SQUARE_M, SQUARE_M), (0.0, SQUARE_M), (0.0, 0.0))
 
 
 @dataclass(frozen=True)
@@ -69,6 +82,10 @@ SCENARIOS = {
     "step_north": Scenario(12.0, "n", STEP_T_S, STEP_M, STEP_M, judged_from_s=STEP_T_S + 4.0),
     "hover_wind": Scenario(40.0, "horiz", 0.0, 0.0, 0.0, band_m=0.5, judged_from_s=20.0,
                            windy=True),
+    "gust": Scenario(20.0, "horiz", GUST_T_S, 0.0, 0.0, band_m=0.25, judged_from_s=GUST_T_S,
+                     windy=True),
+    "square": Scenario(STEP_T_S + 4 * LEG_S + 6.0, "xte", STEP_T_S + 3 * LEG_S, SQUARE_M, 0.0,
+                       judged_from_s=STEP_T_S),
 }
 for _c in CASES:
     _step = _c.setpoint - _c.initial
@@ -106,33 +123,69 @@ METRICS = ("ok", "settle_s", "overshoot_pct", "sse_m", "err_max_m", "tilt_max_de
 
 def _setpoint(scenario: str):
     hover = PositionSetpoint((0.0, 0.0, -ALT_M), yaw_rad=0.0)
-    if scenario in ("takeoff_hover", "hover_wind"):
+    if scenario in ("takeoff_hover", "hover_wind", "gust"):
         return lambda t: hover
+    if scenario == "square":
+        corners = [PositionSetpoint((n, e, -ALT_M), yaw_rad=0.0) for n, e in SQUARE]
+
+        def square(t: float) -> PositionSetpoint:
+            leg = 0 if t < STEP_T_S else min(int((t - STEP_T_S) // LEG_S) + 1, 4)
+            return corners[leg]
+        return square
     step = PositionSetpoint((STEP_M, 0.0, -ALT_M), yaw_rad=0.0)
     return lambda t: hover if t < STEP_T_S else step
 
 
 def fly(sample: dict[str, float], scenario: str, controller: str,
-        backend: str = "auto") -> dict[str, float]:
-    """The metrics (METRICS) of one flight."""
+        backend: str = "auto", seed: int = 0) -> dict[str, float]:
+    """The metrics (METRICS) of one flight; seed: its feedback noise's
+    (``sampling.noise_seed``)."""
     sc = SCENARIOS[scenario]
     plant = airframe_of(sample)
+    loop = loop_of(sample, seed)
     if sc.case is not None:
         design, law, adapt = THESIS_DESIGNS[controller]
         res = run_case(CASES_BY_KEY[sc.case], design, "rigid_body", ideal_actuator=False,
-                       controller=law, adapt=adapt, airframe=plant)
+                       controller=law, adapt=adapt, airframe=plant, loop=loop)
         return metrics(res.log.columns, sc, plant.omega_max_rad_s)
     if not flies(scenario, controller):
         raise ValueError(f"controller {controller!r} does not fly scenario {scenario!r}")
+    world = None
+    if scenario == "gust":
+        world = world_of(dict(sample, wind_speed=GUST_M_S), SIM_WIND_TC=GUST_TC_S)
+    elif sc.windy:
+        world = world_of(sample)
     cfg = SimConfig(airframe=plant, controller_model=THESIS_AIRFRAME, fc_backend=backend,
-                    plant_backend=backend, world=world_of(sample) if sc.windy else None)
+                    plant_backend=backend, world=world, **loop)
     gains = controller_gains(ParamStore(overrides=CONTROLLERS[controller]))
     log = simulate(cfg, position_tick(cfg, gains, _setpoint(scenario)), sc.duration_s).columns
     return metrics(log, sc, plant.omega_max_rad_s)
 
 
+def cross_track(t: np.ndarray, n: np.ndarray, e: np.ndarray) -> tuple[np.ndarray, float]:
+    """The square's cross-track error at each tick from the first leg on (m: the distance
+    from the line of the leg being flown; 0 before) and the largest overshoot past a corner
+    along its leg (% of the leg, while the next corner is not yet commanded)."""
+    xte = np.zeros_like(t)
+    over = 0.0
+    for leg in range(1, 5):
+        (n0, e0), (n1, e1) = SQUARE[leg - 1], SQUARE[leg]
+        sel = (t >= STEP_T_S + (leg - 1) * LEG_S) & (t < STEP_T_S + leg * LEG_S)
+        if leg == 4:
+            sel = t >= STEP_T_S + 3 * LEG_S
+        un, ue = (n1 - n0) / SQUARE_M, (e1 - e0) / SQUARE_M
+        dn, de = n[sel] - n0, e[sel] - e0
+        xte[sel] = np.abs(dn * ue - de * un)
+        along = dn * un + de * ue
+        if along.size:
+            over = max(over, float(np.max(along)) - SQUARE_M)
+    return xte, max(over, 0.0) / SQUARE_M * 100.0
+
+
 def metrics(log: dict[str, np.ndarray], sc: Scenario, omega_max: float) -> dict[str, float]:
     t = log["t"]
+    if sc.axis == "xte":
+        return _square_metrics(log, sc, omega_max)
     if sc.axis == "horiz":
         x = np.hypot(log["n"], log["e"])
     else:
@@ -147,6 +200,29 @@ def metrics(log: dict[str, np.ndarray], sc: Scenario, omega_max: float) -> dict[
     overshoot = figs.overshoot_pct if sc.step != 0.0 else math.nan
     sse = float(np.mean(np.abs(err[t >= t[-1] - 2.0])))
     err_max = float(np.max(np.abs(err[t >= sc.judged_from_s])))
+    return _common(log, sc, omega_max, settle, overshoot, sse, err_max)
+
+
+def _square_metrics(log, sc: Scenario, omega_max: float) -> dict[str, float]:
+    """The square's: settling into 0.1 m of the last corner (from its command), the largest
+    overshoot past a corner, the mean cross-track error over the four legs (as sse_m) and
+    the largest (err_max_m)."""
+    t = log["t"]
+    xte, over = cross_track(t, log["n"], log["e"])
+    after = t >= sc.start_s
+    dist = np.hypot(log["n"][after], log["e"][after])    # to the last corner, the start
+    figs = step_figures(t[after], dist, 0.0, sc.step, sc.band_m / sc.step, sc.band_m)
+    settle = figs.settling_s + float(t[after][0] - sc.start_s) if figs.settled else math.inf
+    flown = t >= sc.judged_from_s
+    return _common(log, sc, omega_max, settle, over, float(np.mean(xte[flown])),
+                   float(np.max(xte[flown])))
+
+
+def _common(log, sc: Scenario, omega_max: float, settle: float, overshoot: float, sse: float,
+            err_max: float) -> dict[str, float]:
+    """The metrics every scenario shares (tilt, rotor demand, saturation, ok) with the
+    judged ones."""
+    t = log["t"]
     tilt = np.degrees(np.arccos(np.clip(np.cos(log["roll"]) * np.cos(log["pitch"]), -1, 1)))
     demand = np.max(np.stack([log[f"w{i}"] for i in range(1, 5)])) / omega_max
     airborne = t > (3.0 if sc.case is None else 1.0)

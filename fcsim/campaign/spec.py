@@ -18,6 +18,12 @@ that names the key.
     arm = {rel = 0.1}
     wind_speed = {range = [0.0, 8.0]}    # m/s, from wind_dir (deg), turbulence (m/s):
     wind_dir = {range = [0.0, 360.0]}    # absolute values (not factors), 0 when not varied
+    cg_x = {range = [-0.02, 0.02]}       # m, centre of mass off the frame centre (signed)
+    latency = {range = [0, 2]}           # ticks, a whole number drawn from lo..hi
+    gyro_bias = {range = [-0.02, 0.02]}  # rad/s, on the laws' rate feedback, each axis
+    level_bias = {range = [-2.0, 2.0]}   # deg, on the laws' roll and pitch
+    att_noise = {range = [0.0, 0.1]}     # deg, standard deviation (also pos_noise m,
+                                         # vel_noise m/s, gyro_noise rad/s)
 """
 from __future__ import annotations
 
@@ -30,9 +36,25 @@ from pathlib import Path
 AIRFRAME_FACTORS = ("mass", "ix", "iy", "iz", "kp1", "kp2", "kp3", "kp4", "kd1", "kd2", "kd3",
                     "kd4", "motor_lag", "arm")
 WORLD_VALUES = ("wind_speed", "wind_dir", "turbulence")     # m/s, deg (from), m/s
-FACTORS = AIRFRAME_FACTORS + WORLD_VALUES
+# absolute values of the plant and of the loop (0 when not varied): the centre of mass
+# offset (m, FRD), the control-loop latency (ticks), and the errors on the laws' feedback
+# (sitl.feedback_errors): rate-gyro biases (rad/s), level biases (deg) and the noise's
+# standard deviations (m, m/s, deg, rad/s)
+LOOP_VALUES = ("cg_x", "cg_y", "latency", "gyro_bias_x", "gyro_bias_y", "gyro_bias_z",
+               "level_bias_roll", "level_bias_pitch", "pos_noise", "vel_noise", "att_noise",
+               "gyro_noise")
+VALUES = WORLD_VALUES + LOOP_VALUES
+SIGNED = ("cg_x", "cg_y", "gyro_bias_x", "gyro_bias_y", "gyro_bias_z", "level_bias_roll",
+          "level_bias_pitch")
+INTEGER = ("latency",)
+LIMITS = {"cg_x": 0.05, "cg_y": 0.05, "latency": 10, "gyro_bias_x": 1.0, "gyro_bias_y": 1.0,
+          "gyro_bias_z": 1.0, "level_bias_roll": 20.0, "level_bias_pitch": 20.0,
+          "pos_noise": 10.0, "vel_noise": 10.0, "att_noise": 20.0, "gyro_noise": 1.0}
+FACTORS = AIRFRAME_FACTORS + VALUES
 GROUPS = {"inertia": ("ix", "iy", "iz"), "kp": ("kp1", "kp2", "kp3", "kp4"),
-          "kd": ("kd1", "kd2", "kd3", "kd4")}
+          "kd": ("kd1", "kd2", "kd3", "kd4"), "cg": ("cg_x", "cg_y"),
+          "gyro_bias": ("gyro_bias_x", "gyro_bias_y", "gyro_bias_z"),
+          "level_bias": ("level_bias_roll", "level_bias_pitch")}
 MAX_SAMPLES = 10_000_000
 
 
@@ -69,19 +91,27 @@ class Campaign:
 def _dist(name: str, spec) -> Uniform:
     if not isinstance(spec, dict) or len(spec) != 1 or not set(spec) <= {"rel", "range"}:
         raise CampaignError(f"vary.{name}: give {{rel = r}} or {{range = [lo, hi]}}")
+    members = GROUPS.get(name, (name,))
+    value = members[0] in VALUES
     if "rel" in spec:
-        if name in WORLD_VALUES:
+        if value:
             raise CampaignError(f"vary.{name} is a value, not a factor: give {{range = [lo, hi]}}")
         r = spec["rel"]
         if not isinstance(r, (int, float)) or not 0.0 <= r < 1.0:
             raise CampaignError(f"vary.{name}.rel must be a number in [0, 1), got {r!r}")
         return Uniform(1.0 - float(r), 1.0 + float(r))
     rng = spec["range"]
+    signed = members[0] in SIGNED
     if (not isinstance(rng, list) or len(rng) != 2
-            or not all(isinstance(x, (int, float)) for x in rng)
-            or not (0.0 <= rng[0] if name in WORLD_VALUES else 0.0 < rng[0]) or rng[0] > rng[1]):
-        low = "0 <= lo" if name in WORLD_VALUES else "0 < lo"
+            or not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in rng)
+            or not (signed or (0.0 <= rng[0] if value else 0.0 < rng[0])) or rng[0] > rng[1]):
+        low = "lo" if signed else "0 <= lo" if value else "0 < lo"
         raise CampaignError(f"vary.{name}.range must be [lo, hi] with {low} <= hi, got {rng!r}")
+    limit = LIMITS.get(members[0])
+    if limit is not None and max(abs(rng[0]), abs(rng[1])) > limit:
+        raise CampaignError(f"vary.{name}.range must lie within ±{limit:g}, got {rng!r}")
+    if members[0] in INTEGER and not all(float(x).is_integer() for x in rng):
+        raise CampaignError(f"vary.{name}.range must be two whole numbers, got {rng!r}")
     return Uniform(float(rng[0]), float(rng[1]))
 
 

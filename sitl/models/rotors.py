@@ -11,7 +11,9 @@ other way; for ω >= 0 it is ω²):
 
 where a_i, b_i are the airframe's per-rotor factors ``rotor_kp_scale`` and
 ``rotor_kd_scale`` (1 on a nominal airframe; multiplying by 1.0 is exact, so a
-nominal airframe gives the same numbers bit for bit as without them).
+nominal airframe gives the same numbers bit for bit as without them). A centre of mass
+off the frame's centre (``cg_x_m``, ``cg_y_m``) moves every (x_i, y_i) by minus the offset
+(subtracting 0.0 is exact too).
     h_r    += s_i·Jr·ω_i              rotor angular momentum along +z_b, kg·m²/s
 
 On the thesis '+' frame this gives roll d(F3 - F1), pitch d(F2 - F4), yaw
@@ -36,5 +38,6 @@ def rotor_coefficients(airframe: Airframe, geometry: FrameGeometry) -> RotorCoef
     out = []
     for rotor, a, b in zip(geometry.rotors, airframe.rotor_kp_scale, airframe.rotor_kd_scale):
         x, y = rotor.position_b_m(airframe.arm_m)
+        x, y = x - airframe.cg_x_m, y - airframe.cg_y_m     # about the centre of mass
         out.append((-y * kp * a, x * kp * a, -rotor.spin * kd * b, rotor.spin * jr))
     return tuple(out)

@@ -16,8 +16,9 @@ import pytest
 from click.testing import CliRunner
 
 from fcsim.campaign import engine
-from fcsim.campaign.flight import CONTROLLERS, SCENARIOS, Scenario, fly, metrics
-from fcsim.campaign.sampling import BASE_AIRFRAME, airframe_of, draw, world_of
+from fcsim.campaign.flight import CONTROLLERS, SCENARIOS, Scenario, cross_track, fly, metrics
+from fcsim.campaign.sampling import (BASE_AIRFRAME, airframe_of, draw, loop_of, noise_seed,
+                                     world_of)
 from fcsim.campaign.spec import FACTORS, CampaignError, parse_campaign
 from vehicle.world import WORLD_PARAMS
 
@@ -46,6 +47,11 @@ def campaign(**kw):
     ({"colour": "red"}, "unknown key 'colour'"),
     ({"vary": {"wind_speed": {"rel": 0.2}}}, "wind_speed is a value, not a factor"),
     ({"vary": {"turbulence": {"range": [-1.0, 1.0]}}}, "0 <= lo"),
+    ({"vary": {"cg": {"rel": 0.1}}}, "cg is a value, not a factor"),
+    ({"vary": {"cg_x": {"range": [-0.1, 0.0]}}}, r"within ±0.05"),
+    ({"vary": {"latency": {"range": [0, 1.5]}}}, "two whole numbers"),
+    ({"vary": {"att_noise": {"range": [-0.1, 0.1]}}}, "0 <= lo"),
+    ({"vary": {"gyro_bias": {"range": [True, 1]}}}, "range must be"),
 ])
 def test_a_malformed_campaign_is_refused_with_the_key_named(change, match):
     with pytest.raises(CampaignError, match=match):
@@ -71,6 +77,51 @@ def test_a_sample_is_a_function_of_seed_and_index_alone():
     with pytest.raises(IndexError):
         draw(c, 8)
     assert np.std([draw(c, i)["mass"] for i in range(8)]) > 0.05    # it does vary
+
+
+def test_values_of_the_loop_are_drawn_signed_whole_and_reach_the_flight():
+    c = campaign(vary={"cg": {"range": [-0.02, 0.02]}, "latency": {"range": [0, 2]},
+                       "gyro_bias": {"range": [-0.01, 0.01]}, "att_noise": {"range": [0, 0.1]}},
+                 samples=300)
+    samples = [draw(c, i) for i in range(300)]
+    lat = [s["latency"] for s in samples]
+    assert set(lat) == {0.0, 1.0, 2.0} and all(60 < lat.count(v) < 140 for v in (0, 1, 2))
+    assert min(s["cg_x"] for s in samples) < -0.015 and max(s["cg_y"] for s in samples) > 0.015
+    assert samples[0]["level_bias_roll"] == 0.0 and samples[0]["mass"] == 1.0
+    s = samples[7]
+    af = airframe_of(s)
+    assert (af.cg_x_m, af.cg_y_m) == (s["cg_x"], s["cg_y"])
+    loop = loop_of(s, noise_seed(c, 7))
+    assert loop["latency_ticks"] == int(s["latency"])
+    e = loop["feedback_errors"]
+    assert e[9:12] == (s["gyro_bias_x"], s["gyro_bias_y"], s["gyro_bias_z"])
+    assert e[18:21] == pytest.approx([np.radians(s["att_noise"])] * 3)
+    assert loop["feedback_seed"] == noise_seed(c, 7) != noise_seed(c, 8)
+    assert "feedback_errors" not in loop_of(draw(campaign(), 0))      # nothing varied
+    # the values change the flight
+    nominal = dict(draw(campaign(vary={}), 0))
+    base = fly(nominal, "square", "adaptive", "numba")
+    off = fly(dict(nominal, cg_x=0.02), "square", "adaptive", "numba")
+    assert off["err_max_m"] > 2 * base["err_max_m"] and off["tilt_max_deg"] > base["tilt_max_deg"]
+
+
+def test_the_gust_and_the_square_are_judged_on_what_they_ask():
+    nominal = dict(draw(campaign(vary={}), 0))
+    gust = fly(nominal, "gust", "adaptive", "numba")
+    # 6 m/s from the north pushes the vehicle south and the loop brings it back
+    assert gust["ok"] == 1.0 and 0.1 < gust["err_max_m"] < 1.0 and gust["settle_s"] < 8.0
+    from_east = fly(dict(nominal, wind_dir=90.0), "gust", "adaptive", "numba")
+    assert from_east["err_max_m"] == pytest.approx(gust["err_max_m"], rel=0.2)
+    sq = fly(nominal, "square", "adaptive", "numba")
+    assert sq["ok"] == 1.0 and sq["err_max_m"] < 0.3 and sq["sse_m"] < sq["err_max_m"]
+    # a path along the square, 0.2 m to the side on part of the first leg and 0.5 m past
+    # its second corner
+    t = np.arange(0.0, 30.0, 0.01)
+    n = np.interp(t, [6, 8, 12, 14, 18, 20, 24, 26], [0, 10, 10, 10, 10, 0, 0, 0])
+    e = np.interp(t, [6, 8, 12, 14, 16, 18, 20, 24, 26], [0, 0, 0, 10, 10.5, 10, 10, 10, 0])
+    xte, over = cross_track(t, n, e - 0.2 * ((t > 7) & (t < 11)))
+    assert xte.max() == pytest.approx(0.2) and over == pytest.approx(5.0)
+    assert np.all(xte[t < 6.0] == 0.0)
 
 
 def test_a_windy_sample_sets_the_world():
