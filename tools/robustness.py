@@ -7,9 +7,13 @@ not know (``fcsim.campaign``; docs/robustness.md).
     python tools/robustness.py run CAMPAIGN --out DIR --scheduler tcp://HOST:8786
     python tools/robustness.py report CAMPAIGN --out DIR [--md docs/results/robustness.md]
     python tools/robustness.py replay CAMPAIGN --index 17 --scenario step_north --controller fixed
+    python tools/robustness.py replay CAMPAIGN --index 17 --scenario step_north \
+        --controller fixed --fc-sim runs/replay-17          # + the files of an fc-sim flight
 
 ``run`` resumes: chunks already in DIR are not flown again. ``replay`` flies one sample
-again and prints its factors and metrics (the same numbers as in DIR).
+again and prints its factors and metrics (the same numbers as in DIR); with ``--fc-sim DIR``
+it also writes the airframe, parameter and scenario files of the same sample as an fc-sim
+flight and prints the command that flies it, to watch over MAVLink.
 """
 from __future__ import annotations
 
@@ -24,6 +28,7 @@ from fcsim.campaign import engine  # noqa: E402
 from fcsim.campaign.flight import CONTROLLERS, SCENARIOS, check_pairs, flies, fly  # noqa: E402
 from fcsim.campaign.report import markdown  # noqa: E402
 from fcsim.campaign.sampling import draw, noise_seed  # noqa: E402
+from fcsim.campaign.replay import write_flight  # noqa: E402
 from fcsim.campaign.spec import CampaignError, load_campaign  # noqa: E402
 
 
@@ -94,7 +99,9 @@ def report(campaign, out, md) -> None:
 @click.option("--scenario", type=click.Choice(list(SCENARIOS)), required=True)
 @click.option("--controller", type=click.Choice(sorted(CONTROLLERS)), required=True)
 @click.option("--backend", type=click.Choice(["auto", "numba", "python"]), default="auto")
-def replay(campaign, index, scenario, controller, backend) -> None:
+@click.option("--fc-sim", "fc_sim_dir", type=click.Path(file_okay=False), default=None,
+              help="Also write the sample as an fc-sim flight into this folder.")
+def replay(campaign, index, scenario, controller, backend, fc_sim_dir) -> None:
     """Fly one sample again: its factors and metrics."""
     c = _load(campaign)
     if index >= c.samples:
@@ -108,6 +115,16 @@ def replay(campaign, index, scenario, controller, backend) -> None:
         click.echo(f"{k:10s} {v:.6f}")
     for k, v in fly(sample, scenario, controller, backend, noise_seed(c, index)).items():
         click.echo(f"{k:14s} {v!r}")
+    if fc_sim_dir is not None:
+        try:
+            r = write_flight(fc_sim_dir, sample, scenario, controller, noise_seed(c, index))
+        except ValueError as exc:
+            raise click.ClickException(str(exc)) from None
+        click.echo(f"wrote {r.folder}/plant.toml, params.parm, scenario.json; fly it with:")
+        click.echo(f"  {r.command}")
+        if r.not_replayed:
+            click.echo("not in the fc-sim flight (it flies on its estimator, without the "
+                       f"campaign loop's latency and feedback errors): {', '.join(r.not_replayed)}")
 
 
 if __name__ == "__main__":

@@ -252,3 +252,39 @@ def test_the_tool_refuses_bad_input_clearly(tmp_path):
     assert r.exit_code == 2 and "samples 0..2" in r.output
     r = CliRunner().invoke(robustness.main, ["report", str(good), "--out", str(tmp_path)])
     assert r.exit_code == 1 and "1 of 1 chunks not flown yet" in r.output
+
+
+def test_a_sample_replays_as_an_fc_sim_flight_with_its_airframe_and_world(tmp_path):
+    import shlex
+    import subprocess
+    from fc.params import ParamStore
+    from fcsim.campaign.replay import write_flight
+    from fcsim.parm_file import load_parm_file
+    from fcsim.scenario import load_scenario
+    from vehicle.airframe import load_airframe
+    c = campaign(vary={"mass": {"rel": 0.3}, "cg": {"range": [-0.01, 0.01]},
+                       "gyro_bias": {"range": [-0.01, 0.01]}, "latency": {"range": [1, 2]},
+                       "wind_dir": {"range": [0, 360]}})
+    s = draw(c, 3)
+    r = write_flight(tmp_path / "gust", s, "gust", "fixed", noise_seed(c, 3))
+    assert load_airframe(r.folder / "plant.toml") == airframe_of(s)      # the same plant
+    store = ParamStore()
+    assert load_parm_file(r.folder / "params.parm", store) == []         # every name known
+    assert store.get("ABS_ADAPT") == 0 and store.get("SIM_WIND_SPD") == 6.0
+    assert store.get("SIM_WIND_DIR") == pytest.approx(s["wind_dir"])
+    assert store.get("SIM_GYR1_BIAS_Y") == pytest.approx(s["gyro_bias_y"])
+    assert r.not_replayed == ("latency",) and f"--seed {noise_seed(c, 3)}" in r.command
+    with pytest.raises(ValueError, match="flies the laws alone"):
+        write_flight(tmp_path / "x", s, "thesis_alt_1", "pid")
+    # the step, flown by fc-sim itself: it takes off, steps north, lands and disarms
+    r = write_flight(tmp_path / "step", s, "step_north", "adaptive")
+    cmds = load_scenario(r.folder / "scenario.json")
+    assert [type(tc.command).__name__ for tc in cmds] == ["SetMode", "Arm", "Takeoff",
+                                                         "GuidedTarget", "Land"]
+    argv = shlex.split(r.command)[1:] + ["--speedup", "0", "--gcs", "udpout:127.0.0.1:9"]
+    out = subprocess.run([sys.executable, "-m", "fcsim.cli", *argv], capture_output=True,
+                         text=True, timeout=240)
+    assert out.returncode == 0, out.stderr
+    final = [ln for ln in out.stderr.splitlines() if "final NED" in ln][0]
+    n, e, d = (float(x) for x in final.split("(")[1].split(")")[0].split(","))
+    assert abs(n - 5.0) < 0.5 and abs(e) < 0.5 and d > -0.2 and "armed False" in final
