@@ -14,6 +14,7 @@ from dataclasses import dataclass, replace
 
 from fc.laws.altitude import AltitudeGains
 from fc.laws.attitude import AngleGains
+from fc.laws.cascaded_pid import CascadeGains, PidGains
 from fc.safety.hover import HOVER_MAX, HOVER_MIN
 from vehicle.airframe import THESIS_AIRFRAME, Airframe
 from vehicle.param_spec import I8, I16, I32, ParamSpec  # noqa: F401 (re-exported)
@@ -32,6 +33,42 @@ def hover_prior(airframe: Airframe) -> float:
 
 HOVER_DEFAULT = hover_prior(THESIS_AIRFRAME)
 _ALT, _ANG = AltitudeGains(), AngleGains()   # the laws' default gains: ABS_C1..C8, ABS_LAM1
+_PID = CascadeGains()                          # ArduCopter's defaults: ATC_*, PSC_*Z_*
+
+
+def _rate_pid_specs(axis: str, g: PidGains) -> tuple[ParamSpec, ...]:
+    """ArduCopter's ATC_RAT_<axis>_* (AC_AttitudeControl_Multi): units and ranges as its."""
+    n = f"ATC_RAT_{axis}"
+    what = {"RLL": "roll", "PIT": "pitch", "YAW": "yaw"}[axis]
+    return (
+        ParamSpec(f"{n}_P", g.p, 0.0, 1.0, "-", f"{what} rate P (normalised output per rad/s)"),
+        ParamSpec(f"{n}_I", g.i, 0.0, 2.0, "-", f"{what} rate I (per rad)"),
+        ParamSpec(f"{n}_D", g.d, 0.0, 0.05, "-", f"{what} rate D (per rad/s/s)"),
+        ParamSpec(f"{n}_IMAX", g.imax, 0.0, 1.0, "-", f"{what} rate integrator limit"),
+        ParamSpec(f"{n}_FLTT", g.fltt_hz, 0.0, 100.0, "Hz", f"{what} rate target filter (0: none)"),
+        ParamSpec(f"{n}_FLTE", g.flte_hz, 0.0, 100.0, "Hz", f"{what} rate error filter (0: none)"),
+        ParamSpec(f"{n}_FLTD", g.fltd_hz, 0.0, 100.0, "Hz", f"{what} rate derivative filter (0: none)"),
+    )
+
+
+# ArduCopter's attitude and vertical controllers, flown when ABS_ENABLE is 0
+# (fc.laws.cascaded_pid); names, units and defaults as ArduCopter's
+CASCADE_SPECS: tuple[ParamSpec, ...] = (
+    ParamSpec("ABS_ENABLE", 1, 0, 1, "-", "control laws: 1 the adaptive backstepping laws, "
+              "0 ArduCopter's cascaded PID attitude and vertical controllers (ATC_*, PSC_*Z_*)",
+              I8),
+    ParamSpec("ATC_ANG_RLL_P", _PID.angle_roll_p, 3.0, 12.0, "1/s", "roll angle P (angle error -> rate)"),
+    ParamSpec("ATC_ANG_PIT_P", _PID.angle_pitch_p, 3.0, 12.0, "1/s", "pitch angle P (angle error -> rate)"),
+    ParamSpec("ATC_ANG_YAW_P", _PID.angle_yaw_p, 3.0, 12.0, "1/s", "yaw angle P (angle error -> rate)"),
+    *_rate_pid_specs("RLL", _PID.roll), *_rate_pid_specs("PIT", _PID.pitch),
+    *_rate_pid_specs("YAW", _PID.yaw),
+    ParamSpec("PSC_VELZ_P", _PID.vel_z_p, 1.0, 8.0, "1/s", "climb rate P (climb error -> acceleration)"),
+    ParamSpec("PSC_ACCZ_P", _PID.accel_z.p, 0.2, 1.5, "-", "vertical acceleration P (throttle ‰ per cm/s/s)"),
+    ParamSpec("PSC_ACCZ_I", _PID.accel_z.i, 0.0, 3.0, "-", "vertical acceleration I"),
+    ParamSpec("PSC_ACCZ_D", _PID.accel_z.d, 0.0, 0.4, "-", "vertical acceleration D"),
+    ParamSpec("PSC_ACCZ_IMAX", _PID.accel_z.imax, 0.0, 1000.0, "d%", "vertical acceleration integrator limit (throttle ‰)"),
+    ParamSpec("PSC_ACCZ_FLTE", _PID.accel_z.flte_hz, 0.0, 100.0, "Hz", "vertical acceleration error filter (0: none)"),
+)
 
 
 
@@ -131,6 +168,7 @@ PARAM_SPECS += tuple(
 # the plant link; the flight controller never reads them (vehicle/world.py)
 PARAM_SPECS += WORLD_SPECS
 PARAM_SPECS += EKF_SPECS        # the onboard estimator's (fc/estimation/params.py)
+PARAM_SPECS += CASCADE_SPECS    # last: the indices before them stay as they were
 SPEC_BY_NAME: dict[str, ParamSpec] = {s.name: s for s in PARAM_SPECS}
 
 
@@ -240,6 +278,9 @@ class ControllerGains:
     alt_accel_limit_m_s2: float = math.inf
     att_accel_limit_rad_s2: float = math.inf
     yaw_accel_limit_rad_s2: float = math.inf
+    # which laws fly (ABS_ENABLE): the backstepping laws, or ArduCopter's cascaded PID
+    backstepping: bool = True
+    cascade: CascadeGains = CascadeGains()
 
 
 def controller_gains(store: ParamStore) -> ControllerGains:
@@ -270,7 +311,26 @@ def controller_gains(store: ParamStore) -> ControllerGains:
         att_filter_wn_rad_s=g("ABS_ATT_WN"),
         alt_filter_wn_rad_s=g("ABS_ALT_WN"),
         yaw_filter_wn_rad_s=g("ABS_YAW_WN"),
+        backstepping=g("ABS_ENABLE") >= 0.5,
+        cascade=cascade_gains(store),
     )
+
+
+def cascade_gains(store: "ParamStore") -> CascadeGains:
+    """The cascaded PID's gains (ATC_*, PSC_*Z_*) in the units fc.laws.cascaded_pid takes
+    (ArduPilot's own)."""
+    g = store.get
+
+    def rate(axis: str) -> PidGains:
+        n = f"ATC_RAT_{axis}"
+        return PidGains(g(f"{n}_P"), g(f"{n}_I"), g(f"{n}_D"), g(f"{n}_IMAX"), g(f"{n}_FLTT"),
+                        g(f"{n}_FLTE"), g(f"{n}_FLTD"))
+    return CascadeGains(
+        roll=rate("RLL"), pitch=rate("PIT"), yaw=rate("YAW"),
+        accel_z=PidGains(g("PSC_ACCZ_P"), g("PSC_ACCZ_I"), g("PSC_ACCZ_D"), g("PSC_ACCZ_IMAX"),
+                         0.0, g("PSC_ACCZ_FLTE"), 0.0),
+        angle_roll_p=g("ATC_ANG_RLL_P"), angle_pitch_p=g("ATC_ANG_PIT_P"),
+        angle_yaw_p=g("ATC_ANG_YAW_P"), vel_z_p=g("PSC_VELZ_P"), pos_z_p=g("PSC_POSZ_P"))
 
 
 def with_feasible_accel_limits(gains: ControllerGains, airframe: Airframe,

@@ -265,7 +265,8 @@ class PositionTick:
                  setpoint: Callable[[float], PositionSetpoint], backend: str) -> None:
         model = cfg.controller_model or cfg.airframe
         self.mixer = Mixer.from_airframe(model, cfg.geometry, ideal=cfg.ideal_actuator)
-        self.params = laws.pack_params(gains, model, self.mixer.max_thrust_n, 1.0 / cfg.rate_hz)
+        self.params = laws.pack_params(gains, model, self.mixer.max_thrust_n, 1.0 / cfg.rate_hz,
+                                       cfg.geometry)
         self.mixer_params = np.array(self.mixer._m)
         self.state = laws.new_state()
         self.backend = backend

@@ -5,7 +5,10 @@
   command filters (``S_ALT``, ``S_ROLL``, ``S_PITCH``, ``S_YAW``, each ``+0`` value,
   ``+1`` rate, ``+2`` accel), the velocity integrator ``S_VI_N``, ``S_VI_E`` (m/s²);
   and, written every tick for logging only, the shaped target ``S_TGT`` (alt, roll,
-  pitch, yaw × value, rate, accel).
+  pitch, yaw × value, rate, accel); and the cascaded PID's memory (``S_PID_*``, the
+  roll, pitch and yaw rate PIDs and the vertical acceleration PID, each a ``PID_SLOTS``
+  block: filtered target, filtered error, filtered derivative, integrator, started; and
+  the last climb rate, ``S_VUP_LAST``) which ``init_state`` zeroes with the rest.
 * params ``P`` (``N_PARAMS``, ``fc.laws.tick.pack_params``): gains, the airframe the
   controller believes in, the tick. Booleans are 0.0/1.0.
 * the mixer's ``M`` (``mixer.kernel``), and the previous tick's MixerLimits as an int
@@ -21,7 +24,12 @@ S_ALT, S_ROLL, S_PITCH, S_YAW = 5, 8, 11, 14      # filter blocks: +0 value, +1 
 S_VI_N, S_VI_E = 17, 18
 N_MEMORY = 19                                      # S[:N_MEMORY] is FlightMemory
 S_TGT = 19                                         # target: alt, roll, pitch, yaw × (v, r, a)
-N_STATE = S_TGT + 12
+# the cascaded PID (fc.laws.cascaded_pid): a block of PID_SLOTS per PID
+PID_TGT, PID_ERR, PID_DER, PID_INT, PID_STARTED = 0, 1, 2, 3, 4
+PID_SLOTS = 5
+S_PID_ROLL, S_PID_PITCH, S_PID_YAW, S_PID_ACCZ = 31, 36, 41, 46
+S_VUP_LAST = 51
+N_STATE = 52
 
 # params P: altitude law (fc.laws.altitude.AltitudeGains)
 P_C1, P_C2, P_LAM1, P_THESIS, P_NORM, P_ALT_ADAPT, P_EPS_MAX = 0, 1, 2, 3, 4, 5, 6
@@ -37,4 +45,13 @@ P_MASS, P_G, P_IX, P_IY, P_IZ, P_MAX_THRUST, P_DT = 37, 38, 39, 40, 41, 42, 43
 # module constants: fc.laws.altitude.MIN_TILT_COS, fc.laws.position.HOLD_RADIUS_M,
 # HOLD_SPEED_M_S
 P_MIN_TILT_COS, P_HOLD_R, P_HOLD_V = 44, 45, 46
-N_PARAMS = 47
+# which laws fly: 0.0 the adaptive backstepping laws (ABS_ENABLE 1), 1.0 the cascaded PID
+P_PID = 47
+# the cascaded PID's gains: a block per PID (K_* offsets, ArduPilot's AC_PID terms)
+K_P, K_I, K_D, K_IMAX, K_FLTT, K_FLTE, K_FLTD = 0, 1, 2, 3, 4, 5, 6
+K_SLOTS = 7
+P_RAT_RLL, P_RAT_PIT, P_RAT_YAW, P_ACCZ = 48, 55, 62, 69
+P_ANG_RLL_P, P_ANG_PIT_P, P_ANG_YAW_P, P_VELZ_P, P_POSZ_P = 76, 77, 78, 79, 80
+# the torque of a full normalised output per axis (N·m), from the controller's airframe
+P_TAU_ROLL, P_TAU_PITCH, P_TAU_YAW = 81, 82, 83
+N_PARAMS = 84

@@ -18,17 +18,20 @@ import numpy as np
 
 from fc.laws.altitude import MIN_TILT_COS, altitude_kernel, pack_altitude
 from fc.laws.attitude import angle_kernel, pack_angle
+from fc.laws.cascaded_pid import cascade, full_output_torques, pack_cascade
 from fc.laws.command_filter import filter_step
 from fc.laws.layout import (N_MEMORY, N_PARAMS, N_STATE, P_ALT_ACC, P_ALT_WN, P_ATT_ACC,
                             P_ATT_WN, P_CLIMB, P_DESCENT, P_DT, P_G, P_IX, P_IY, P_IZ, P_MASS,
                             P_MAX_THRUST, P_MAX_TILT, P_MIN_TILT_COS, P_PITCH, P_ROLL, P_YAW,
                             P_YAW_ACC, P_YAW_WN, S_ALT, S_EPS1, S_EPS2, S_ETA, S_MU, S_PITCH,
-                            S_RHO, S_ROLL, S_TGT, S_YAW)
+                            S_RHO, S_ROLL, S_TGT, S_YAW, P_PID, P_TAU_ROLL, P_TAU_PITCH,
+                            P_TAU_YAW, S_PID_ROLL)
 from fc.laws.position import horizontal_accel_kernel, pack_position, tilt_from_accel
 from fc.params import ControllerGains
 from mixer.kernel import L_ROLL_PITCH, L_THRUST_HIGH, L_THRUST_LOW, L_YAW, mix
 from mixer.mix import LIMITS_BY_CODE
 from vehicle.airframe import Airframe
+from vehicle.geometry import PLUS, FrameGeometry
 from vehicle.jit import jitable
 from vehicle.frames import body_rates_to_euler_rates, wrap_pi
 from vehicle.jit_math import py_max
@@ -36,10 +39,11 @@ from vehicle.types import ControlOutput, MotorCommand
 
 
 def pack_params(gains: ControllerGains, model: Airframe | None, max_thrust_n: float,
-                dt_s: float) -> np.ndarray:
-    """ControllerGains + Airframe + the mixer's maximum thrust + dt -> the laws' float64
-    parameter array (fc/laws/layout.py). Built once, and again after every parameter
-    change (``FlightController.params_changed``); values are copied, never recomputed."""
+                dt_s: float, geometry: FrameGeometry = PLUS) -> np.ndarray:
+    """ControllerGains + Airframe + the mixer's maximum thrust + dt (+ the frame, for the
+    cascaded PID's output scale) -> the laws' float64 parameter array
+    (fc/laws/layout.py). Built once, and again after every parameter change
+    (``FlightController.params_changed``); values are copied, never recomputed."""
     p = np.zeros(N_PARAMS, dtype=np.float64)
     pack_altitude(p, gains.altitude)
     for base, ang in ((P_YAW, gains.yaw), (P_ROLL, gains.roll), (P_PITCH, gains.pitch)):
@@ -50,9 +54,13 @@ def pack_params(gains: ControllerGains, model: Airframe | None, max_thrust_n: fl
     p[P_ALT_ACC], p[P_ATT_ACC], p[P_YAW_ACC] = (gains.alt_accel_limit_m_s2,
                                                 gains.att_accel_limit_rad_s2,
                                                 gains.yaw_accel_limit_rad_s2)
+    pack_cascade(p, gains.cascade)
+    p[P_PID] = 0.0 if gains.backstepping else 1.0
     if model is not None:      # (None: for the command filters alone)
         p[P_MASS], p[P_G] = model.mass_kg, model.gravity_m_s2
         p[P_IX], p[P_IY], p[P_IZ] = model.ix_kg_m2, model.iy_kg_m2, model.iz_kg_m2
+        p[P_TAU_ROLL], p[P_TAU_PITCH], p[P_TAU_YAW] = full_output_torques(
+            geometry, model.arm_m, model.kt_m, max_thrust_n)
     p[P_MAX_THRUST], p[P_DT] = max_thrust_n, dt_s
     p[P_MIN_TILT_COS] = MIN_TILT_COS
     return p
@@ -161,8 +169,15 @@ def backstepping(S, P, pd, vd, roll, pitch, yaw, gp, gq, gr, lim, dt):
 
 @jitable
 def laws(S, P, pd, vd, roll, pitch, yaw, gp, gq, gr, lim, dt, has_thrust, thrust_frac):
-    """The laws on the shaped target, estimates stored, the STABILIZE override.
+    """The laws on the shaped target, estimates stored, the STABILIZE override: the
+    adaptive backstepping laws, or the cascaded PID when P_PID is set (ABS_ENABLE 0).
     Returns (U1 N, τx, τy, τz N·m)."""
+    if P[P_PID] != 0.0:
+        thrust, tx, ty, tz = cascade(S, P, pd, vd, roll, pitch, yaw, gp, gq, gr, lim, dt)
+        if has_thrust:
+            tilt = py_max(math.cos(roll) * math.cos(pitch), 0.5)
+            thrust = thrust_frac * P[P_MAX_THRUST] / tilt
+        return thrust, tx, ty, tz
     thrust, tx, ty, tz, eps1, eps2, rho, eta, mu = backstepping(S, P, pd, vd, roll, pitch, yaw,
                                                                  gp, gq, gr, lim, dt)
     if has_thrust:  # STABILIZE: throttle (fraction of the maximum thrust), tilt-boosted
@@ -186,8 +201,11 @@ def mixed(M, thrust, tx, ty, tz):
 
 @jitable
 def init_state(S, pd, roll, pitch, yaw):
-    """The memory at engagement: zero estimates and integrator, filters on the state."""
+    """The memory at engagement: zero estimates and integrators (the cascaded PID's
+    too), filters on the state."""
     for j in range(N_MEMORY):
+        S[j] = 0.0
+    for j in range(S_PID_ROLL, len(S)):
         S[j] = 0.0
     S[S_ALT] = -pd
     S[S_ROLL] = roll

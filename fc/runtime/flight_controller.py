@@ -82,8 +82,9 @@ class FlightController:
         self._base_gains = controller_gains(params)
         self.backend = resolve_backend(backend)
         self._state = laws.new_state()
+        self._geometry = geometry
         self._params_arr = laws.pack_params(self._base_gains, model, self._max_thrust_n,
-                                            self.dt_s)
+                                            self.dt_s, geometry)
         self._mixer_arr = np.array(self.mixer._m)
         self._mem_src = _MEM_NONE
         self._mem_cache: FlightMemory | None = None
@@ -179,7 +180,8 @@ class FlightController:
         """Rebuild the gains after a parameter set (takes effect at the next tick)."""
         self._spin_min_floor()
         self._base_gains = controller_gains(self.params)
-        p = laws.pack_params(self._base_gains, self.model, self._max_thrust_n, self.dt_s)
+        p = laws.pack_params(self._base_gains, self.model, self._max_thrust_n, self.dt_s,
+                             self._geometry)
         self._params_arr[:] = p if isinstance(self._params_arr, np.ndarray) else p.tolist()
         self._law_hover = None   # the new array has the model's mass: set it again
 

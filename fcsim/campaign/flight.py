@@ -26,8 +26,9 @@ Python), on the ideal sample. Scenarios (``SCENARIOS``):
 
 Controllers (``CONTROLLERS``): the project's adaptive backstepping design (``adaptive``),
 the same gains with adaptation off (``fixed``), the thesis's printed altitude law
-(corrected; ``thesis``): each a set of parameters of ``fc.params`` for the position
-scenarios, and the reproduction's designs for the thesis cases (``THESIS_DESIGNS``:
+(corrected; ``thesis``), ArduCopter's cascaded PID attitude and vertical controllers with
+its default gains (``cascade``, ABS_ENABLE 0): each a set of parameters of ``fc.params``
+for the position scenarios, and the reproduction's designs for the thesis cases (``THESIS_DESIGNS``:
 "project" with and without adaptation, "thesis"); and the reproduction's PID baseline
 (``pid``), which flies the thesis cases only.
 
@@ -96,6 +97,7 @@ CONTROLLERS = {
     "adaptive": {},
     "fixed": {"ABS_ADAPT": 0},
     "thesis": {"ABS_ALT_LAW": 0},
+    "cascade": {"ABS_ENABLE": 0},   # ArduCopter's cascaded PID (fc.laws.cascaded_pid)
     "pid": None,                  # the thesis cases only
 }
 # the thesis cases' (design, law, adaptation) per controller (fcsim.thesis_cases.DESIGNS)
@@ -106,8 +108,12 @@ THESIS_DESIGNS = {"adaptive": ("project", "backstepping", True),
 
 
 def flies(scenario: str, controller: str) -> bool:
-    """True if the controller flies the scenario (the PID baseline has no position loop)."""
-    return SCENARIOS[scenario].case is not None or CONTROLLERS[controller] is not None
+    """True if the controller flies the scenario: the PID baseline has no position loop
+    and flies the thesis cases only; the cascade flies the position scenarios only (the
+    thesis cases fly the reproduction's designs, THESIS_DESIGNS)."""
+    if SCENARIOS[scenario].case is not None:
+        return controller in THESIS_DESIGNS
+    return CONTROLLERS[controller] is not None
 
 
 def check_pairs(c) -> None:
@@ -115,8 +121,9 @@ def check_pairs(c) -> None:
     from fcsim.campaign.spec import CampaignError
     for k in c.controllers:
         if not any(flies(s, k) for s in c.scenarios):
+            only = "the thesis_* cases" if CONTROLLERS[k] is None else "the position scenarios"
             raise CampaignError(f"controller {k!r} flies none of the scenarios "
-                                f"({k} flies the thesis_* cases only)")
+                                f"({k} flies {only} only)")
 METRICS = ("ok", "settle_s", "overshoot_pct", "sse_m", "err_max_m", "tilt_max_deg",
            "demand_max", "saturated_pct")
 

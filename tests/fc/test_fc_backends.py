@@ -308,7 +308,7 @@ def test_fused_closed_loop_equals_python_loop(start_in_air):
     _same_logs(*logs)
     # and the compiled loop itself (not a silent fallback) gives that log
     cfg = SimConfig(fc_backend="numba", plant_backend="numba")
-    log = fused_loop.run(position_tick(cfg, gains, _plan),
+    log = fused_loop.run(cfg, position_tick(cfg, gains, _plan),
                               Plant("rigid_body", initial=initial, backend="numba"), 3000,
                               1.0 / cfg.rate_hz)
     assert log is not None
@@ -331,7 +331,7 @@ def test_fused_closed_loop_falls_back_to_python(monkeypatch):
     calls = []
 
     def stops_early(*args):
-        calls.append(real(*args[:-4], args[-4][:700], *args[-3:]))
+        calls.append(real(*args[:9], args[9][:700], *args[10:]))     # sp_index cut short
         return calls[-1]
     monkeypatch.setattr(fused_loop, "compiled", lambda fn: stops_early)
     _same_logs(ref, simulate(cfg, position_tick(cfg, gains, _plan), 3.0))

@@ -16,7 +16,8 @@ import pytest
 from click.testing import CliRunner
 
 from fcsim.campaign import engine
-from fcsim.campaign.flight import CONTROLLERS, SCENARIOS, Scenario, cross_track, fly, metrics
+from fcsim.campaign.flight import (CONTROLLERS, SCENARIOS, Scenario, cross_track, flies, fly,
+                                   metrics)
 from fcsim.campaign.sampling import (BASE_AIRFRAME, airframe_of, draw, loop_of, noise_seed,
                                      world_of)
 from fcsim.campaign.spec import FACTORS, CampaignError, parse_campaign
@@ -151,8 +152,10 @@ def test_the_nominal_airframe_flies_every_scenario_and_the_wind_moves_it():
     pytest.importorskip("numba")
     nominal = draw(campaign(vary={}), 0)
     for scenario in (s for s in SCENARIOS if SCENARIOS[s].case is None):
-        m = fly(nominal, scenario, "adaptive", "numba")
-        assert m["ok"] == 1.0 and m["settle_s"] < 6.0, (scenario, m)
+        for controller in ("adaptive", "cascade"):
+            m = fly(nominal, scenario, controller, "numba")
+            assert m["ok"] == 1.0 and m["settle_s"] < 6.0, (scenario, controller, m)
+    assert not flies("thesis_alt_1", "cascade") and flies("square", "cascade")
     calm = fly(nominal, "hover_wind", "adaptive", "numba")
     gusty = fly(dict(nominal, wind_speed=6.0, wind_dir=45.0, turbulence=2.0), "hover_wind",
                 "adaptive", "numba")
