@@ -15,6 +15,7 @@ from dataclasses import dataclass, replace
 from fc.laws.altitude import AltitudeGains
 from fc.laws.attitude import AngleGains
 from fc.laws.cascaded_pid import CascadeGains, PidGains
+from fc.laws.estimates import EffectivenessGains
 from fc.safety.hover import HOVER_MAX, HOVER_MIN
 from vehicle.airframe import THESIS_AIRFRAME, Airframe
 from vehicle.param_spec import I8, I16, I32, ParamSpec  # noqa: F401 (re-exported)
@@ -34,6 +35,7 @@ def hover_prior(airframe: Airframe) -> float:
 HOVER_DEFAULT = hover_prior(THESIS_AIRFRAME)
 _ALT, _ANG = AltitudeGains(), AngleGains()   # the laws' default gains: ABS_C1..C8, ABS_LAM1
 _PID = CascadeGains()                          # ArduCopter's defaults: ATC_*, PSC_*Z_*
+_EFF = EffectivenessGains()                    # the extension beyond the thesis: ABS_EFF*
 
 
 def _rate_pid_specs(axis: str, g: PidGains) -> tuple[ParamSpec, ...]:
@@ -169,6 +171,18 @@ PARAM_SPECS += tuple(
 PARAM_SPECS += WORLD_SPECS
 PARAM_SPECS += EKF_SPECS        # the onboard estimator's (fc/estimation/params.py)
 PARAM_SPECS += CASCADE_SPECS    # last: the indices before them stay as they were
+# the extension beyond the thesis: the effectiveness-adaptive laws (docs/control.md)
+EXTENSION_SPECS: tuple[ParamSpec, ...] = (
+    ParamSpec("ABS_EFF", 1 if _EFF.enabled else 0, 0, 1, "-",
+              "extension: also adapt the control effectiveness (thrust and inertias) and a "
+              "constant torque per axis (docs/control.md)", I8),
+    ParamSpec("ABS_EFF_LAM", _EFF.lam, 1e-3, 1e4, "rad^2/s^2", "inverse adaptation gain of the angles' effectiveness σ̂"),
+    ParamSpec("ABS_EFF_LAMZ", _EFF.lam_z, 1e-3, 1e4, "m^2/s^2", "inverse adaptation gain of the thrust effectiveness σ̂z"),
+    ParamSpec("ABS_EFF_MAX", _EFF.ratio_max, 1.01, 10.0, "-", "effectiveness estimates kept in [1/max, max] of the model's"),
+    ParamSpec("ABS_DIST_LAM", _EFF.dist_lam, 1e-4, 1e3, "s", "inverse adaptation gain of the constant-torque estimates δ̂"),
+    ParamSpec("ABS_DIST_MAX", _EFF.dist_max_rad_s2, 0.0, 1e4, "1/s^2", "projection bound on |δ̂|"),
+)
+PARAM_SPECS += EXTENSION_SPECS
 SPEC_BY_NAME: dict[str, ParamSpec] = {s.name: s for s in PARAM_SPECS}
 
 
@@ -281,6 +295,7 @@ class ControllerGains:
     # which laws fly (ABS_ENABLE): the backstepping laws, or ArduCopter's cascaded PID
     backstepping: bool = True
     cascade: CascadeGains = CascadeGains()
+    effectiveness: EffectivenessGains = EffectivenessGains()
 
 
 def controller_gains(store: ParamStore) -> ControllerGains:
@@ -313,6 +328,9 @@ def controller_gains(store: ParamStore) -> ControllerGains:
         yaw_filter_wn_rad_s=g("ABS_YAW_WN"),
         backstepping=g("ABS_ENABLE") >= 0.5,
         cascade=cascade_gains(store),
+        effectiveness=EffectivenessGains(g("ABS_EFF") >= 0.5, g("ABS_EFF_LAM"),
+                                         g("ABS_EFF_LAMZ"), g("ABS_EFF_MAX"),
+                                         g("ABS_DIST_LAM"), g("ABS_DIST_MAX")),
     )
 
 

@@ -35,9 +35,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from fc.laws.estimates import project
-from fc.laws.layout import (N_PARAMS, P_ALT_ADAPT, P_C1, P_C2, P_EPS_MAX, P_G, P_LAM1, P_MASS,
-                            P_MIN_TILT_COS, P_NORM, P_THESIS)
+from fc.laws.estimates import project, project_ratio
+from fc.laws.layout import (N_PARAMS, P_ALT_ADAPT, P_C1, P_C2, P_EFF, P_EFF_LAMZ, P_EFF_MAX,
+                            P_EPS_MAX, P_G, P_LAM1, P_MASS, P_MIN_TILT_COS, P_NORM, P_THESIS)
 from vehicle.jit import jitable
 from vehicle.types import Reference
 
@@ -58,11 +58,13 @@ class AltitudeGains:
 
 
 @jitable
-def altitude_kernel(h, v, roll, pitch, ref_value, ref_rate, ref_accel, eps1, eps2, P, dt,
+def altitude_kernel(h, v, roll, pitch, ref_value, ref_rate, ref_accel, eps1, eps2, sig, P, dt,
                   freeze):
     """One tick of the altitude law (thesis eqs. 4-2, 4-3, 4-6, 4-10 corrected), both update
     variants, with the gains, mass and g of ``P`` (fc/laws/layout.py): the one source
-    of the law. Arguments as ``altitude_law``'s. Returns (U1 N, new ε̂, new ε̂2)."""
+    of the law. Arguments as ``altitude_law``'s; sig: σ̂ − 1 of the effectiveness-adaptive
+    extension (docs/control.md; 0 and unchanged unless P_EFF). Returns (U1 N, new ε̂,
+    new ε̂2, new σ̂ − 1)."""
     c1 = P[P_C1]
     c2 = P[P_C2]
     lam = P[P_LAM1]
@@ -85,11 +87,16 @@ def altitude_kernel(h, v, roll, pitch, ref_value, ref_rate, ref_accel, eps1, eps
     tilt_cos = math.cos(roll) * math.cos(pitch)
     if tilt_cos < P[P_MIN_TILT_COS]:
         tilt_cos = P[P_MIN_TILT_COS]
-    thrust = P[P_MASS] * (accel + P[P_G]) / tilt_cos
+    a = accel + P[P_G]
+    sigma = 1.0 + sig
+    thrust = P[P_MASS] * a / tilt_cos / sigma         # / σ̂: exact while σ̂ is 1
     if adapting:
         eps1 = project(eps1, deps1, dt, P[P_EPS_MAX])
         eps2 = project(eps2, deps2, dt, P[P_EPS_MAX])
-    return thrust, eps1, eps2
+    if P[P_EFF] != 0.0 and not freeze:                # dσ̂/dt = (a/σ̂)·z2/λz, projected
+        sigma = project_ratio(sigma, a / sigma * z2 / P[P_EFF_LAMZ], dt, P[P_EFF_MAX])
+        sig = sigma - 1.0
+    return thrust, eps1, eps2, sig
 
 
 def altitude_law(alt_m: float, climb_m_s: float, roll_rad: float, pitch_rad: float,
@@ -108,8 +115,10 @@ def altitude_law(alt_m: float, climb_m_s: float, roll_rad: float, pitch_rad: flo
     P = [0.0] * N_PARAMS
     pack_altitude(P, gains)
     P[P_MASS], P[P_G], P[P_MIN_TILT_COS] = mass_kg, gravity_m_s2, MIN_TILT_COS
-    return altitude_kernel(alt_m, climb_m_s, roll_rad, pitch_rad, ref.value, ref.rate,
-                           ref.accel, eps1, eps2, P, dt_s, freeze)
+    thrust, eps1, eps2, _ = altitude_kernel(alt_m, climb_m_s, roll_rad, pitch_rad, ref.value,
+                                            ref.rate, ref.accel, eps1, eps2, 0.0, P, dt_s,
+                                            freeze)
+    return thrust, eps1, eps2
 
 
 def pack_altitude(P, a: AltitudeGains) -> None:

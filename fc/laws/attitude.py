@@ -23,7 +23,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from fc.laws.estimates import project
+from fc.laws.estimates import project, project_ratio
+from fc.laws.layout import N_PARAMS, P_DIST_LAM, P_DIST_MAX, P_EFF, P_EFF_LAM, P_EFF_MAX
 from vehicle.jit import jitable
 from vehicle.types import Reference
 
@@ -40,21 +41,29 @@ class AngleGains:
 
 
 @jitable
-def angle_kernel(angle_err, angle, rate, ref_rate, ref_accel, estimate, P, g, inertia,
-               coupling, dt, freeze):
+def angle_kernel(angle_err, angle, rate, ref_rate, ref_accel, estimate, dist, sig, P, g,
+               inertia, coupling, dt, freeze):
     """One tick of the law for one axis (thesis eqs. 4-20, 4-21, 4-26 corrected; update
     4-24, 4-29) with the gains block P[g:g+5] (fc/laws/layout.py): the one source of
-    the law. Arguments as ``angle_law``'s. Returns (torque N·m, new ϑ̂)."""
+    the law. Arguments as ``angle_law``'s; dist, sig: δ̂ and σ̂ − 1 of the
+    effectiveness-adaptive extension (docs/control.md; 0 and unchanged unless P_EFF).
+    Returns (torque N·m, new ϑ̂, new δ̂, new σ̂ − 1)."""
     c_a = P[g]
     c_b = P[g + 1]
     z_a = angle_err
     v = -c_a * z_a                                                  # virtual control
     z_b = rate - v - ref_rate
-    accel = -z_a - c_b * z_b - c_a * (rate - ref_rate) + ref_accel - estimate * angle
-    torque = inertia * accel - coupling                             # (4-20), (4-21), (4-26)
+    accel = -z_a - c_b * z_b - c_a * (rate - ref_rate) + ref_accel - estimate * angle - dist
+    sigma = 1.0 + sig
+    torque = inertia * accel / sigma - coupling        # (4-20), (4-21), (4-26); / σ̂: exact at 1
     if P[g + 3] != 0.0 and not freeze:
         estimate = project(estimate, angle * z_b / P[g + 2], dt, P[g + 4])
-    return torque, estimate
+    if P[P_EFF] != 0.0 and not freeze:
+        # dδ̂/dt = z_b/λδ, dσ̂/dt = (α/σ̂)·z_b/λσ, each projected (docs/control.md)
+        dist = project(dist, z_b / P[P_DIST_LAM], dt, P[P_DIST_MAX])
+        sigma = project_ratio(sigma, accel / sigma * z_b / P[P_EFF_LAM], dt, P[P_EFF_MAX])
+        sig = sigma - 1.0
+    return torque, estimate, dist, sig
 
 
 def angle_law(angle_err_rad: float, angle_rad: float, rate_rad_s: float, ref: Reference,
@@ -68,10 +77,12 @@ def angle_law(angle_err_rad: float, angle_rad: float, rate_rad_s: float, ref: Re
     θ̇ψ̇(Iy-Iz) for roll, N·m. freeze: hold ϑ̂ (mixer saturated on this axis).
     Returns (torque in N·m, new ϑ̂).
     """
-    P = [0.0] * 5
+    P = [0.0] * N_PARAMS
     pack_angle(P, 0, gains)
-    return angle_kernel(angle_err_rad, angle_rad, rate_rad_s, ref.rate, ref.accel, estimate,
-                        P, 0, inertia_kg_m2, coupling_nm, dt_s, freeze)
+    torque, estimate, _, _ = angle_kernel(angle_err_rad, angle_rad, rate_rad_s, ref.rate,
+                                          ref.accel, estimate, 0.0, 0.0, P, 0, inertia_kg_m2,
+                                          coupling_nm, dt_s, freeze)
+    return torque, estimate
 
 
 def pack_angle(P, base: int, g: AngleGains) -> None:

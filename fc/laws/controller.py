@@ -53,7 +53,7 @@ def backstepping_step(sample: SensorSample, target: AttitudeAltitudeTarget,
     gp, gq, gr = sample.gyro_b_rad_s
     thrust, tx, ty, tz, e1, e2, rho, eta, mu = backstepping(
         S, P, sample.pos_ned_m[2], sample.vel_ned_m_s[2], roll, pitch, yaw, gp, gq, gr,
-        limits_code(limits), dt_s)
+        limits_code(limits), dt_s)[:9]        # (the extension's estimates: not on this edge)
     return ControlOutput(sample.time_s, thrust, (tx, ty, tz)), AdaptiveEstimates(e1, e2, rho, eta, mu)
 
 

@@ -29,6 +29,21 @@ class AdaptiveEstimates:
     mu: float = 0.0
 
 
+@dataclass(frozen=True, slots=True)
+class EffectivenessGains:
+    """The effectiveness-adaptive extension (docs/control.md, ABS_EFF*): off by default.
+    lam, lam_z: inverse adaptation gains of σ̂ for the angles (rad²/s²) and for the thrust
+    (m²/s²); ratio_max: σ̂ in [1/ratio_max, ratio_max]; dist_lam, dist_max: the
+    constant-disturbance estimates' inverse gain (s) and bound (1/s²)."""
+
+    enabled: bool = False
+    lam: float = 20.0
+    lam_z: float = 2.0
+    ratio_max: float = 2.0
+    dist_lam: float = 0.01
+    dist_max_rad_s2: float = 50.0
+
+
 @jitable
 def project(estimate, rate, dt_s, bound):
     """One Euler step of an update law, projected onto the box [-bound, bound].
@@ -38,3 +53,13 @@ def project(estimate, rate, dt_s, bound):
     """
     nxt = estimate + rate * dt_s
     return bound if nxt > bound else (-bound if nxt < -bound else nxt)
+
+
+@jitable
+def project_ratio(ratio, rate, dt_s, bound):
+    """One Euler step of a positive ratio's update law (the effectiveness-adaptive
+    extension's σ̂), projected onto [1/bound, bound] (bound > 1): σ̂ never reaches 0, so
+    dividing by it is always defined."""
+    nxt = ratio + rate * dt_s
+    lo = 1.0 / bound
+    return bound if nxt > bound else (lo if nxt < lo else nxt)

@@ -29,7 +29,13 @@ PID_TGT, PID_ERR, PID_DER, PID_INT, PID_STARTED = 0, 1, 2, 3, 4
 PID_SLOTS = 5
 S_PID_ROLL, S_PID_PITCH, S_PID_YAW, S_PID_ACCZ = 31, 36, 41, 46
 S_VUP_LAST = 51
-N_STATE = 52
+# the effectiveness-adaptive extension (ABS_EFF 1, fc.laws.altitude / fc.laws.attitude):
+# σ̂ − 1 of the thrust (altitude) and of the roll, pitch, yaw axes (σ̂: the vehicle's
+# acceleration per command over the model's; stored less 1 so that zero is the model),
+# and the constant-disturbance estimates δ̂ of roll, pitch, yaw (1/s²)
+S_SIG_ALT, S_SIG_ROLL, S_SIG_PITCH, S_SIG_YAW = 52, 53, 54, 55
+S_DIST_ROLL, S_DIST_PITCH, S_DIST_YAW = 56, 57, 58
+N_STATE = 59
 
 # params P: altitude law (fc.laws.altitude.AltitudeGains)
 P_C1, P_C2, P_LAM1, P_THESIS, P_NORM, P_ALT_ADAPT, P_EPS_MAX = 0, 1, 2, 3, 4, 5, 6
@@ -54,4 +60,7 @@ P_RAT_RLL, P_RAT_PIT, P_RAT_YAW, P_ACCZ = 48, 55, 62, 69
 P_ANG_RLL_P, P_ANG_PIT_P, P_ANG_YAW_P, P_VELZ_P, P_POSZ_P = 76, 77, 78, 79, 80
 # the torque of a full normalised output per axis (N·m), from the controller's airframe
 P_TAU_ROLL, P_TAU_PITCH, P_TAU_YAW = 81, 82, 83
-N_PARAMS = 84
+# the effectiveness-adaptive extension: on (1.0), the inverse adaptation gains of σ̂
+# (attitude, altitude) and δ̂, σ̂'s bound (σ̂ in [1/max, max]) and δ̂'s (1/s²)
+P_EFF, P_EFF_LAM, P_EFF_LAMZ, P_EFF_MAX, P_DIST_LAM, P_DIST_MAX = 84, 85, 86, 87, 88, 89
+N_PARAMS = 90

@@ -25,7 +25,9 @@ from fc.laws.layout import (N_MEMORY, N_PARAMS, N_STATE, P_ALT_ACC, P_ALT_WN, P_
                             P_MAX_THRUST, P_MAX_TILT, P_MIN_TILT_COS, P_PITCH, P_ROLL, P_YAW,
                             P_YAW_ACC, P_YAW_WN, S_ALT, S_EPS1, S_EPS2, S_ETA, S_MU, S_PITCH,
                             S_RHO, S_ROLL, S_TGT, S_YAW, P_PID, P_TAU_ROLL, P_TAU_PITCH,
-                            P_TAU_YAW, S_PID_ROLL)
+                            P_TAU_YAW, S_PID_ROLL, S_SIG_ALT, S_SIG_ROLL, S_SIG_PITCH,
+                            S_SIG_YAW, S_DIST_ROLL, S_DIST_PITCH, S_DIST_YAW, P_EFF, P_EFF_LAM,
+                            P_EFF_LAMZ, P_EFF_MAX, P_DIST_LAM, P_DIST_MAX)
 from fc.laws.position import horizontal_accel_kernel, pack_position, tilt_from_accel
 from fc.params import ControllerGains
 from mixer.kernel import L_ROLL_PITCH, L_THRUST_HIGH, L_THRUST_LOW, L_YAW, mix
@@ -55,6 +57,10 @@ def pack_params(gains: ControllerGains, model: Airframe | None, max_thrust_n: fl
                                                 gains.att_accel_limit_rad_s2,
                                                 gains.yaw_accel_limit_rad_s2)
     pack_cascade(p, gains.cascade)
+    e = gains.effectiveness
+    p[P_EFF] = 1.0 if e.enabled else 0.0
+    p[P_EFF_LAM], p[P_EFF_LAMZ], p[P_EFF_MAX] = e.lam, e.lam_z, e.ratio_max
+    p[P_DIST_LAM], p[P_DIST_MAX] = e.dist_lam, e.dist_max_rad_s2
     p[P_PID] = 0.0 if gains.backstepping else 1.0
     if model is not None:      # (None: for the command filters alone)
         p[P_MASS], p[P_G] = model.mass_kg, model.gravity_m_s2
@@ -141,9 +147,11 @@ def shape(S, P, raw_alt, raw_roll, raw_pitch, raw_yaw, dt, climb, descent):
 @jitable
 def backstepping(S, P, pd, vd, roll, pitch, yaw, gp, gq, gr, lim, dt):
     """The four adaptive backstepping laws (thesis eqs. 4-10, 4-20, 4-21, 4-26, corrected)
-    on the target S_TGT and the estimates in S.
+    on the target S_TGT and the estimates in S, with the effectiveness-adaptive
+    extension's estimates when P_EFF is set (docs/control.md).
 
-    Returns (U1, τx, τy, τz, ε̂, ε̂2, ρ̂2, η̂2, μ̂2); S is not modified.
+    Returns (U1, τx, τy, τz, ε̂, ε̂2, ρ̂2, η̂2, μ̂2) and the extension's (σ̂z, σ̂φ, σ̂θ, σ̂ψ
+    less 1; δ̂φ, δ̂θ, δ̂ψ); S is not modified.
     """
     droll, dpitch, dyaw = body_rates_to_euler_rates((roll, pitch, yaw), (gp, gq, gr))  # 3-5
     ix = P[P_IX]
@@ -152,19 +160,24 @@ def backstepping(S, P, pd, vd, roll, pitch, yaw, gp, gq, gr, lim, dt):
     thrust_frozen = (lim & (L_THRUST_HIGH | L_THRUST_LOW)) != 0
     tilt_frozen = (lim & L_ROLL_PITCH) != 0 or thrust_frozen
     T = S_TGT
-    thrust, eps1, eps2 = altitude_kernel(-pd, -vd, roll, pitch, S[T], S[T + 1], S[T + 2],
-                                       S[S_EPS1], S[S_EPS2], P, dt, thrust_frozen)
+    thrust, eps1, eps2, sz = altitude_kernel(-pd, -vd, roll, pitch, S[T], S[T + 1], S[T + 2],
+                                             S[S_EPS1], S[S_EPS2], S[S_SIG_ALT], P, dt,
+                                             thrust_frozen)
     # roll: φ̈ = (θ̇ψ̇(Iy-Iz) + τx)/Ix + η·φ                                  (4-21)
-    tau_x, eta = angle_kernel(roll - S[T + 3], roll, droll, S[T + 4], S[T + 5], S[S_ETA],
-                            P, P_ROLL, ix, dpitch * dyaw * (iy - iz), dt, tilt_frozen)
+    tau_x, eta, dx, sx = angle_kernel(roll - S[T + 3], roll, droll, S[T + 4], S[T + 5],
+                                      S[S_ETA], S[S_DIST_ROLL], S[S_SIG_ROLL], P, P_ROLL, ix,
+                                      dpitch * dyaw * (iy - iz), dt, tilt_frozen)
     # pitch: θ̈ = (φ̇ψ̇(Iz-Ix) + τy)/Iy + μ·θ                                 (4-26)
-    tau_y, mu = angle_kernel(pitch - S[T + 6], pitch, dpitch, S[T + 7], S[T + 8], S[S_MU],
-                           P, P_PITCH, iy, droll * dyaw * (iz - ix), dt, tilt_frozen)
+    tau_y, mu, dy, sy = angle_kernel(pitch - S[T + 6], pitch, dpitch, S[T + 7], S[T + 8],
+                                     S[S_MU], S[S_DIST_PITCH], S[S_SIG_PITCH], P, P_PITCH, iy,
+                                     droll * dyaw * (iz - ix), dt, tilt_frozen)
     # yaw: ψ̈ = (φ̇θ̇(Ix-Iy) + τz)/Iz + ρ·ψ                                   (4-20)
-    tau_z, rho = angle_kernel(wrap_pi(yaw - S[T + 9]), yaw, dyaw, S[T + 10], S[T + 11], S[S_RHO],
-                            P, P_YAW, iz, droll * dpitch * (ix - iy), dt,
-                            (lim & L_YAW) != 0 or tilt_frozen)
-    return thrust, tau_x, tau_y, tau_z, eps1, eps2, rho, eta, mu
+    tau_z, rho, dz, syaw = angle_kernel(wrap_pi(yaw - S[T + 9]), yaw, dyaw, S[T + 10],
+                                        S[T + 11], S[S_RHO], S[S_DIST_YAW], S[S_SIG_YAW], P,
+                                        P_YAW, iz, droll * dpitch * (ix - iy), dt,
+                                        (lim & L_YAW) != 0 or tilt_frozen)
+    return (thrust, tau_x, tau_y, tau_z, eps1, eps2, rho, eta, mu, sz, sx, sy, syaw, dx, dy,
+            dz)
 
 
 @jitable
@@ -178,17 +191,24 @@ def laws(S, P, pd, vd, roll, pitch, yaw, gp, gq, gr, lim, dt, has_thrust, thrust
             tilt = py_max(math.cos(roll) * math.cos(pitch), 0.5)
             thrust = thrust_frac * P[P_MAX_THRUST] / tilt
         return thrust, tx, ty, tz
-    thrust, tx, ty, tz, eps1, eps2, rho, eta, mu = backstepping(S, P, pd, vd, roll, pitch, yaw,
-                                                                 gp, gq, gr, lim, dt)
+    (thrust, tx, ty, tz, eps1, eps2, rho, eta, mu, sz, sx, sy, syaw, dx, dy,
+     dz) = backstepping(S, P, pd, vd, roll, pitch, yaw, gp, gq, gr, lim, dt)
     if has_thrust:  # STABILIZE: throttle (fraction of the maximum thrust), tilt-boosted
         tilt = py_max(math.cos(roll) * math.cos(pitch), 0.5)
         thrust = thrust_frac * P[P_MAX_THRUST] / tilt
     else:                   # altitude estimates are only kept when the law sets the thrust
         S[S_EPS1] = eps1
         S[S_EPS2] = eps2
+        S[S_SIG_ALT] = sz
     S[S_RHO] = rho
     S[S_ETA] = eta
     S[S_MU] = mu
+    S[S_SIG_ROLL] = sx
+    S[S_SIG_PITCH] = sy
+    S[S_SIG_YAW] = syaw
+    S[S_DIST_ROLL] = dx
+    S[S_DIST_PITCH] = dy
+    S[S_DIST_YAW] = dz
     return thrust, tx, ty, tz
 
 

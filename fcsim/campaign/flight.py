@@ -98,6 +98,7 @@ CONTROLLERS = {
     "fixed": {"ABS_ADAPT": 0},
     "thesis": {"ABS_ALT_LAW": 0},
     "cascade": {"ABS_ENABLE": 0},   # ArduCopter's cascaded PID (fc.laws.cascaded_pid)
+    "extension": {"ABS_EFF": 1},    # + the control effectiveness and constant torques
     "pid": None,                  # the thesis cases only
 }
 # the thesis cases' (design, law, adaptation) per controller (fcsim.thesis_cases.DESIGNS)
