@@ -26,7 +26,8 @@ from fc.flight.demands import (NO_FEEDBACK, ControlFeedback, Demand, FlyAttitude
 from fc.laws import tick as laws
 from fc.laws.controller import FlightMemory, initial_memory, memory_from_state, memory_to_state
 from fc.laws.estimates import AdaptiveEstimates
-from fc.laws.layout import P_MASS, S_ALT, S_PITCH, S_ROLL, S_TGT
+from fc.laws.layout import (P_MASS, S_ALT, S_DIST_ROLL, S_DIST_YAW, S_PITCH, S_ROLL,
+                            S_SIG_ALT, S_SIG_YAW, S_TGT)
 from fc.params import ParamStore, controller_gains
 from fc.status import FlightStatus, LoopTiming, SystemStatus
 from mixer import Mixer
@@ -223,6 +224,16 @@ class FlightController:
         if self._mem_src == _MEM_ARRAYS:
             return AdaptiveEstimates(*(float(x) for x in self._state[:5]))
         return AdaptiveEstimates()
+
+    def extension_estimates(self) -> tuple[float, ...]:
+        """The effectiveness-adaptive extension's estimates (ABS_EFF 1; docs/control.md):
+        σ̂ of the thrust, roll, pitch, yaw, then δ̂ of roll, pitch, yaw (1/s²); the model's
+        (1, 1, 1, 1, 0, 0, 0) before the first flying tick or with the extension off."""
+        if self._mem_src != _MEM_ARRAYS:
+            return (1.0, 1.0, 1.0, 1.0, 0.0, 0.0, 0.0)
+        S = self._state
+        return (*(1.0 + float(S[k]) for k in range(S_SIG_ALT, S_SIG_YAW + 1)),
+                *(float(S[k]) for k in range(S_DIST_ROLL, S_DIST_YAW + 1)))
 
     def shaped_targets(self) -> tuple[float, float, float, float]:
         """The shaped targets the laws tracked on the last flying tick: altitude (m up),
