@@ -110,6 +110,53 @@ def run_position_loop(w, obs, plant_params, dt, S, P, M, started, sp_table, sp_i
     return n
 
 
+class Legs:
+    """A piecewise-constant setpoint: ``legs`` ((start_s, PositionSetpoint), ...) in time
+    order, the first from the start; called at t it gives the last leg started by then.
+    ``setpoint_index`` finds the legs of every tick at once instead of calling it."""
+
+    def __init__(self, legs) -> None:
+        self.legs = tuple(legs)
+        self._starts = [s for s, _ in self.legs]
+
+    def __call__(self, t: float):
+        current = self.legs[0][1]
+        for start, sp in self.legs:
+            if t >= start:
+                current = sp
+        return current
+
+
+def setpoint_index(setpoint, t0: float, n_ticks: int, dt: float):
+    """(index per tick, table rows): the setpoint at each tick's time (t_{k+1} = t_k + dt,
+    as the plant's clock), deduplicated by identity into a small table."""
+    table: list[tuple] = []
+    index = np.empty(n_ticks, dtype=np.int64)
+    if isinstance(setpoint, Legs) and n_ticks:
+        # the same clock: a sequential sum (np.add.accumulate adds in order, as t + dt)
+        t = np.add.accumulate(np.concatenate(([t0], np.full(n_ticks - 1, dt))))
+        rows, seen = [], {}
+        for _, sp in setpoint.legs:
+            if id(sp) not in seen:
+                seen[id(sp)] = len(rows)
+                rows.append(setpoint_row(sp))
+        leg = np.zeros(n_ticks, dtype=np.int64)
+        for j, (start, _) in enumerate(setpoint.legs):
+            leg[t >= start] = j                 # the last leg started by then
+        index[:] = np.array([seen[id(sp)] for _, sp in setpoint.legs])[leg]
+        return index, rows
+    t = t0
+    last, last_i = None, -1
+    for k in range(n_ticks):
+        sp = setpoint(t)
+        if sp is not last:
+            last, last_i = sp, len(table)
+            table.append(setpoint_row(sp))
+        index[k] = last_i
+        t = t + dt
+    return index, table
+
+
 def fused_possible(cfg, tick, plant) -> bool:
     """True if ``simulate`` can run this configuration as one compiled loop."""
     noise = cfg.noise
@@ -125,18 +172,7 @@ def run(cfg, tick, plant, n_ticks: int, dt: float):
     """The compiled loop on a fresh plant: the log array (n_ticks × 31), or None if a
     tick needs the Python side (the tick's memory is then restored, the plant is spent).
     cfg: the SimConfig (its feedback errors and latency)."""
-    t = plant.time_s
-    setpoint = tick.setpoint
-    table: list[tuple] = []
-    index = np.empty(n_ticks, dtype=np.int64)
-    last, last_i = None, -1
-    for k in range(n_ticks):
-        sp = setpoint(t)
-        if sp is not last:
-            last, last_i = sp, len(table)
-            table.append(setpoint_row(sp))
-        index[k] = last_i
-        t = t + dt
+    index, table = setpoint_index(tick.setpoint, plant.time_s, n_ticks, dt)
     sp_table = np.array(table, dtype=np.float64).reshape(-1, SP_SIZE)
     log = np.empty((n_ticks, N_LOG), dtype=np.float64)
     saved = tick.state.copy()

@@ -26,6 +26,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 from fcsim.campaign import engine  # noqa: E402
 from fcsim.campaign.flight import CONTROLLERS, SCENARIOS, check_pairs, flies, fly  # noqa: E402
+from fcsim.campaign.figures import plot  # noqa: E402
 from fcsim.campaign.report import markdown  # noqa: E402
 from fcsim.campaign.sampling import draw, noise_seed  # noqa: E402
 from fcsim.campaign.replay import write_flight  # noqa: E402
@@ -58,7 +59,9 @@ def main() -> None:
               show_default=True, help="The laws' and the plant's backend (the same bits).")
 @click.option("--connect-timeout", type=click.FloatRange(0.1, 600.0), default=10.0,
               show_default=True, help="Seconds to reach the --scheduler before giving up.")
-def run(campaign, out, workers, scheduler, backend, connect_timeout) -> None:
+@click.option("--report", "report_md", type=click.Path(dir_okay=False), default=None,
+              help="When every chunk is in, also write the report here (and its .png).")
+def run(campaign, out, workers, scheduler, backend, connect_timeout, report_md) -> None:
     """Fly every sample of CAMPAIGN not yet in OUT."""
     c = _load(campaign)
     if scheduler is not None and not scheduler.startswith(("tcp://", "tls://", "inproc://")):
@@ -69,14 +72,27 @@ def run(campaign, out, workers, scheduler, backend, connect_timeout) -> None:
                    log=lambda s: click.echo(s, err=True), connect_s=connect_timeout)
     except engine.SchedulerError as exc:
         raise click.ClickException(str(exc)) from None
-    click.echo(f"{len(engine.read_results(Path(out)))} flights in {out}")
+    rows = engine.read_results(Path(out))
+    click.echo(f"{len(rows)} flights in {out}")
+    if report_md:
+        _write_report(c, campaign, rows, out, report_md)
+
+
+def _write_report(c, campaign: str, rows: list[dict], out, md) -> None:
+    png = Path(md).with_suffix(".png")
+    Path(md).parent.mkdir(parents=True, exist_ok=True)
+    plot(rows, c.scenarios, c.controllers, png)
+    Path(md).write_text(markdown(c, rows, campaign, png, engine.run_info(Path(out))),
+                        encoding="utf-8")
+    click.echo(f"wrote {md} and {png}")
 
 
 @main.command()
 @click.argument("campaign", type=click.Path(exists=True, dir_okay=False))
 @click.option("--out", required=True, type=click.Path(exists=True, file_okay=False))
 @click.option("--md", type=click.Path(dir_okay=False), default=None,
-              help="Write the report here (default: print it).")
+              help="Write the report here, and its plots beside it as a .png (default: "
+                   "print the report, no plots).")
 def report(campaign, out, md) -> None:
     """The report of a campaign's results (markdown)."""
     c = _load(campaign)
@@ -85,12 +101,10 @@ def report(campaign, out, md) -> None:
     if missing:
         raise click.ClickException(f"{len(missing)} of {engine.chunk_count(c)} chunks not "
                                    f"flown yet (run it again to resume)")
-    text = markdown(c, rows, campaign)
     if md:
-        Path(md).write_text(text, encoding="utf-8")
-        click.echo(f"wrote {md}")
+        _write_report(c, campaign, rows, out, md)
     else:
-        click.echo(text)
+        click.echo(markdown(c, rows, campaign, None, engine.run_info(Path(out))))
 
 
 @main.command()

@@ -10,8 +10,10 @@ the result is the same wherever and however often it ran.
 from __future__ import annotations
 
 import csv
+import json
 import math
 import os
+import platform
 import time
 from pathlib import Path
 from typing import Callable
@@ -94,6 +96,39 @@ class Progress:
                  f"{rate * self.flights_per_sample:.0f} flights/s)")
 
 
+def _machine() -> str:
+    """The CPU's model name and the logical cores, for the report."""
+    name = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8") as fh:
+            for line in fh:
+                if line.startswith("model name"):
+                    name = line.split(":", 1)[1].strip()
+                    break
+    except OSError:
+        pass
+    return f"{name}, {os.cpu_count()} logical cores, Python {platform.python_version()}"
+
+
+def run_info(out: Path) -> dict | None:
+    """What ``run`` recorded in DIR/run-info.json (None if nothing)."""
+    try:
+        return json.loads((Path(out) / "run-info.json").read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+
+
+def _record(out: Path, wall_s: float, flights: int, workers_text: str) -> None:
+    """Add one run's wall time and flights to DIR/run-info.json (atomically)."""
+    info = run_info(out) or {"wall_s": 0.0, "flights": 0, "runs": 0}
+    info.update(wall_s=info["wall_s"] + wall_s, flights=info["flights"] + flights,
+                runs=info["runs"] + 1, machine=_machine(), workers_text=workers_text,
+                finished=time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()))
+    tmp = out / ".run-info.json.tmp"
+    tmp.write_text(json.dumps(info, indent=1) + "\n", encoding="utf-8")
+    os.replace(tmp, out / "run-info.json")
+
+
 class SchedulerError(RuntimeError):
     """The Dask scheduler given cannot be reached (nothing was run)."""
 
@@ -110,12 +145,18 @@ def run(c: Campaign, out: str | Path, scheduler: str | None = None, workers: int
     if not todo:
         log(f"all {chunk_count(c)} chunks already in {out}")
         return out
+    t0 = time.monotonic()
     if scheduler is None and workers == 0:
         out.mkdir(parents=True, exist_ok=True)
-        for k in todo:
-            rows = run_chunk(c.to_dict(), k, backend)
-            write_chunk(out, k, rows)
-            progress.chunk_done(rows)
+        flights = 0
+        try:
+            for k in todo:
+                rows = run_chunk(c.to_dict(), k, backend)
+                write_chunk(out, k, rows)
+                progress.chunk_done(rows)
+                flights += len(rows)
+        finally:
+            _record(out, time.monotonic() - t0, flights, "in one process")
         return out
     from dask.distributed import Client, LocalCluster, as_completed
     cluster = None
@@ -133,10 +174,17 @@ def run(c: Campaign, out: str | Path, scheduler: str | None = None, workers: int
         d = c.to_dict()
         futures = {client.submit(run_chunk, d, k, backend, key=f"{c.name}-chunk-{k}",
                                  pure=False): k for k in todo}
-        for fut in as_completed(futures):
-            rows = fut.result()
-            write_chunk(out, futures[fut], rows)
-            progress.chunk_done(rows)
+        flights = 0
+        try:
+            for fut in as_completed(futures):
+                rows = fut.result()
+                write_chunk(out, futures[fut], rows)
+                progress.chunk_done(rows)
+                flights += len(rows)
+        finally:
+            where = (f"a Dask LocalCluster of {workers} workers on 127.0.0.1" if cluster
+                     else f"the Dask cluster at {scheduler}")
+            _record(out, time.monotonic() - t0, flights, where)
     finally:
         client.close()
         if cluster is not None:

@@ -50,6 +50,7 @@ import numpy as np
 
 from fc.params import ParamStore, controller_gains
 from fcsim.closed_loop import SimConfig, position_tick, simulate
+from fcsim.fused_loop import Legs
 from fcsim.metrics import step_figures
 from fcsim.thesis_cases import CASES, CASES_BY_KEY, run_case
 from vehicle.airframe import THESIS_AIRFRAME
@@ -129,19 +130,15 @@ METRICS = ("ok", "settle_s", "overshoot_pct", "sse_m", "err_max_m", "tilt_max_de
            "demand_max", "saturated_pct")
 
 
-def _setpoint(scenario: str):
+def _setpoint(scenario: str) -> Legs:
     hover = PositionSetpoint((0.0, 0.0, -ALT_M), yaw_rad=0.0)
     if scenario in ("takeoff_hover", "hover_wind", "gust"):
-        return lambda t: hover
+        return Legs([(0.0, hover)])
     if scenario == "square":
-        corners = [PositionSetpoint((n, e, -ALT_M), yaw_rad=0.0) for n, e in SQUARE]
-
-        def square(t: float) -> PositionSetpoint:
-            leg = 0 if t < STEP_T_S else min(int((t - STEP_T_S) // LEG_S) + 1, 4)
-            return corners[leg]
-        return square
-    step = PositionSetpoint((STEP_M, 0.0, -ALT_M), yaw_rad=0.0)
-    return lambda t: hover if t < STEP_T_S else step
+        return Legs([(0.0, hover)] + [
+            (STEP_T_S + leg * LEG_S, PositionSetpoint((n, e, -ALT_M), yaw_rad=0.0))
+            for leg, (n, e) in enumerate(SQUARE[1:])])
+    return Legs([(0.0, hover), (STEP_T_S, PositionSetpoint((STEP_M, 0.0, -ALT_M), yaw_rad=0.0))])
 
 
 def fly(sample: dict[str, float], scenario: str, controller: str,
