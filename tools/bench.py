@@ -54,6 +54,7 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "tools"))
 
 from bench_batch import bench_batch  # noqa: E402
+from bench_campaign import bench_campaign  # noqa: E402
 from bench_common import Bench  # noqa: E402
 from bench_compare import ROWS as COMPARED  # noqa: E402
 from bench_compare import bench_compare  # noqa: E402
@@ -78,6 +79,7 @@ ROWS = (
     "6a", "6b", "6c", "6d",
     "7",
     "8",
+    "9a", "9b", "9c", "9d",
 )
 COMPARE_ROWS = tuple("C" + r for r in COMPARED)     # with --baseline only
 
@@ -107,6 +109,7 @@ def main(argv: list[str] | None = None) -> int:
         ("5 batch plant", lambda: bench_batch(b, 0.2 if q else 1.0)),
         ("7 RotorPy", lambda: bench_rotorpy(b, 1.0 if q else 5.0)),
         ("8 tick parts", lambda: bench_components(b)),
+        ("9 campaign engine", lambda: bench_campaign(b)),
         ("profiles", lambda: bench_profiles(b, 2.0 if q else 10.0)),
     ]
     if args.baseline:

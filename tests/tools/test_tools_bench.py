@@ -38,7 +38,7 @@ def test_quick_run_writes_every_row(tmp_path):
         assert line is not None, f"row {key} missing"
         assert "not measured" not in line and "| error |" not in line, line
     # every targeted row states met or missed
-    for key in ("1a", "1b", "2a", "3a", "3d", "3e", "4", "5c", "8"):
+    for key in ("1a", "1b", "2a", "3a", "3d", "3e", "4", "5c", "8", "9a", "9c"):
         line = next(ln for ln in table if ln.startswith(f"| {key} |"))
         assert "| met |" in line or "| missed |" in line, line
     rotorpy = next(ln for ln in table if ln.startswith("| 7 |"))
