@@ -78,7 +78,7 @@ def bench_campaign(b: Bench) -> None:
           f"{1.0 / (spent[0] / ticks * 500.0):.0f} vehicle-s/s per core",
           "—", "—", "the same flights, the compiled loop's calls timed")
     # two workers against one process, the same campaign, start-up included
-    big = _campaign(8 if b.quick else 24)
+    big = _campaign(8 if b.quick else 48)
     out1, out2 = b.tmp / "campaign-1", b.tmp / "campaign-2"
     for d in (out1, out2):
         shutil.rmtree(d, ignore_errors=True)
@@ -89,13 +89,15 @@ def bench_campaign(b: Bench) -> None:
     engine.run(big, out2, workers=2, log=lambda s: None)
     two = time.perf_counter() - t0
     n = len(engine.read_results(out1))
-    same = engine.read_results(out1) == engine.read_results(out2)
+    files = sorted(p.name for p in out1.glob("chunk-*.csv"))
+    same = files == sorted(p.name for p in out2.glob("chunk-*.csv")) and all(
+        (out1 / f).read_bytes() == (out2 / f).read_bytes() for f in files)
     scaling = one / two
     cores = len(os.sched_getaffinity(0))
     b.row("9c", "campaign on a two-worker Dask LocalCluster (127.0.0.1) against one process",
           f"{scaling:.2f}x ({n} flights: one process {one:.1f} s, two workers {two:.1f} s "
-          f"including the cluster's start and each worker's kernel load; results "
-          f"{'identical' if same else 'DIFFERENT'}; {cores} usable cores)",
+          f"including the cluster's start and each worker's kernel load; result files "
+          f"{'identical byte for byte' if same else 'DIFFERENT'}; {cores} usable cores)",
           f"≥ {TARGET_SCALING}x", met(scaling >= TARGET_SCALING and same),
           f"`engine.run` of {big.samples} samples of small.toml, then `engine.run(workers=2)`")
     # memory per 1000 vehicles: the batch plant's state, and a campaign flight's log
