@@ -183,6 +183,16 @@ EXTENSION_SPECS: tuple[ParamSpec, ...] = (
     ParamSpec("ABS_DIST_MAX", _EFF.dist_max_rad_s2, 0.0, 1e4, "1/s^2", "projection bound on |δ̂|"),
 )
 PARAM_SPECS += EXTENSION_SPECS
+# the flight log (dataflash/: ArduPilot's AP_Logger parameters, ArduCopter's defaults)
+LOG_SPECS: tuple[ParamSpec, ...] = (
+    ParamSpec("LOG_BACKEND_TYPE", 1, 0, 7, "-", "log backends: bit 0 files in the log folder (0: no logs)", I8),
+    ParamSpec("LOG_BITMASK", 176126, 0, 2**31 - 1, "-",
+              "what is logged (ArduCopter's bits: 1 ATTITUDE_FAST, 2 ATTITUDE_MED, 4 GPS, 16 CTUN, "
+              "32 NTUN, 128 IMU, 256 CMD, 512 CURRENT, 1024 RCOUT, 8192 COMPASS)", I32),
+    ParamSpec("LOG_DISARMED", 0, 0, 1, "-", "log while disarmed too (0: one log per arming)", I8),
+    ParamSpec("LOG_MAX_FILES", 500, 2, 1000, "-", "logs kept in the folder (the oldest go first)", I16),
+)
+PARAM_SPECS += LOG_SPECS
 SPEC_BY_NAME: dict[str, ParamSpec] = {s.name: s for s in PARAM_SPECS}
 
 

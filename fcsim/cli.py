@@ -97,6 +97,11 @@ def _parse_addr(text: str) -> tuple[str, int]:
               default=None, help="Simulated seconds to fly (default: until Ctrl-C).")
 @click.option("--log", "log_dir", type=click.Path(file_okay=False), default=None,
               help="Write a per-tick flight log (flight.csv) to this folder.")
+@click.option("--bin-dir", "bin_dir", type=click.Path(file_okay=False), default="logs",
+              show_default=True,
+              help="Folder of the DataFlash logs (.BIN, one per arming as ArduCopter's: "
+                   "LOG_DISARMED, LOG_BITMASK, LOG_BACKEND_TYPE 0 for none), numbered as "
+                   "ArduPilot numbers them; ground stations download them over MAVLink.")
 @click.option("--signing-key-file", "signing_key_file", type=click.Path(exists=True, dir_okay=False),
               default=None, help="MAVLink 2 signing key: 64 hex chars or a passphrase (SHA-256, "
               "as MAVProxy's 'signing setup'). Unsigned commands are then refused.")
@@ -123,7 +128,7 @@ def main(rate_hz, speedup, plant, frame, parm_file, params, airframe_file, home_
          duration_s, log_dir, plant_addr, scenario_file, in_process, param_store=None,
          no_param_store=False, signing_key_file=None, tlog_path=None,
          plant_backend=None, plant_link=None, cpu_affinity=None, backend="auto",
-         plant_airframe_file=None, seed=0) -> None:
+         plant_airframe_file=None, seed=0, bin_dir="logs") -> None:
     """Fly the thesis's adaptive backstepping controller, reachable over MAVLink like an ArduCopter."""
     try:
         airframe = load_airframe(airframe_file)
@@ -237,7 +242,8 @@ def main(rate_hz, speedup, plant, frame, parm_file, params, airframe_file, home_
                     duration_s, scenario, ground=ground, plant_start=plant_start,
                     param_storage=storage, signing_key=signing_key,
                     plant_backend=plant_backend, fc_backend=fc_backend,
-                    plant_airframe_file=plant_airframe_file, plant_airframe=plant_airframe)
+                    plant_airframe_file=plant_airframe_file, plant_airframe=plant_airframe,
+                    bin_dir=bin_dir)
     sys.exit(code)
 
 

@@ -42,7 +42,7 @@ def run_sitl(store: ParamStore, airframe: Airframe, plant: str, frame: str, rate
              param_storage=None, signing_key: bytes | None = None,
              plant_backend: str = "python", fc_backend: str = "python",
              plant_airframe_file: str | None = None,
-             plant_airframe: Airframe | None = None) -> int:
+             plant_airframe: Airframe | None = None, bin_dir: str | None = None) -> int:
     """Run fc-sim's main job; returns the process exit code.
 
     ``param_storage`` (fcsim.param_storage.ParamStorage or None): each accepted PARAM_SET
@@ -56,6 +56,9 @@ def run_sitl(store: ParamStore, airframe: Airframe, plant: str, frame: str, rate
     launched already, with the link and CPUs chosen there (fc-sim does both before it
     imports this module: the vehicle is on the air at once and the plant starts while the
     flight controller loads). The bridge takes the boot links over.
+
+    bin_dir: the DataFlash logs' folder (``dataflash.logger.FlightLogger``; None: none);
+    the bridge serves them to ground stations (LOG_REQUEST_LIST, ...).
     """
     def compiled(seconds: float) -> None:
         # only a compile says so: a load from the cache that was slow (a busy machine) is
@@ -80,6 +83,10 @@ def run_sitl(store: ParamStore, airframe: Airframe, plant: str, frame: str, rate
                               backend=fc_backend, defer_compile=True, on_compiled=compiled)
         if param_storage is not None:
             fc.commander.on_param_saved = param_storage.record
+        logger = None
+        if bin_dir is not None:
+            from dataflash.logger import FlightLogger
+            logger = FlightLogger(fc, bin_dir, home)
         if ground.boot is not None:
             from mavlink_bridge.bridge import MavlinkBridge
             bridge = MavlinkBridge(
@@ -89,9 +96,11 @@ def run_sitl(store: ParamStore, airframe: Airframe, plant: str, frame: str, rate
                 version=__version__,
                 omega_range_rad_s=(airframe.omega_min_rad_s, airframe.omega_max_rad_s),
                 signing_key=signing_key, tlog=ground.tlog,
-                connections=ground.boot.handover())
+                connections=ground.boot.handover(), logs=logger)
             ground.tlog = None                    # the bridge closes it
             links.append(bridge)
+        if logger is not None:
+            links.append(logger)
         proc, channel, plant_addr = plant_start.result()
         if channel is not None:
             try:
@@ -157,6 +166,8 @@ def run_sitl(store: ParamStore, airframe: Airframe, plant: str, frame: str, rate
             port.close()
         if bridge is not None:
             bridge.close()          # and its telemetry log
+        if logger is not None:
+            logger.close()          # the DataFlash log being written
         ground.close()              # the flight log
         if proc is not None:
             plant_process.stop(proc)

@@ -38,12 +38,13 @@ from mavlink_bridge.dialect import connect, mavutil, packer, split_serial
 from mavlink_bridge.handlers import MessageHandlers
 from mavlink_bridge.link_budget import budget_for
 from mavlink_bridge.links import LinkIO, _Link
+from mavlink_bridge.logs import LogServer
 from mavlink_bridge.missions import MissionServer
 from mavlink_bridge.outbound import TelemetrySender
 from mavlink_bridge.params import ParamServer
 from mavlink_bridge.routing import Routing
 from mavlink_bridge.streams import StreamScheduler, link_rates
-from mavlink_bridge.telemetry import TelemetryContext
+from mavlink_bridge.telemetry import TelemetryContext, encode_statustext
 
 log = logging.getLogger(__name__)
 
@@ -105,7 +106,7 @@ class MavlinkBridge(LinkIO, TelemetrySender, Routing, MessageHandlers):
                  mission_clock: Callable[[], float] = time.monotonic,
                  signing_key: bytes | None = None, tlog=None,
                  poll_interval_s: float = POLL_INTERVAL_S,
-                 connections: list | None = None) -> None:
+                 connections: list | None = None, logs=None) -> None:
         if not 1 <= sysid <= 255 or not 1 <= compid <= 255:
             raise ValueError("sysid and compid must be 1..255")
         self.sysid = sysid
@@ -179,6 +180,13 @@ class MavlinkBridge(LinkIO, TelemetrySender, Routing, MessageHandlers):
         }
         for mtype in MissionServer.MESSAGE_TYPES:
             self._dispatch_table[mtype] = self._on_mission
+        # log download (mavlink_bridge.logs): the DataFlash logs of ``logs`` (a
+        # dataflash.logger.FlightLogger; None: the vehicle has none to list)
+        self.logs = LogServer(self._mav, self._send, logs, self.stats,
+                              lambda lk, sev, text: self._send(
+                                  lk, encode_statustext(self._mav, sev, text)))
+        for mtype in LogServer.MESSAGE_TYPES:
+            self._dispatch_table[mtype] = self._on_log
 
     # ------------------------------------------------------------ public API
     @property
@@ -232,6 +240,11 @@ class MavlinkBridge(LinkIO, TelemetrySender, Routing, MessageHandlers):
         except Exception:
             self.stats["errors"] += 1
             log.exception("mission timeouts failed")
+        try:
+            self.logs.update()
+        except Exception:
+            self.stats["errors"] += 1
+            log.exception("log download failed")
         if self._ctx.mission_count != self.missions.count:
             self._ctx = replace(self._ctx, mission_count=self.missions.count)
         if self.tlog is not None:

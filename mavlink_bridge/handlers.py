@@ -110,6 +110,12 @@ class MessageHandlers:
                     getattr(msg, "mission_type", 0) if getattr(msg, "mission_type", 0) in
                     ml.enums["MAV_MISSION_TYPE"] else 0))
 
+    def _on_log(self, link, msg, now_s, status) -> None:
+        """LOG_REQUEST_LIST / _DATA / _END, LOG_ERASE: the log server (mavlink_bridge.logs)."""
+        if not self._for_us(msg.target_system, msg.target_component):
+            return
+        self.logs.handle(link, msg)
+
     def _on_set_mode(self, link, msg, now_s, status) -> None:
         """Legacy SET_MODE: ArduPilot answers with a COMMAND_ACK whose command is 11 (the message id)."""
         if not self._for_us(msg.target_system, None):

@@ -26,7 +26,7 @@ from fc.flight.demands import (NO_FEEDBACK, ControlFeedback, Demand, FlyAttitude
 from fc.laws import tick as laws
 from fc.laws.controller import FlightMemory, initial_memory, memory_from_state, memory_to_state
 from fc.laws.estimates import AdaptiveEstimates
-from fc.laws.layout import (P_MASS, S_ALT, S_DIST_ROLL, S_DIST_YAW, S_PITCH, S_ROLL,
+from fc.laws.layout import (P_MASS, P_TAU_PITCH, P_TAU_ROLL, P_TAU_YAW, S_ALT, S_DIST_ROLL, S_DIST_YAW, S_PITCH, S_ROLL,
                             S_SIG_ALT, S_SIG_YAW, S_TGT)
 from fc.params import ParamStore, controller_gains
 from fc.status import FlightStatus, LoopTiming, SystemStatus
@@ -113,6 +113,7 @@ class FlightController:
         self.last_sample: SensorSample | None = None
         self.last_demand: Demand = MotorsOff()
         self.bad_samples = 0          # non-finite samples refused by tick()
+        self.last_laws = (0.0, 0.0, 0.0, 0.0)   # the laws' U1..U4 of the last flying tick
         self._idle_version = -1       # ParamStore.version the cached idle speed was made at
         self._idle_w = 0.0
 
@@ -235,6 +236,21 @@ class FlightController:
         return (*(1.0 + float(S[k]) for k in range(S_SIG_ALT, S_SIG_YAW + 1)),
                 *(float(S[k]) for k in range(S_DIST_ROLL, S_DIST_YAW + 1)))
 
+    def shaped(self) -> tuple[float, ...]:
+        """The shaped targets of the last flying tick with their rates and accelerations:
+        altitude (m up, m/s, m/s²), then roll, pitch, yaw (rad, rad/s, rad/s²); zeros
+        before the first (the flight log)."""
+        if self._mem_src != _MEM_ARRAYS:
+            return (0.0,) * 12
+        S = self._state
+        return tuple(float(S[S_TGT + j]) for j in range(12))
+
+    def full_output_torques(self) -> tuple[float, float, float]:
+        """The torque of a full normalised output per axis (N·m; fc.laws.cascaded_pid), to
+        log the torques as ArduCopter's normalised outputs."""
+        p = self._params_arr
+        return (float(p[P_TAU_ROLL]), float(p[P_TAU_PITCH]), float(p[P_TAU_YAW]))
+
     def shaped_targets(self) -> tuple[float, float, float, float]:
         """The shaped targets the laws tracked on the last flying tick: altitude (m up),
         roll, pitch, yaw (rad); zeros before the first (for logging and figures)."""
@@ -352,6 +368,7 @@ class FlightController:
                                      0.0 if alt is None else alt, tf is not None,
                                      0.0 if tf is None else tf, lim)
         t = sample.time_s
+        self.last_laws = (r[9], r[10], r[11], r[12])
         if r[0]:  # the ideal actuator: not the kernel's case, the Python mixer
             cmd = self.mixer.mix(ControlOutput(t, r[9], (r[10], r[11], r[12])))
             if publish is not None:

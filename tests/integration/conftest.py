@@ -3,6 +3,7 @@ import os
 import re
 import signal
 import subprocess
+import tempfile
 import sys
 import threading
 import time
@@ -26,6 +27,8 @@ class Sitl:
     """fc-sim started with its own plant; stopped by PID (terminate, then kill)."""
 
     def __init__(self, *args: str):
+        if "--bin-dir" not in args:     # the DataFlash logs of a test go to a temporary folder
+            args = (*args, "--bin-dir", tempfile.mkdtemp(prefix="fcsim-logs-"))
         self.proc = subprocess.Popen([sys.executable, "-m", "fcsim.cli", *args],
                                      stderr=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
         self.banner, m = "", None
