@@ -149,6 +149,12 @@ POWR = _m(66, "POWR", "QffHHB", "TimeUS,Vcc,VServo,Flags,AccFlags,Safety", "svv-
 XKF1 = _m(70, "XKF1", "QBccCfffffffccce",
           "TimeUS,C,Roll,Pitch,Yaw,VN,VE,VD,dPD,PN,PE,PD,GX,GY,GZ,OH",
           "s#ddhnnnnmmmkkkm", "F-BBB0000000BBBB")
+XKF4 = _m(71, "XKF4", "QBcccccfffHBIHb",
+          "TimeUS,C,SV,SP,SH,SM,SVT,errRP,OFN,OFE,FS,TS,SS,GPS,PI", "s#------mm-----",
+          "F-------??-----")
+# the loop's performance (AP_Scheduler's PM)
+PM = _m(67, "PM", "QHHHIIHHIIIIIIQ", "TimeUS,LR,NLon,NL,MaxT,Mem,Load,ErrL,InE,ErC,SPIC,I2CC,I2CI,Ex,R",
+        "sz---b%------ss", "F----0A------FF")
 # fc-sim's own: what ArduPilot has no message for
 ABSE = _m(80, "ABSE", "Qffffffffffff",
           "TimeUS,Eps,Eps2,Rho,Eta,Mu,SigZ,SigR,SigP,SigY,DstR,DstP,DstY",
@@ -160,7 +166,7 @@ ABSU = _m(82, "ABSU", "QffffffffB", "TimeUS,U1,U2,U3,U4,U1A,U2A,U3A,U4A,Lim", "s
 
 MESSAGES: tuple[Message, ...] = (FMT, UNIT, FMTU, MULT, PARM, MSG, MODE, EV, CMD, ATT, RATE,
                                  CTUN, PSC, PSCN, PSCE, PSCD, IMU, BARO, GPS, MAG, BAT, RCOU,
-                                 POWR, XKF1, ABSE, ABSZ, ABSU)
+                                 POWR, PM, XKF1, XKF4, ABSE, ABSZ, ABSU)
 BY_NAME = {m.name: m for m in MESSAGES}
 if len({m.id for m in MESSAGES}) != len(MESSAGES):
     raise RuntimeError("two DataFlash messages share an id")

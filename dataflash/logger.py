@@ -9,10 +9,10 @@ As ArduCopter's AP_Logger:
 * LOG_BITMASK (ArduCopter's bits, default 176126) says what is written: ATTITUDE_MED (1)
   ATT, RATE and fc-sim's ABSE/ABSZ/ABSU at 10 Hz (ATTITUDE_FAST (0): at 50 Hz), GPS (2) on
   every new GPS reading, CTUN (4) at 10 Hz, NTUN (5) PSC, PSCN/E/D at 10 Hz, IMU (7) IMU
-  and XKF1 at 25 Hz, CMD (8) the mission when a log starts and after an upload, CURRENT
+  and XKF1, XKF4 (the estimator's innovation test ratios) at 25 Hz, CMD (8) the mission when a log starts and after an upload, CURRENT
   (9) BAT at 10 Hz, RCOUT (10) RCOU at 10 Hz, COMPASS (13) MAG and BARO at 10 Hz; always
   PARM (every parameter at the start of a log, then each change), MODE, MSG (the status
-  texts), EV (armed, disarmed, landed, took off) and POWR at 1 Hz; parameter changes are
+  texts), EV (armed, disarmed, landed, took off), POWR and PM (the loop's timing) at 1 Hz; parameter changes are
   looked for once a second;
 * times are the simulation's (TimeUS from boot).
 
@@ -208,6 +208,7 @@ class FlightLogger:
         if t >= nxt["slow"]:
             nxt["slow"] = t + SLOW_DT
             out.append(F.pack(F.POWR, us, 5.0, 0.0, 3, 3, 0))
+            self._performance(us, out)
         if self._gps_new():
             raw = self.fc.last_truth.sensors
             self._gps_t = raw[S_GPS_T]
@@ -321,6 +322,18 @@ class FlightLogger:
                                   -smp.vel_ned_m_s[2], int(raw[S_BARO_T] * 1000), 0.0, 25.0, 1,
                                   press))
 
+    def _performance(self, us: int, out: list[bytes]) -> None:
+        """PM once a second, as AP_Scheduler: the loop rate, the ticks more than a period
+        late (NLon) and the worst lateness as MaxT (µs), from the loop's statistics."""
+        s = self._status_fn() if self._status_fn is not None else None
+        if s is None:
+            return
+        tm = s.timing
+        rate = round(1.0 / self.fc.dt_s)
+        out.append(F.pack(F.PM, us, rate, tm.missed_deadlines, tm.ticks % 65536,
+                          tm.lateness_max_s * 1e6, 0, 0, 0, 0, 0, 0, 0, 0, 0,
+                          tm.lateness_p99_s * 1e6))
+
     def _imu(self, us: int, smp, out: list[bytes]) -> None:
         if smp is None:
             return
@@ -333,6 +346,11 @@ class FlightLogger:
         pn, pe, pd = smp.pos_ned_m
         out.append(F.pack(F.XKF1, us, 0, D(roll), D(pitch), D(yaw) % 360.0, vn, ve, vd, vd,
                           pn, pe, pd, 0.0, 0.0, 0.0, 0.0))
+        nav = self.fc.estimator.status() if self.fc.on_estimate else None
+        if nav is not None:        # EKF3's innovation test ratios (1: at the gate)
+            out.append(F.pack(F.XKF4, us, 0, nav.velocity_ratio, nav.pos_horiz_ratio,
+                              nav.pos_vert_ratio, nav.compass_ratio, 0.0, 0.0, 0.0, 0.0,
+                              0, nav.flags & 0xFF, nav.flags, 0, 0))
 
     def _gps(self, us: int, raw, out: list[bytes]) -> None:
         n, e, d = raw[S_GPS_POS:S_GPS_POS + 3]

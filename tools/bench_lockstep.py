@@ -94,6 +94,13 @@ def bench_lockstep(b: Bench, sim_s: float, n_rtt: int) -> None:
     cpus = sorted(os.sched_getaffinity(0))
     lock_rtf, hwm = lockstep_run(b, "2a", "two-process lockstep, fc-sim's defaults (`--backend "
                                  "auto`: numba; shm link; CPU pinning chosen at start)", sim_s, [])
+    off, _ = lockstep_run(b, "2p", "two-process lockstep as row 2a with the DataFlash log off "
+                          "(`--param LOG_BACKEND_TYPE=0`): what logging costs", sim_s,
+                          ["--param", "LOG_BACKEND_TYPE=0"])
+    if lock_rtf and off:
+        b.notes.append(f"The DataFlash log (row 2a, on by default, the scenario arms at 2 s) "
+                       f"against row 2p (off): {lock_rtf:.1f}x against {off:.1f}x real time, "
+                       f"{(1.0 / lock_rtf - 1.0 / off) * 2000.0:.1f} µs per tick.")
     how = "`/proc/PID/status` polled every 50 ms while row 2a runs"
     b.row("6a", "peak RSS (VmHWM), FC process of row 2a",
           f"{hwm['fc'] / 1024:.1f} MiB" if "fc" in hwm else "not read",

@@ -139,7 +139,8 @@ def test_a_flight_leaves_one_log_per_arming_with_what_arducopter_logs(tmp_path):
     assert [p.name for p in logger.files] == ["00000001.BIN", "00000002.BIN"]
     counts, msgs = read(logger.files[0])
     for name in ("PARM", "MODE", "MSG", "EV", "ATT", "RATE", "CTUN", "PSC", "PSCN", "PSCD",
-                 "IMU", "BARO", "GPS", "MAG", "BAT", "RCOU", "XKF1", "POWR", "ABSE", "ABSZ",
+                 "IMU", "BARO", "GPS", "MAG", "BAT", "RCOU", "XKF1", "XKF4", "POWR", "PM",
+                 "ABSE", "ABSZ",
                  "ABSU"):
         assert counts[name] > 0, name
     assert [e.Id for e in msgs["EV"]] == [EV_ARMED, EV_NOT_LANDED, EV_LAND_COMPLETE, EV_DISARMED]
