@@ -76,7 +76,7 @@ def read_bin(path: str | Path) -> dict:
 
 def read_tlog(path: str | Path) -> dict:
     from pymavlink import mavutil
-    conn = mavutil.mavlink_connection(str(path), dialect="ardupilotmega")
+    conn = mavutil.mavlink_connection(str(path))   # the dialect loaded (no set_dialect: global)
     out: dict = {"modes": [], "messages": [], "format": "MAVLink telemetry log"}
     last_mode = None
     desired = (math.nan, math.nan, math.nan)

@@ -115,8 +115,14 @@ class LogServer:
                     self._end()
                     return
                 lid, info = self._listing.pop(0)
-                size = info.size if info is not None else 0
-                utc = int(calendar.timegm(time.gmtime(info.mtime_s))) if info is not None else 0
+                size, mtime = 0, None
+                if info is not None:           # as it is now (the request may be older)
+                    try:
+                        st = info.path.stat()
+                        size, mtime = st.st_size, st.st_mtime
+                    except OSError:
+                        size, mtime = info.size, info.mtime_s
+                utc = int(calendar.timegm(time.gmtime(mtime))) if mtime is not None else 0
                 self._send(link, mav.log_entry_encode(lid, self._num, self._last, utc, size))
                 if not self._listing:
                     self._end()

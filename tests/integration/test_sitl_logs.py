@@ -49,6 +49,19 @@ def _download(conn, log_id: int, size: int, timeout_s: float = 60.0) -> bytes:
     raise AssertionError(f"download of log {log_id} incomplete")
 
 
+def _list(conn, tries: int = 5):
+    """LOG_REQUEST_LIST until a LOG_ENTRY comes (a GCS asks again: over a busy loopback the
+    client's socket may be full of telemetry when the answer arrives)."""
+    for _ in range(tries):
+        while conn.recv_match(blocking=False) is not None:      # drain the backlog
+            pass
+        conn.mav.log_request_list_send(conn.target_system, conn.target_component, 0, 0xFFFF)
+        entry = conn.recv_match(type="LOG_ENTRY", blocking=True, timeout=3.0)
+        if entry is not None:
+            return entry
+    return None
+
+
 def test_a_flight_leaves_a_log_a_ground_station_downloads_byte_for_byte(sitl_factory,
                                                                         tmp_path):
     port = free_udp_port()
@@ -68,8 +81,7 @@ def test_a_flight_leaves_a_log_a_ground_station_downloads_byte_for_byte(sitl_fac
     time.sleep(0.5)
     on_disk = list_logs(logs)
     assert [i.number for i in on_disk] == [1]
-    conn.mav.log_request_list_send(conn.target_system, conn.target_component, 0, 0xFFFF)
-    entry = conn.recv_match(type="LOG_ENTRY", blocking=True, timeout=5.0)
+    entry = _list(conn)
     assert entry is not None and (entry.id, entry.num_logs, entry.last_log_num) == (1, 1, 1)
     assert entry.size == on_disk[0].size > 10_000
     assert abs(entry.time_utc - time.time()) < 600
@@ -84,8 +96,7 @@ def test_a_flight_leaves_a_log_a_ground_station_downloads_byte_for_byte(sitl_fac
             break
         time.sleep(0.1)
     assert list_logs(logs) == []
-    conn.mav.log_request_list_send(conn.target_system, conn.target_component, 0, 0xFFFF)
-    entry = conn.recv_match(type="LOG_ENTRY", blocking=True, timeout=5.0)
+    entry = _list(conn)
     assert (entry.id, entry.num_logs) == (0, 0)
     # mavlogdump.py read the log before it went
     path = tmp_path / "copy.bin"
