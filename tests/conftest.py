@@ -1,4 +1,5 @@
-"""Suite-wide isolation: fc-sim processes started by tests never read or write the user's state.
+"""Suite-wide isolation: fc-sim processes started by tests never read or write the user's state;
+pymavlink speaks MAVLink 2 in every test process.
 
 fc-sim keeps its parameter store under $XDG_STATE_HOME/fc-sim; every process a
 test starts inherits this temporary folder instead of the user's.
@@ -7,6 +8,9 @@ import os
 import tempfile
 
 os.environ["XDG_STATE_HOME"] = tempfile.mkdtemp(prefix="fcsim-test-state-")
+# every test is a MAVLink 2 peer of the vehicle: pymavlink picks its wire version (and the
+# message classes) from this when it is first imported, whichever test module imports it
+os.environ["MAVLINK20"] = "1"
 
 
 def pytest_sessionstart(session):

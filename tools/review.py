@@ -15,8 +15,11 @@ the mode changes; then the mode changes and the messages as a table. A DataFlash
 from __future__ import annotations
 
 import html
+import os
 import sys
 from pathlib import Path
+
+os.environ.setdefault("MAVLINK20", "1")   # before pymavlink is imported (a .tlog is MAVLink 2)
 
 import click
 
