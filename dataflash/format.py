@@ -173,6 +173,10 @@ if len({m.id for m in MESSAGES}) != len(MESSAGES):
 
 
 def _field(c: str, v):
+    if type(v) is int and c in _INT:          # the common case: an int in range, as it is
+        lo, hi = _RANGE[c]
+        if c not in _SCALED and lo <= v <= hi:
+            return v
     if c in "nNZ":
         b = v.encode("ascii", "replace") if isinstance(v, str) else bytes(v)
         return b

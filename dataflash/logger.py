@@ -9,7 +9,7 @@ As ArduCopter's AP_Logger:
 * LOG_BITMASK (ArduCopter's bits, default 176126) says what is written: ATTITUDE_MED (1)
   ATT, RATE and fc-sim's ABSE/ABSZ/ABSU at 10 Hz (ATTITUDE_FAST (0): at 50 Hz), GPS (2) on
   every new GPS reading, CTUN (4) at 10 Hz, NTUN (5) PSC, PSCN/E/D at 10 Hz, IMU (7) IMU
-  and XKF1, XKF4 (the estimator's innovation test ratios) at 25 Hz, CMD (8) the mission when a log starts and after an upload, CURRENT
+  and XKF1 at 25 Hz, XKF4 (the estimator's innovation test ratios) at 10 Hz, CMD (8) the mission when a log starts and after an upload, CURRENT
   (9) BAT at 10 Hz, RCOUT (10) RCOU at 10 Hz, COMPASS (13) MAG and BARO at 10 Hz; always
   PARM (every parameter at the start of a log, then each change), MODE, MSG (the status
   texts), EV (armed, disarmed, landed, took off), POWR and PM (the loop's timing) at 1 Hz; parameter changes are
@@ -306,6 +306,12 @@ class FlightLogger:
             out.append(F.pack(F.BAT, us, 0, smp.battery_v, smp.battery_v, smp.battery_a,
                               smp.battery_used_mah, math.nan, 25.0, 0.0,
                               max(s.battery_remaining_pct, 0), 1, 0))
+        if mask & IMU_BIT:
+            nav = s.nav                # EKF3's innovation test ratios (1: at the gate)
+            if nav is not None:
+                out.append(F.pack(F.XKF4, us, 0, nav.velocity_ratio, nav.pos_horiz_ratio,
+                                  nav.pos_vert_ratio, nav.compass_ratio, 0.0, 0.0, 0.0, 0.0,
+                                  0, nav.flags & 0xFF, nav.flags, 0, 0))
         if mask & RCOUT_BIT:
             lo, hi = fc.model.omega_min_rad_s, fc.model.omega_max_rad_s
             pwm = [omega_to_pwm(w, lo, hi, s.armed) for w in s.motor_omega_rad_s]
@@ -346,11 +352,6 @@ class FlightLogger:
         pn, pe, pd = smp.pos_ned_m
         out.append(F.pack(F.XKF1, us, 0, D(roll), D(pitch), D(yaw) % 360.0, vn, ve, vd, vd,
                           pn, pe, pd, 0.0, 0.0, 0.0, 0.0))
-        nav = self.fc.estimator.status() if self.fc.on_estimate else None
-        if nav is not None:        # EKF3's innovation test ratios (1: at the gate)
-            out.append(F.pack(F.XKF4, us, 0, nav.velocity_ratio, nav.pos_horiz_ratio,
-                              nav.pos_vert_ratio, nav.compass_ratio, 0.0, 0.0, 0.0, 0.0,
-                              0, nav.flags & 0xFF, nav.flags, 0, 0))
 
     def _gps(self, us: int, raw, out: list[bytes]) -> None:
         n, e, d = raw[S_GPS_POS:S_GPS_POS + 3]
