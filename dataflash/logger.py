@@ -29,10 +29,9 @@ from pathlib import Path
 
 from dataflash import format as F
 from dataflash.store import LogFile
-from fc.commands import FlightMode
 from fc.status import LandedState, StatusText
 from mixer.mix import limits_code
-from vehicle.frames import body_rates_to_euler_rates
+from vehicle.frames import body_rates_to_euler_rates, wrap_pi
 from vehicle.geodesy import ned_to_lla
 from vehicle.sensor_layout import (S_ACC, S_BARO_ALT, S_BARO_T, S_GPS_FIX, S_GPS_POS,
                                    S_GPS_SATS, S_GPS_T, S_GPS_VEL, S_GYRO, S_MAG, S_MAG_T)
@@ -230,11 +229,10 @@ class FlightLogger:
     def _mission(self, us: int, out: list[bytes]) -> None:
         """CMD for every stored item (AP_Mission's: MAVLink command, params, position as
         lat/lon/alt above home, frame 3 MAV_FRAME_GLOBAL_RELATIVE_ALT)."""
-        items = self.fc.commander.mission.items
-        key = tuple(items)
-        if key == self._mission_version:
+        items = self.fc.commander.mission.items   # a new tuple at every upload
+        if items is self._mission_version:
             return
-        self._mission_version = key
+        self._mission_version = items
         for it in items:
             lat = lon = alt = 0.0
             if it.pos_ned_m is not None and not it.keep_xy:
@@ -273,7 +271,7 @@ class FlightLogger:
         for (axis, gain), rate in zip(((9, "ABS_C3"), (3, "ABS_C5"), (6, "ABS_C7")),
                                       (rates[2], rates[0], rates[1])):
             angle = s.sample.euler_rad[{9: 2, 3: 0, 6: 1}[axis]]
-            za = math.remainder(angle - ref[axis], 2 * math.pi)
+            za = wrap_pi(angle - ref[axis])
             zs += [za, rate + g(gain) * za - ref[axis + 1]]
         out.append(F.pack(F.ABSZ, us, *zs))
         laws = fc.last_laws
@@ -365,4 +363,4 @@ class FlightLogger:
                           alt, math.hypot(vn, ve), D(math.atan2(ve, vn)) % 360.0, -vd, 0.0, 1))
 
 
-__all__ = ["FlightLogger", "FlightMode"]
+__all__ = ["FlightLogger"]

@@ -187,28 +187,25 @@ def laws(S, P, pd, vd, roll, pitch, yaw, gp, gq, gr, lim, dt, has_thrust, thrust
     Returns (U1 N, τx, τy, τz N·m)."""
     if P[P_PID] != 0.0:
         thrust, tx, ty, tz = cascade(S, P, pd, vd, roll, pitch, yaw, gp, gq, gr, lim, dt)
-        if has_thrust:
-            tilt = py_max(math.cos(roll) * math.cos(pitch), 0.5)
-            thrust = thrust_frac * P[P_MAX_THRUST] / tilt
-        return thrust, tx, ty, tz
-    (thrust, tx, ty, tz, eps1, eps2, rho, eta, mu, sz, sx, sy, syaw, dx, dy,
-     dz) = backstepping(S, P, pd, vd, roll, pitch, yaw, gp, gq, gr, lim, dt)
+    else:
+        (thrust, tx, ty, tz, eps1, eps2, rho, eta, mu, sz, sx, sy, syaw, dx, dy,
+         dz) = backstepping(S, P, pd, vd, roll, pitch, yaw, gp, gq, gr, lim, dt)
+        if not has_thrust:  # altitude estimates are only kept when the law sets the thrust
+            S[S_EPS1] = eps1
+            S[S_EPS2] = eps2
+            S[S_SIG_ALT] = sz
+        S[S_RHO] = rho
+        S[S_ETA] = eta
+        S[S_MU] = mu
+        S[S_SIG_ROLL] = sx
+        S[S_SIG_PITCH] = sy
+        S[S_SIG_YAW] = syaw
+        S[S_DIST_ROLL] = dx
+        S[S_DIST_PITCH] = dy
+        S[S_DIST_YAW] = dz
     if has_thrust:  # STABILIZE: throttle (fraction of the maximum thrust), tilt-boosted
         tilt = py_max(math.cos(roll) * math.cos(pitch), 0.5)
         thrust = thrust_frac * P[P_MAX_THRUST] / tilt
-    else:                   # altitude estimates are only kept when the law sets the thrust
-        S[S_EPS1] = eps1
-        S[S_EPS2] = eps2
-        S[S_SIG_ALT] = sz
-    S[S_RHO] = rho
-    S[S_ETA] = eta
-    S[S_MU] = mu
-    S[S_SIG_ROLL] = sx
-    S[S_SIG_PITCH] = sy
-    S[S_SIG_YAW] = syaw
-    S[S_DIST_ROLL] = dx
-    S[S_DIST_PITCH] = dy
-    S[S_DIST_YAW] = dz
     return thrust, tx, ty, tz
 
 

@@ -254,10 +254,7 @@ class FlightController:
     def shaped_targets(self) -> tuple[float, float, float, float]:
         """The shaped targets the laws tracked on the last flying tick: altitude (m up),
         roll, pitch, yaw (rad); zeros before the first (for logging and figures)."""
-        if self._mem_src != _MEM_ARRAYS:
-            return (0.0, 0.0, 0.0, 0.0)
-        S = self._state
-        return tuple(float(S[S_TGT + 3 * j]) for j in range(4))
+        return self.shaped()[0::3]
 
     def _idle_speed(self) -> float:
         """Armed idle rotor speed (MOT_SPIN_ARM), recomputed only when the store changed."""
