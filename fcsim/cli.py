@@ -11,7 +11,12 @@ import math
 import sys
 import time
 
-import click
+from fcsim.cpu_idle import snapshot
+
+# before the imports below: fc-sim's pinning choice counts other jobs' work from here
+CPU_AT_IMPORT = snapshot()
+
+import click  # noqa: E402  (after the snapshot)
 
 from fc.params import ParamError, ParamStore, controller_gains
 from vehicle.airframe import DEFAULT_PLANT_AIRFRAME_FILE, load_airframe
@@ -231,7 +236,7 @@ def main(rate_hz, speedup, plant, frame, parm_file, params, airframe_file, home_
     try:
         plant_start = PlantStart(plant, frame, plant_backend, speedup > 0,
                                  plant_airframe_file or airframe_file, addr, plant_link,
-                                 cpu_affinity, speedup, seed)
+                                 cpu_affinity, speedup, seed, CPU_AT_IMPORT)
         from fcsim.sitl_run import run_sitl
     except BaseException:
         ground.close()

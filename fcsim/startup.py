@@ -19,52 +19,25 @@ from __future__ import annotations
 
 import os
 import threading
-import time
 from dataclasses import dataclass
 
 import click
 
+from fcsim.cpu_idle import CpuSnapshot, idle_cpus
 from sitl import process as plant_process
 from vehicle.shm_file import shm_supported
 from vehicle.shm_link import DEFAULT_SPIN_S, ShmChannel
 
-IDLE_SAMPLE_S = 0.05  # how long choose_cpus watches the CPUs before it pins anything
 
-
-def idle_cpus(cpus: list[int], window_s: float = IDLE_SAMPLE_S) -> float:
-    """How many of ``cpus`` were idle over the next window_s, summed (0..len(cpus)), from
-    /proc/stat; len(cpus) if it cannot be read (then nothing is known to be busy)."""
-    def sample() -> dict[int, tuple[int, int]]:
-        out = {}
-        with open("/proc/stat") as fh:
-            for line in fh:
-                name, *fields = line.split()
-                if name.startswith("cpu") and name[3:].isdigit() and int(name[3:]) in cpus:
-                    v = [int(x) for x in fields[:8]]
-                    out[int(name[3:])] = (v[3] + v[4], sum(v))  # idle + iowait, all
-        return out
-    try:
-        a = sample()
-        time.sleep(window_s)
-        b = sample()
-    except (OSError, ValueError, IndexError):
-        return float(len(cpus))
-    idle = 0.0
-    for cpu in cpus:
-        if cpu in a and cpu in b and b[cpu][1] > a[cpu][1]:
-            idle += (b[cpu][0] - a[cpu][0]) / (b[cpu][1] - a[cpu][1])
-        else:
-            idle += 1.0
-    return idle
-
-
-def choose_cpus(cpu_affinity: str | None, link: str, speedup: float = 0.0
-                ) -> tuple[int | None, int | None, str]:
+def choose_cpus(cpu_affinity: str | None, link: str, speedup: float = 0.0,
+                since: CpuSnapshot | None = None) -> tuple[int | None, int | None, str]:
     """(fc-sim's CPU, the plant's CPU, the mode applied) for --cpu-affinity.
 
     Default: "split" for shm at speedup 0 when the machine has two CPUs to spare (the
-    usable CPUs were together at least 1.5 CPUs idle over IDLE_SAMPLE_S just now, from
-    /proc/stat: both ends busy-spin on their counter, one core each), else "none". A
+    usable CPUs were together at least 1.5 CPUs idle, by other processes, since the
+    snapshot ``since`` (fcsim.cli's, at its import: no wait) or else over the next
+    IDLE_SAMPLE_S, from /proc/stat (``fcsim.cpu_idle``): both ends busy-spin on their
+    counter, one core each), else "none". A
     pinned process cannot move off a CPU another job keeps busy: measured, split then
     halves the lockstep rate, and paced runs gain nothing from pinning but lateness. udp
     measured no gain from pinning ("split" costs it a cross-CPU wake-up per datagram,
@@ -78,7 +51,7 @@ def choose_cpus(cpu_affinity: str | None, link: str, speedup: float = 0.0
     mode = cpu_affinity
     if mode is None:
         mode = ("split" if link == "shm" and speedup == 0 and len(usable) >= 2
-                and idle_cpus(usable) >= 1.5 else "none")
+                and idle_cpus(usable, since=since) >= 1.5 else "none")
     if mode == "none" or len(usable) < 2:
         return None, None, "none"
     if mode == "same":
@@ -166,14 +139,15 @@ class PlantStart:
     def __init__(self, plant: str, frame: str, plant_backend: str, defer_compile: bool,
                  airframe_file: str | None, plant_addr: tuple[str, int] | None = None,
                  plant_link: str | None = None, cpu_affinity: str | None = None,
-                 speedup: float = 0.0, seed: int = 0) -> None:
+                 speedup: float = 0.0, seed: int = 0,
+                 cpu_since: CpuSnapshot | None = None) -> None:
         self.plant_addr = plant_addr
         self.link = plant_link or ("udp" if plant_addr is not None or not shm_supported()
                                    else "shm")
         if self.link == "shm" and plant_addr is not None:
             raise ValueError("a plant at an address is reached over UDP, not shm")
         self.fc_cpu, self.plant_cpu, self.affinity = choose_cpus(cpu_affinity, self.link,
-                                                                 speedup)
+                                                                 speedup, cpu_since)
         # a busy spin only when each end has a CPU of its own; else spin with sched_yield()
         self.spin_yield = self.affinity != "split"
         if self.fc_cpu is not None:

@@ -7,17 +7,36 @@ connection this process opens speaks MAVLink 2 (needed for STATUSTEXT chunking,
 extension fields and 24-bit message ids such as AUTOPILOT_VERSION's uid2), and we
 name the dialect explicitly ("ardupilotmega", which includes "common") instead of
 relying on pymavlink's default. Every other module imports ``mavlink`` from here.
+
+``MAVLINK_DIALECT`` is set too, before ``mavutil`` is imported: without it mavutil loads
+its default "all" dialect at import (both wire versions, about 40 ms of fc-sim's start,
+before its first HEARTBEAT) only for ``set_dialect`` to replace it at once. mavutil also
+imports the MAVLink 1 "all" dialect unconditionally, only so that PyInstaller bundles it
+(inside ``try: ... except Exception``, for installs without it): that import (about 15 ms,
+unused here) is answered "absent" while mavutil loads, and unmarked afterwards, so the
+module still imports normally for anyone who asks for it.
 """
 from __future__ import annotations
 
 import os
 
+DIALECT = "ardupilotmega"
 os.environ["MAVLINK20"] = "1"
+os.environ["MAVLINK_DIALECT"] = DIALECT
 
-from pymavlink import mavutil  # noqa: E402  (must follow the environment variable)
+import sys  # noqa: E402
+
+_V1_ALL = "pymavlink.dialects.v10.all"
+_blocked = _V1_ALL not in sys.modules
+if _blocked:
+    sys.modules[_V1_ALL] = None         # an import of it raises ImportError at once
+try:
+    from pymavlink import mavutil  # noqa: E402  (must follow the environment variables)
+finally:
+    if _blocked and sys.modules.get(_V1_ALL, 0) is None:
+        del sys.modules[_V1_ALL]
 from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
 
-DIALECT = "ardupilotmega"
 mavutil.set_dialect(DIALECT)
 
 from mavlink_bridge.endpoints import (  # noqa: E402,F401  (re-exported)
