@@ -120,11 +120,13 @@ def _register_all(numba) -> None:
 
 
 _TARGET_READY = False
+_LOAD_PATCHED = False
 BLAS_PROBE = "scipy.linalg.cython_blas"
 
 
 def _init_numba_target() -> None:
-    """Initialise numba's CPU target (its typing and lowering registries) once.
+    """Initialise numba's CPU target (its typing and lowering registries) once: what a
+    compile needs.
 
     The first initialisation imports ``numba.np.arraymath``, whose module-level BLAS probe
     (``_check_blas``) imports ``scipy.linalg``: 0.3 s of a 0.4 s kernel load from the
@@ -150,6 +152,56 @@ def _init_numba_target() -> None:
     _TARGET_READY = True
 
 
+def _load_without_registries() -> None:
+    """Let numba load cached machine code without initialising the whole target first.
+
+    numba's ``Cache.load_overload`` refreshes the target context before it looks in the
+    cache: it imports every typing and lowering registry (about 70 modules, 0.15-0.3 s
+    here, once per process: in fc-sim's process and again in its plant's, both on the
+    way to the vehicle's first flying tick), though rebuilding cached code needs none of
+    them, only numba's runtime (NRT: its symbols and atomic helpers). The load is
+    replaced by one that initialises the NRT, looks in the cache, and on a miss
+    initialises the whole target (``_init_numba_target``) before numba compiles; numba's
+    compiler refreshes the target itself as well (``CompilerBase``), so a compile is
+    exactly as before. Left as numba has it if its cache does not look as expected
+    (then ``compiled`` initialises the target first, as it used to).
+    """
+    global _LOAD_PATCHED
+    if _LOAD_PATCHED:
+        return
+    _LOAD_PATCHED = True
+    try:
+        from numba.core import caching
+        from numba.core.runtime import nrt
+        cache_cls = caching.Cache
+        original = cache_cls.load_overload
+        guard = cache_cls._guard_against_spurious_io_errors
+        load = cache_cls._load_overload
+        rtsys = nrt.rtsys
+    except (ImportError, AttributeError):
+        _init_numba_target()
+        return
+
+    def load_overload(self, sig, target_context):
+        if target_context is not _cpu_target_context():
+            return original(self, sig, target_context)
+        rtsys.initialize(target_context)
+        with guard(self):
+            got = load(self, sig, target_context)
+            if got is None:
+                _init_numba_target()        # a miss: numba compiles next
+            return got
+        _init_numba_target()                # an I/O error swallowed: numba compiles next
+        return None
+
+    cache_cls.load_overload = load_overload
+
+
+def _cpu_target_context():
+    from numba.core.registry import cpu_target
+    return cpu_target.target_context
+
+
 def compiled(fn, parallel: bool = False):
     """The numba dispatcher of entry point ``fn`` (compiled, or loaded from the cache, at
     its first call). ImportError without numba. parallel: numba's ``parallel=True`` (a
@@ -159,7 +211,7 @@ def compiled(fn, parallel: bool = False):
     if got is not None:
         return got
     import numba
-    _init_numba_target()
+    _load_without_registries()
     _register_all(numba)
     numba.config.CACHE_DIR = str(cache_dir())
     got = numba.njit(cache=True, fastmath=False, parallel=parallel)(fn)
