@@ -128,6 +128,28 @@ def children_of(pid: int) -> list[int]:
     return out
 
 
+PACKAGES = ("vehicle", "mixer", "fc", "sitl", "fcsim", "mavlink_bridge", "dataflash")
+_COMPILED_TREES: set[Path] = set()
+
+
+def child_env(tree: Path) -> dict[str, str]:
+    """The environment of an fc-sim the bench launches from ``tree``: its sources first on
+    the path, and Python's own bytecode cache on, as a user's Python has it. This machine's
+    environment sets PYTHONDONTWRITEBYTECODE=1, with which every launch compiled fc-sim's
+    ~180 modules from source again: 0.05-0.2 s of each start (rows 4a, 4b) that no user's
+    second launch pays. The tree's bytecode is written once, before its first launch
+    (``compileall``; ``__pycache__`` is ignored by git)."""
+    tree = Path(tree)
+    env = dict(os.environ, PYTHONPATH=str(tree))
+    env.pop("PYTHONDONTWRITEBYTECODE", None)
+    if tree not in _COMPILED_TREES:
+        subprocess.run([sys.executable, "-m", "compileall", "-q",
+                        *(str(tree / p) for p in PACKAGES)], env=env, check=False,
+                       stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        _COMPILED_TREES.add(tree)
+    return env
+
+
 class FcSimRun:
     """fc-sim as a child process: stderr collected by a thread, VmHWM of it and its plant polled."""
 
@@ -142,8 +164,8 @@ class FcSimRun:
         self.banner = threading.Event()
         self.plant_pid: int | None = None
         self.hwm: dict[str, int] = {}
+        env = child_env(TREE)
         self.t_start = time.perf_counter()
-        env = dict(os.environ, PYTHONPATH=str(TREE))
         self.proc = subprocess.Popen(self.argv, cwd=TREE, stdout=subprocess.DEVNULL,
                                      stderr=subprocess.PIPE, text=True, env=env)
         self._reader = threading.Thread(target=self._read, daemon=True)

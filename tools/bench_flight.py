@@ -180,12 +180,15 @@ def bench_scripted_flight(b: Bench) -> None:
               "loads the flight controller, as ArduPilot while it initialises)", "≤ 0.4 s",
               met(max(t_default, t_heartbeat) <= 0.4),
               "best of 3 launches of `fc-sim --gcs udpout:...` (a GCS socket listening "
-              "before the launch); the speedup-0 figure is row 4's own launch")
+              "before the launch); the speedup-0 figure is row 4's own launch; Python's "
+              "bytecode cache on, as a user's Python has it (`bench_common.child_env`: this "
+              "machine sets PYTHONDONTWRITEBYTECODE)")
         total = boot["ready"] + wall
         b.row("4b", "launch of fc-sim → disarm of the scripted flight of row 4",
               f"{total:.2f} s ({boot['ready']:.2f} s to the vehicle's first HEARTBEAT after its "
               f"boot + {wall:.2f} s; the boot HEARTBEAT came at {t_heartbeat:.2f} s)",
-              "≤ 1.2 s (ArduPilot SITL, the same script: 2.3 s)", met(total <= 1.2), how)
+              "≤ 1.2 s (ArduPilot SITL, the same script: 2.3 s)", met(total <= 1.2),
+              how + "; Python's bytecode cache on (`bench_common.child_env`)")
         b.notes.append("Scripted flight (row 4), wall time per step: " + "; ".join(steps) + ".")
         b.notes.append(
             f"Launch of row 4b: first HEARTBEAT (BOOT) {t_heartbeat:.2f} s after the launch; "
