@@ -22,7 +22,9 @@ installed, as fc-sim's ``--backend auto`` picks it):
    ShmPlantPort, a ``sitl-plant --shm`` child -- run in this process to read every
    tick's lateness);
 4. the wall time of a complete scripted flight with pymavlink against ``fc-sim
-   --speedup 0 --gcs udpout:...``, from the script's first connection to disarm;
+   --speedup 0 --gcs udpout:...``, from the script's first connection to disarm; from
+   fc-sim's launch to its first HEARTBEAT (4a) and to the disarm (4b), and where that
+   start goes, part by part (4c);
 5. ``sitl.batch.BatchPlant`` at N = 1, 100, 1000, numba and python: µs per vehicle-step;
 6. peak RSS (VmHWM) of the FC and plant processes of item 2 (and of item 4);
 7. RotorPy, if installed (``pip install -e '.[rotorpy]'``), against the laws-only loop.
@@ -33,7 +35,7 @@ to publish.
 
 Each group of rows is a module beside this one: bench_kernels.py (0), bench_in_process.py
 (1), bench_lockstep.py (2, 6a-b), bench_real_time.py (3), bench_flight.py (4, 6c-d),
-bench_batch.py (5), bench_rotorpy.py (7), bench_tick_parts.py (8) and bench_profiles.py;
+bench_start.py (4c), bench_batch.py (5), bench_rotorpy.py (7), bench_tick_parts.py (8) and bench_profiles.py;
 what they share is in bench_common.py, the markdown in bench_report.py.
 """
 from __future__ import annotations
@@ -66,6 +68,7 @@ from bench_profiles import bench_profiles  # noqa: E402
 from bench_real_time import bench_real_time  # noqa: E402
 from bench_report import machine, markdown  # noqa: E402
 from bench_rotorpy import bench_rotorpy  # noqa: E402
+from bench_start import bench_start  # noqa: E402
 from bench_tick_parts import bench_components  # noqa: E402
 
 # Row keys, in table order (the smoke test checks that every one is in the markdown).
@@ -74,7 +77,7 @@ ROWS = (
     "1a", "1b", "1c", "1d",
     "2a", "2p", "2b", "2c", "2l", "2m", "2d", "2e", "2f", "2g", "2h", "2i", "2j", "2n", "2o", "2k",
     "3a", "3b", "3c", "3d", "3e",
-    "4", "4a", "4b",
+    "4", "4a", "4b", "4c",
     "5a", "5b", "5c", "5d", "5e", "5f",
     "6a", "6b", "6c", "6d",
     "7",
@@ -106,6 +109,7 @@ def main(argv: list[str] | None = None) -> int:
          lambda: bench_lockstep(b, 5.0 if q else 60.0, 2000 if q else 20000)),
         ("3 real time", lambda: bench_real_time(b, 5.0 if q else 60.0)),
         ("4 scripted flight", lambda: bench_scripted_flight(b)),
+        ("4c start-up parts", lambda: bench_start(b)),
         ("5 batch plant", lambda: bench_batch(b, 0.2 if q else 1.0)),
         ("7 RotorPy", lambda: bench_rotorpy(b, 1.0 if q else 5.0)),
         ("8 tick parts", lambda: bench_components(b)),

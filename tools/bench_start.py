@@ -1,0 +1,95 @@
+"""Row 4c of tools/bench.py: where fc-sim's start goes, part by part.
+
+fc-sim's start is two processes working at once, one CPU each: fc-sim itself (its imports,
+the ground links, the flight controller, the MAVLink bridge, numba and its three kernels
+loaded in a thread) and the plant it launches (its imports, numba, the plant kernel). The
+vehicle flies its first tick when both are done (row 4b). Each part is timed here in a
+fresh interpreter of its own, in the order fc-sim does them, best of 3, with Python's
+bytecode cache and numba's cache warm.
+"""
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+from bench_common import TREE, Bench, child_env
+
+# each part: (key, what, code run after the previous parts in the same interpreter)
+FC_PARTS = (
+    ("cli", "fc-sim's command line (click, parameters, airframes, numpy)", "import fcsim.cli"),
+    ("ground", "the ground links (pymavlink, the ardupilotmega dialect)",
+     "import mavlink_bridge.boot, fcsim.startup"),
+    ("fc", "the flight controller's modules", "import fcsim.sitl_run"),
+    ("bridge", "the MAVLink bridge and the DataFlash logger",
+     "import mavlink_bridge.bridge, dataflash.logger"),
+    ("numba", "import numba", "import numba"),
+    ("kernels", "the FC's three kernels from numba's cache (fly_position, fly_attitude, "
+     "ekf_tick)",
+     "from fc.runtime.flight_controller import FlightController\n"
+     "from fc.params import ParamStore\nfrom vehicle.airframe import THESIS_AIRFRAME\n"
+     "FlightController(ParamStore(), THESIS_AIRFRAME, backend='numba')"),
+)
+PLANT_PARTS = (
+    ("plant_imports", "the plant's modules (click, numpy, sitl)", "import sitl.server"),
+    ("plant_numba", "import numba", "import numba"),
+    ("plant_kernel", "the plant kernel from numba's cache",
+     "from sitl import Plant\nPlant('rigid_body', backend='numba').advance((0.0, 0.0, 0.0, 0.0),"
+     " 0.002)"),
+)
+
+_CHILD = """
+import json, sys, time
+t_start = time.perf_counter()
+out = {}
+for key, code in json.loads(sys.argv[1]):
+    t = time.perf_counter()
+    exec(compile(code, key, "exec"), {})
+    out[key] = time.perf_counter() - t
+print(json.dumps(out))
+"""
+
+
+def _run(parts, env) -> dict[str, float]:
+    code = json.dumps([(k, c) for k, _, c in parts])
+    r = subprocess.run([sys.executable, "-c", _CHILD, code], cwd=TREE, env=env, check=True,
+                       capture_output=True, text=True, timeout=120)
+    return json.loads(r.stdout.strip().splitlines()[-1])
+
+
+def _interpreter_s(env) -> float:
+    import time
+    best = float("inf")
+    for _ in range(3):
+        t = time.perf_counter()
+        subprocess.run([sys.executable, "-c", "pass"], env=env, check=True)
+        best = min(best, time.perf_counter() - t)
+    return best
+
+
+def start_parts(tries: int = 3) -> tuple[float, dict[str, float]]:
+    """(interpreter start, s; {part: s, best of ``tries``})."""
+    env = child_env(TREE)
+    best: dict[str, float] = {}
+    for _ in range(tries):
+        for parts in (FC_PARTS, PLANT_PARTS):
+            for k, v in _run(parts, env).items():
+                best[k] = min(best.get(k, v), v)
+    return _interpreter_s(env), best
+
+
+def bench_start(b: Bench) -> None:
+    interp, t = start_parts(2 if b.quick else 3)
+    fc = interp + sum(t[k] for k, _, _ in FC_PARTS)
+    plant = interp + sum(t[k] for k, _, _ in PLANT_PARTS)
+    parts = "; ".join(f"{what} {t[k] * 1e3:.0f} ms" for k, what, _ in FC_PARTS)
+    plant_parts = "; ".join(f"{what} {t[k] * 1e3:.0f} ms" for k, what, _ in PLANT_PARTS)
+    numba = t["numba"] + t["plant_numba"]
+    b.row("4c", "where the start of row 4b goes (each part alone, in a fresh interpreter)",
+          f"fc-sim's process {fc:.2f} s of work: interpreter {interp * 1e3:.0f} ms; {parts}. "
+          f"The plant's process {plant:.2f} s: interpreter {interp * 1e3:.0f} ms; "
+          f"{plant_parts}. numba's import is {numba:.2f} s of the two; the two processes "
+          "run at once on two CPUs, and the vehicle's first tick waits for the longer",
+          how="each part timed in the order fc-sim runs it, in one fresh interpreter per "
+              "process (`tools/bench_start.py`), best of 3; Python's bytecode cache and "
+              "numba's cache warm")
