@@ -35,8 +35,8 @@ to publish.
 
 Each group of rows is a module beside this one: bench_kernels.py (0), bench_in_process.py
 (1), bench_lockstep.py (2, 6a-b), bench_real_time.py (3), bench_flight.py (4, 6c-d),
-bench_start.py (4c), bench_batch.py (5), bench_rotorpy.py (7), bench_tick_parts.py (8) and bench_profiles.py;
-what they share is in bench_common.py, the markdown in bench_report.py.
+bench_start.py (4c), bench_batch.py (5), bench_rotorpy.py (7), bench_tick_parts.py (8)
+and bench_profiles.py; what they share is in bench_common.py, the markdown in bench_report.py.
 """
 from __future__ import annotations
 
