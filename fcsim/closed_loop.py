@@ -42,6 +42,7 @@ from mixer import Mixer
 from mixer.mix import limits_code
 from sitl import Plant, SensorNoise, Uncertainty, sense
 from sitl.feedback_errors import N_ERRORS, noise_state, perturb
+from sitl.latency import delayed
 from vehicle.airframe import THESIS_AIRFRAME, Airframe
 from vehicle.geometry import PLUS, FrameGeometry
 from vehicle.types import (AttitudeAltitudeTarget, ControlOutput, MixerLimits, NO_LIMITS,
@@ -170,7 +171,8 @@ class _Between:
         self.errors = None if cfg.feedback_errors is None else list(cfg.feedback_errors)
         self.w = noise_state(cfg.feedback_seed)
         self.latency = cfg.latency_ticks
-        self.queue = [tuple(plant.state.rotor_omega_rad_s)] * self.latency
+        self.queue = np.empty((self.latency, 4), dtype=np.float64)
+        self.queue[:] = plant.state.rotor_omega_rad_s
         self.k = 0
 
     def sample(self, s: SensorSample) -> SensorSample:
@@ -183,12 +185,12 @@ class _Between:
                             s.battery_v, s.battery_a, s.battery_used_mah, s.sensors)
 
     def command(self, omega):
-        """The command the plant turns its rotors to this tick."""
+        """The command the plant turns its rotors to this tick (sitl.latency, the same
+        function the compiled loop calls)."""
         if self.latency == 0:
             return omega
-        slot = self.k % self.latency
+        out = delayed(self.queue, self.k, *omega)
         self.k += 1
-        out, self.queue[slot] = self.queue[slot], tuple(omega)
         return out
 
 

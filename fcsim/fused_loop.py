@@ -29,6 +29,7 @@ import numpy as np
 from fc.laws import tick as L
 from fc.laws.layout import S_EPS1, S_TGT
 from sitl.feedback_errors import N_CHANNELS, noise_state, perturb
+from sitl.latency import delayed
 from sitl.plant_kernel import observe, observe_state, plant_step
 from vehicle.jit import compiled, jitable
 
@@ -82,14 +83,9 @@ def log_tick(log, k, obs, S, thrust, tx, ty, tz, lim):
 @jitable(inline=True)
 def to_rotors(w, obs, plant_params, dt, queue, k, c1, c2, c3, c4):
     """The plant's step under the command of ``queue.shape[0]`` ticks ago (this tick's
-    command queued in its place at slot k % latency), then the observation the next tick
+    command queued in its place: sitl.latency), then the observation the next tick
     reads. Returns the plant step's status bits."""
-    latency = queue.shape[0]
-    if latency > 0:
-        slot = k % latency
-        d1, d2, d3, d4 = queue[slot, 0], queue[slot, 1], queue[slot, 2], queue[slot, 3]
-        queue[slot, 0], queue[slot, 1], queue[slot, 2], queue[slot, 3] = c1, c2, c3, c4
-        c1, c2, c3, c4 = d1, d2, d3, d4
+    c1, c2, c3, c4 = delayed(queue, k, c1, c2, c3, c4)
     status = plant_step(w, plant_params, dt, c1, c2, c3, c4)
     if status <= 1:
         observe_state(w, obs, plant_params)
