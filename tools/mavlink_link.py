@@ -15,6 +15,12 @@ unasked; the ArduCopter behaviour it copes with:
 * it asks for mission items with MISSION_REQUEST (fc-sim with MISSION_REQUEST_INT):
   :func:`upload` answers both with MISSION_ITEM_INT (a float MISSION_ITEM's lat/lon
   go through float32 there: up to 0.3 m off);
+* at a high speedup (fc-sim's ``--speedup 0``, ArduPilot's ``--speedup 50``) its
+  streams, timed in simulated time, come at thousands of messages a second: a UDP
+  :class:`Link` asks for a 4 MiB receive buffer (``RCVBUF_BYTES``), so that a script
+  the machine leaves unscheduled for a few tens of milliseconds does not lose a
+  COMMAND_ACK in the kernel's default ~208 KiB (the kernel caps the request at
+  net.core.rmem_max);
 * right after boot its mission protocol does not exist yet: MISSION_COUNT gets
   MISSION_ACK UNSUPPORTED, then NO_SPACE with "Only 0 items are supported", or no
   answer at all: :func:`upload` retries for ``boot_wait`` seconds (and
@@ -23,6 +29,7 @@ unasked; the ArduCopter behaviour it copes with:
 from __future__ import annotations
 
 import os
+import socket
 import time
 from dataclasses import fields as _dc_fields
 
@@ -39,6 +46,7 @@ import mission_files as mf  # noqa: E402
 ml = mavutil.mavlink
 GCS_SYSID = 255
 GCS_COMPID = ml.MAV_COMP_ID_MISSIONPLANNER
+RCVBUF_BYTES = 4 << 20   # a UDP link's receive buffer (see the module docstring)
 BOOT_WAIT_S = 30.0       # how long a vehicle that is still booting may refuse an upload
 #: what the tools read, as (stream, Hz) for REQUEST_DATA_STREAM and (message, Hz)
 STREAMS = ((ml.MAV_DATA_STREAM_POSITION, 5), (ml.MAV_DATA_STREAM_EXTENDED_STATUS, 2))
@@ -70,6 +78,9 @@ class Link:
         self.url, self.log, self.quiet = url, log, quiet
         self.m = mavutil.mavlink_connection(url, baud=baud, source_system=GCS_SYSID,
                                             source_component=GCS_COMPID)
+        sock = getattr(self.m, "port", None)
+        if isinstance(sock, socket.socket) and sock.type == socket.SOCK_DGRAM:
+            sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RCVBUF_BYTES)
         self.target_system = self.target_component = 0
         self._last_hb = 0.0
         self.armed: bool | None = None

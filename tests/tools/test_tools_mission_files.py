@@ -504,3 +504,28 @@ def test_cli_upload_then_download_files(vehicle, tmp_path):
         assert got[2].command == ml.MAV_CMD_DO_CHANGE_SPEED and got[2].frame == 0
     r = run(tool.cli, ["clear", "--connect", url])
     assert r.exit_code == 0 and vehicle.stored == []
+
+
+def test_udp_link_keeps_a_burst_it_has_not_read_yet():
+    """A vehicle at speedup 0 streams thousands of messages a second: 2000 sent while the
+    script does not read (more than the kernel's default receive buffer holds) all reach it,
+    as the COMMAND_ACK among them must (tools/mavlink_link.RCVBUF_BYTES)."""
+    rmem_max = int(Path("/proc/sys/net/core/rmem_max").read_text())
+    if rmem_max < 2 << 20:
+        pytest.skip(f"net.core.rmem_max {rmem_max} caps the receive buffer")
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    link = tool_link.Link(f"udpin:127.0.0.1:{port}", quiet=True)
+    sender = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=1)
+    try:
+        n = 2000
+        for i in range(n):
+            sender.mav.command_ack_send(i % 400, 0)
+        got = 0
+        while link.m.recv_match(type="COMMAND_ACK", blocking=True, timeout=0.5) is not None:
+            got += 1
+        assert got == n
+    finally:
+        sender.close()
+        link.close()
