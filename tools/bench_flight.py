@@ -108,12 +108,18 @@ def bench_scripted_flight(b: Bench) -> None:
         mark(f"download {count} parameters")
         set_mode("GUIDED")
         mark("GUIDED (COMMAND_ACK)")
+        # ready to arm: SYS_STATUS's PREARM_CHECK healthy (ArduPilot's autotest
+        # wait_ready_to_arm), then arm; a refusal (the check fails again) waits again
         deadline = time.monotonic() + 60
-        while link.command(ml.MAV_CMD_COMPONENT_ARM_DISARM, 1) != ml.MAV_RESULT_ACCEPTED:
+        bit = ml.MAV_SYS_STATUS_PREARM_CHECK
+        while True:
+            st = recv({"SYS_STATUS"}, 1.0)
+            if st is not None and st.onboard_control_sensors_health & bit and \
+                    link.command(ml.MAV_CMD_COMPONENT_ARM_DISARM, 1) == ml.MAV_RESULT_ACCEPTED:
+                break
             if time.monotonic() > deadline:
-                raise RuntimeError("arming refused for 60 s")
-            time.sleep(0.05)
-        mark("arm (COMMAND_ACK)")
+                raise RuntimeError("not ready to arm / arming refused for 60 s")
+        mark("ready to arm (SYS_STATUS PREARM_CHECK), arm (COMMAND_ACK)")
         res = link.command(ml.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, 0, 0, 5.0)
         if res != ml.MAV_RESULT_ACCEPTED:
             raise RuntimeError(f"takeoff refused: {res}")
