@@ -5,7 +5,7 @@ import signal
 
 import click
 
-from fc.runtime.flight_controller import FlightController
+from fc.runtime.flight_controller import KERNEL_ENTRIES, FlightController
 from fc.runtime.loop import FlightLoop
 from fc.params import ParamStore
 from fc.runtime.plant_port import PlantLostError, UdpPlantPort
@@ -17,7 +17,7 @@ from vehicle.geometry import frame_by_name
 from vehicle.jit import kernel_cache_warm
 
 # the compiled entry points the flight controller loads (numba's cache index names)
-FC_KERNELS = ("tick.fly_position", "tick.fly_attitude", "ekf.ekf_tick")
+FC_KERNELS = KERNEL_ENTRIES
 
 __version__ = (0, 1, 0)
 
@@ -147,7 +147,8 @@ def run_sitl(store: ParamStore, airframe: Airframe, plant: str, frame: str, rate
                       if proc is not None else f"controller airframe mass {airframe.mass_kg:g} "
                       "kg (the plant at the address flies its own)"), err=True)
         if cold:
-            click.echo("fc-sim: compiling the numba kernels for the first time (about 20 s)"
+            click.echo("fc-sim: compiling the numba kernels for the first time (about 20 s, "
+                       "in child processes)"
                        + ("; flying on the python path of the same code meanwhile" if defer
                           else ""), err=True)
         if not defer:

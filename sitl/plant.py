@@ -51,6 +51,11 @@ from vehicle.plant_link import (STATE_FLAGS_OFFSET, STATE_VALUE_COUNT, STATE_VAL
                                 encode_state_values, set_frame, state_from_values,
                                 state_template)
 from vehicle.types import Vec3, VehicleState
+
+#: how a deferred load compiles plant_tick on a cold cache: in a child interpreter
+#: (vehicle.jit.background_loader), as a non-deferred Plant's first step does
+COMPILE_IN_CHILD = ("from sitl.plant import Plant\n"
+                    "Plant('rigid_body', backend='numba').advance((0.0, 0.0, 0.0, 0.0), 0.002)")
 from vehicle.world import WORLD_DEFAULTS
 
 from sitl import plant_kernel as K
@@ -145,7 +150,8 @@ class Plant(WorldInputs):
             self._numba = self.backend == "numba" and not defer_compile
             if self.backend == "numba" and defer_compile:   # Python until the kernel is loaded
                 self._loader = background_loader(lambda: self._load_compiled(packed),
-                                                 "plant-kernel")
+                                                 "plant-kernel", COMPILE_IN_CHILD,
+                                                 ("plant_kernel.plant_tick",))
             if self._numba:
                 self._tick = compiled(K.plant_tick)
                 self._jit_params = packed

@@ -86,12 +86,57 @@ def cache_dir() -> Path:
 LOAD_SWITCH_INTERVAL_S = 0.0002   # the interpreter's thread switch interval during a load
 
 
-def background_loader(target, name: str) -> threading.Thread:
+def compile_in_child(statement: str, timeout_s: float = 900.0) -> None:
+    """Run ``statement`` (Python that compiles kernels into numba's cache) in a child
+    interpreter with this one's import path, and wait for it. A compile is mostly Python
+    (numba's typing and lowering): in a thread it holds the GIL for most of its 10-20 s
+    and the loop beside it falls seconds behind real time (measured 2026-12-25: lateness
+    p99 4.7 s on a first run); a child has its own, and runs at the lowest priority
+    (``lowest_priority``). RuntimeError with the child's last output lines if it fails."""
+    import subprocess
+    statement = (f"import pathlib, vehicle.jit as _j; _j._cache_dir = "
+                 f"pathlib.Path({str(cache_dir())!r})\n"                  # this cache folder
+                 f"_j.lowest_priority()\n{statement}")
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join(p for p in sys.path if p)
+    r = subprocess.run([sys.executable, "-c", statement], env=env, capture_output=True,
+                       text=True, timeout=timeout_s, stdin=subprocess.DEVNULL)
+    if r.returncode != 0:
+        tail = " | ".join((r.stderr or r.stdout).strip().splitlines()[-3:])
+        raise RuntimeError(f"compiling in a child failed (exit {r.returncode}): {tail}")
+
+
+def lowest_priority() -> None:
+    """This process gets a CPU only when nothing else wants it (Linux SCHED_IDLE; else
+    nice 19): a compile beside a paced loop must not delay its wake-ups (measured: a
+    compile at normal priority on each of 2 cores made the loop's period 2.2-2.5 ms
+    instead of 2 ms, seconds behind real time within 10 s)."""
+    try:
+        os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))
+    except (AttributeError, OSError):
+        try:
+            os.nice(19)
+        except OSError:
+            pass
+
+
+def background_loader(target, name: str, child: str | None = None,
+                      entries: tuple[str, ...] = ()) -> threading.Thread:
     """A daemon thread (not started) that runs ``target`` (a kernel load) with the
     interpreter's switch interval shortened to LOAD_SWITCH_INTERVAL_S, so the thread that
     paces the loop gets the GIL back within a fraction of a tick instead of after the
-    default 5 ms; the interval is restored when the load ends."""
+    default 5 ms; the interval is restored when the load ends. With ``child`` (a Python
+    statement that compiles the kernels ``target`` loads) and a cache that lacks one of
+    ``entries`` (``kernel_cache_warm``), the compile runs in a child interpreter first
+    (``compile_in_child``: the thread only waits for it) and ``target`` loads from the
+    cache; if the child fails, ``target`` compiles here, as without ``child``."""
     def run() -> None:
+        if child is not None and not kernel_cache_warm(entries):
+            import subprocess
+            try:
+                compile_in_child(child)
+            except (OSError, RuntimeError, ValueError, subprocess.TimeoutExpired) as exc:
+                print(f"fcsim: {exc}; compiling in this process instead", file=sys.stderr)
         old = sys.getswitchinterval()
         sys.setswitchinterval(min(old, LOAD_SWITCH_INTERVAL_S))
         try:

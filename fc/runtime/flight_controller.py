@@ -14,6 +14,7 @@ construction. ``memory`` (a FlightMemory) is built from the state array when rea
 from __future__ import annotations
 
 import math
+import time
 from typing import Callable
 
 import numpy as np
@@ -37,6 +38,15 @@ from vehicle.airframe import Airframe
 from vehicle.geometry import PLUS, FrameGeometry
 from vehicle.jit import background_loader, entry_point
 from vehicle.types import ControlOutput, MotorCommand, NO_LIMITS, SensorSample, Vec4, ZERO3
+
+#: the compiled kernels a FlightController flies on (numba's cache index names)
+KERNEL_ENTRIES = ("tick.fly_position", "tick.fly_attitude", "ekf.ekf_tick")
+#: how a deferred load compiles them on a cold cache: in a child interpreter
+#: (vehicle.jit.background_loader), as this module's own non-deferred load does
+COMPILE_IN_CHILD = ("from fc.runtime.flight_controller import FlightController\n"
+                    "from fc.params import ParamStore\n"
+                    "from vehicle.airframe import THESIS_AIRFRAME\n"
+                    "FlightController(ParamStore(), THESIS_AIRFRAME, backend='numba')")
 
 
 # where the memory of the laws is (FlightController._mem_src)
@@ -103,7 +113,9 @@ class FlightController:
         self._on_compiled = on_compiled
         if self.backend == "numba":
             if defer_compile:
-                self._loader = background_loader(self._load_compiled, "fc-kernels")
+                self._loader = background_loader(self._load_compiled, "fc-kernels",
+                                                 COMPILE_IN_CHILD, KERNEL_ENTRIES)
+                self._load_t0 = time.perf_counter()    # compiled_after_s counts a child's compile
                 self._loader.start()
             else:
                 self._load_compiled()
@@ -121,9 +133,8 @@ class FlightController:
         """Compile the two entry points, or load them from numba's cache, and fly each once
         on scratch arrays (the first call is what loads them); then take their compiled
         entries for those argument types (``vehicle.jit.entry_point``: no per-call dispatch)."""
-        import time
         from vehicle.jit import compiled
-        t0 = time.perf_counter()
+        t0 = getattr(self, "_load_t0", None) or time.perf_counter()
         fly_position = compiled(laws.fly_position)
         fly_attitude = compiled(laws.fly_attitude)
         S = laws.new_state()

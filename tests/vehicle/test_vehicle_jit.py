@@ -13,3 +13,54 @@ def test_kernel_cache_warm_needs_every_entry_asked(tmp_path, monkeypatch):
     assert not jit.kernel_cache_warm(("tick.fly_position", "ekf.ekf_tick"))
     (tmp_path / "ekf.ekf_tick-216.py311.nbi").write_bytes(b"")
     assert jit.kernel_cache_warm(("tick.fly_position", "ekf.ekf_tick"))
+
+
+def _loader_run(jit, tmp_path, child, entries=("tick.fly_position",)):
+    """Run a background_loader with ``child`` to the end; what the target saw."""
+    seen = {}
+
+    def target():
+        out = tmp_path / "child.txt"
+        seen["child"] = out.read_text().split() if out.exists() else None
+    t = jit.background_loader(target, "test-loader", child, entries)
+    t.start()
+    t.join(120)
+    assert not t.is_alive()
+    return seen
+
+
+def test_a_cold_cache_compiles_in_a_child_at_idle_priority_before_the_load(tmp_path,
+                                                                            monkeypatch):
+    """The compile of a first run happens in another interpreter (not holding this one's
+    GIL while the loop flies the python path), at the lowest priority, into this process's
+    cache folder; then the thread's own load runs (and finds the cache filled)."""
+    import os
+    import vehicle.jit as jit
+    monkeypatch.setattr(jit, "cache_dir", lambda: tmp_path)
+    child = ("import os, vehicle.jit as j\n"
+             f"open({str(tmp_path / 'child.txt')!r}, 'w').write("
+             "f'{os.getpid()} {os.sched_getscheduler(0)} {j.cache_dir()}')")
+    seen = _loader_run(jit, tmp_path, child)
+    pid, policy, folder = seen["child"]
+    assert int(pid) != os.getpid()
+    assert int(policy) == os.SCHED_IDLE
+    assert folder == str(tmp_path)
+
+
+def test_a_warm_cache_runs_no_child(tmp_path, monkeypatch):
+    import vehicle.jit as jit
+    monkeypatch.setattr(jit, "cache_dir", lambda: tmp_path)
+    (tmp_path / "tick.fly_position-198.py311.nbi").write_bytes(b"")
+    (tmp_path / "tick.fly_position-198.py311.1.nbc").write_bytes(b"")
+    child = f"open({str(tmp_path / 'child.txt')!r}, 'w').write('ran')"
+    assert _loader_run(jit, tmp_path, child)["child"] is None
+
+
+def test_a_failing_child_leaves_the_compile_to_the_thread(tmp_path, monkeypatch, capsys):
+    import vehicle.jit as jit
+    monkeypatch.setattr(jit, "cache_dir", lambda: tmp_path)
+    seen = _loader_run(jit, tmp_path, "raise SystemExit('no compiler here')")
+    assert seen["child"] is None                     # the target ran all the same
+    err = capsys.readouterr().err
+    assert "compiling in a child failed (exit 1): no compiler here" in err
+    assert "compiling in this process instead" in err
