@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 import sys
 import time
+from typing import TYPE_CHECKING
 
 from fcsim.cpu_idle import snapshot
 
@@ -18,15 +19,18 @@ CPU_AT_IMPORT = snapshot()
 
 import click  # noqa: E402  (after the snapshot)
 
-from fc.params import ParamError, ParamStore, controller_gains
 from vehicle.airframe import DEFAULT_PLANT_AIRFRAME_FILE, load_airframe
 from vehicle.geometry import FRAMES, frame_by_name
+
+if TYPE_CHECKING:
+    from fc.params import ParamStore
 
 DEFAULT_HOME = (-35.363261, 149.165230, 584.0)  # ArduPilot SITL's default (CMAC), deg, deg, m AMSL
 DEFAULT_GCS = "udpout:127.0.0.1:14550"
 
 
 def _parse_params(items: tuple[str, ...], store: ParamStore) -> ParamStore:
+    from fc.params import ParamError
     for item in items:
         name, sep, value = item.partition("=")
         if not sep:
@@ -135,6 +139,85 @@ def main(rate_hz, speedup, plant, frame, parm_file, params, airframe_file, home_
          plant_backend=None, plant_link=None, cpu_affinity=None, backend="auto",
          plant_airframe_file=None, seed=0, bin_dir="logs") -> None:
     """Fly the thesis's adaptive backstepping controller, reachable over MAVLink like an ArduCopter."""
+    airframe, plant_airframe, plant_airframe_file = _airframes(airframe_file,
+                                                                plant_airframe_file, plant_addr)
+    home = _parse_home(home_text)
+    from fc.backend import resolve_backend
+    try:
+        fc_backend = resolve_backend(backend)
+        plant_backend = resolve_backend(plant_backend or backend)
+    except ImportError as exc:
+        raise click.BadParameter(str(exc), param_hint="--backend") from None
+    if in_process:
+        store, _ = _param_store(airframe, home, parm_file, params, None, True, True)
+        _in_process_demo(store, airframe, plant, frame, rate_hz, duration_s or 20.0,
+                         fc_backend, plant_backend, plant_airframe, plant_airframe_file)
+        return
+    addr = _parse_addr(plant_addr) if plant_addr else None
+    if addr is not None and plant_link == "shm":
+        raise click.BadParameter("--plant-addr attaches over UDP; it excludes --plant-link shm",
+                                 param_hint="--plant-link")
+    if plant_link == "shm":
+        from vehicle.shm_file import ShmUnsupported, check_supported
+        try:
+            check_supported()
+        except ShmUnsupported as exc:
+            raise click.BadParameter(str(exc), param_hint="--plant-link") from None
+    endpoints = list(gcs) if gcs else ([] if scenario_file else [DEFAULT_GCS])
+    from mavlink_bridge.endpoints import check_endpoint
+    for ep in endpoints:
+        try:
+            check_endpoint(ep)
+        except ValueError as exc:
+            raise click.BadParameter(str(exc), param_hint="--gcs") from None
+    # the plant process starts first (its interpreter, numpy and numba load while fc-sim
+    # loads its own: it was the last to be ready), then fc-sim goes on the air (boot
+    # HEARTBEATs, as ArduPilot while it initialises) before the flight controller's
+    # modules load (fcsim/startup.py); anything refused from here on stops the plant
+    from fcsim.startup import PlantStart, open_ground
+    plant_start = PlantStart(plant, frame, plant_backend, speedup > 0,
+                             plant_airframe_file or airframe_file, addr, plant_link,
+                             cpu_affinity, speedup, seed, CPU_AT_IMPORT)
+    ground = None
+    try:
+        store, storage = _param_store(airframe, home, parm_file, params, param_store,
+                                      no_param_store, False, sysid)
+        scenario = None
+        if scenario_file:
+            from fcsim.scenario import load_scenario
+            try:
+                scenario = load_scenario(scenario_file)
+            except (OSError, ValueError) as exc:
+                raise click.BadParameter(str(exc), param_hint="--scenario") from None
+        signing_key = None
+        if signing_key_file:                     # the key itself never on the command line
+            from mavlink_bridge.signing import KeyFileError, load_key_file
+            try:
+                signing_key = load_key_file(signing_key_file)
+            except KeyFileError as exc:
+                raise click.BadParameter(str(exc), param_hint="--signing-key-file") from None
+        if tlog_path is None and log_dir:
+            import os
+            tlog_path = os.path.join(log_dir, "flight.tlog")
+        ground = open_ground(endpoints, int(store.get("SYSID_THISMAV")), signing_key,
+                             tlog_path, log_dir)
+        from fcsim.sitl_run import run_sitl
+    except BaseException:
+        if ground is not None:
+            ground.close()
+        plant_start.abort()
+        raise
+    code = run_sitl(store, airframe, plant, frame, rate_hz, speedup, home, endpoints,
+                    duration_s, scenario, ground=ground, plant_start=plant_start,
+                    param_storage=storage, signing_key=signing_key,
+                    plant_backend=plant_backend, fc_backend=fc_backend,
+                    plant_airframe_file=plant_airframe_file, plant_airframe=plant_airframe,
+                    bin_dir=bin_dir)
+    sys.exit(code)
+
+
+def _airframes(airframe_file, plant_airframe_file, plant_addr):
+    """(the controller's airframe, the plant's, the plant's file) from the options."""
     try:
         airframe = load_airframe(airframe_file)
     except (OSError, ValueError) as exc:
@@ -156,9 +239,16 @@ def main(rate_hz, speedup, plant, frame, parm_file, params, airframe_file, home_
             plant_airframe = load_airframe(plant_airframe_file)
         except (OSError, ValueError) as exc:
             raise click.BadParameter(str(exc), param_hint="--plant-airframe") from None
+    return airframe, plant_airframe, plant_airframe_file
+
+
+def _param_store(airframe, home, parm_file, params, param_store, no_param_store, in_process,
+                 sysid=None):
+    """(the ParamStore, its ParamStorage or None): defaults < store < --params < --param."""
+    from fc.params import ParamStore
     store = ParamStore.for_airframe(airframe)
     storage = None
-    if not (in_process or no_param_store):  # precedence: defaults < store < --params < --param
+    if not (in_process or no_param_store):
         from fcsim.param_storage import ParamStorage, ParamStoreError, default_store_path
         storage = ParamStorage(param_store or default_store_path(sysid or 1))
         try:
@@ -179,77 +269,10 @@ def main(rate_hz, speedup, plant, frame, parm_file, params, airframe_file, home_
             click.echo(f"--params: skipped {len(unknown)} parameters this vehicle does not have: "
                        f"{', '.join(unknown[:10])}{' ...' if len(unknown) > 10 else ''}", err=True)
     _parse_params(params, store)
-    home = _parse_home(home_text)
     store.set("SIM_OPOS_LAT", home[0])   # the simulation's origin (the GPS glitch's degrees)
-    from fc.backend import resolve_backend
-    try:
-        fc_backend = resolve_backend(backend)
-        plant_backend = resolve_backend(plant_backend or backend)
-    except ImportError as exc:
-        raise click.BadParameter(str(exc), param_hint="--backend") from None
-    if in_process:
-        _in_process_demo(store, airframe, plant, frame, rate_hz, duration_s or 20.0,
-                         fc_backend, plant_backend, plant_airframe, plant_airframe_file)
-        return
-    addr = _parse_addr(plant_addr) if plant_addr else None
-    if addr is not None and plant_link == "shm":
-        raise click.BadParameter("--plant-addr attaches over UDP; it excludes --plant-link shm",
-                                 param_hint="--plant-link")
-    if plant_link == "shm":
-        from vehicle.shm_file import ShmUnsupported, check_supported
-        try:
-            check_supported()
-        except ShmUnsupported as exc:
-            raise click.BadParameter(str(exc), param_hint="--plant-link") from None
-    scenario = None
-    if scenario_file:
-        from fcsim.scenario import load_scenario
-        try:
-            scenario = load_scenario(scenario_file)
-        except (OSError, ValueError) as exc:
-            raise click.BadParameter(str(exc), param_hint="--scenario") from None
     if sysid is not None:
         store.set("SYSID_THISMAV", sysid)
-    endpoints = list(gcs) if gcs else ([] if scenario else [DEFAULT_GCS])
-    from mavlink_bridge.endpoints import check_endpoint
-    for ep in endpoints:
-        try:
-            check_endpoint(ep)
-        except ValueError as exc:
-            raise click.BadParameter(str(exc), param_hint="--gcs") from None
-    signing_key = None
-    if signing_key_file:                     # the key itself never on the command line
-        from mavlink_bridge.signing import KeyFileError, load_key_file
-        try:
-            signing_key = load_key_file(signing_key_file)
-        except KeyFileError as exc:
-            raise click.BadParameter(str(exc), param_hint="--signing-key-file") from None
-    if tlog_path is None and log_dir:
-        import os
-        tlog_path = os.path.join(log_dir, "flight.tlog")
-    # on the air at once (boot HEARTBEATs, as ArduPilot while it initialises) and the plant
-    # starting, before the flight controller's modules load (fcsim/startup.py)
-    from fcsim.startup import PlantStart, open_ground
-    ground = open_ground(endpoints, int(store.get("SYSID_THISMAV")), signing_key, tlog_path,
-                         log_dir)
-    plant_start = None
-    try:
-        plant_start = PlantStart(plant, frame, plant_backend, speedup > 0,
-                                 plant_airframe_file or airframe_file, addr, plant_link,
-                                 cpu_affinity, speedup, seed, CPU_AT_IMPORT)
-        from fcsim.sitl_run import run_sitl
-    except BaseException:
-        ground.close()
-        if plant_start is not None:
-            plant_start.abort()
-        raise
-    code = run_sitl(store, airframe, plant, frame, rate_hz, speedup, home, endpoints,
-                    duration_s, scenario, ground=ground, plant_start=plant_start,
-                    param_storage=storage, signing_key=signing_key,
-                    plant_backend=plant_backend, fc_backend=fc_backend,
-                    plant_airframe_file=plant_airframe_file, plant_airframe=plant_airframe,
-                    bin_dir=bin_dir)
-    sys.exit(code)
+    return store, storage
 
 
 def _in_process_demo(store: ParamStore, airframe, plant: str, frame: str, rate_hz: float,
@@ -257,6 +280,7 @@ def _in_process_demo(store: ParamStore, airframe, plant: str, frame: str, rate_h
                      plant_backend: str = "python", plant_airframe=None,
                      plant_airframe_file: str | None = None) -> None:
     from fcsim.sitl_run import airframe_banner
+    from fc.params import controller_gains
     gains = controller_gains(store)
     plant_airframe = plant_airframe or airframe
     import numpy as np   # the in-process demo's imports: not on fc-sim's start-up path

@@ -14,6 +14,7 @@ Standard library only: it is imported before anything else of fc-sim's.
 """
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass
 
@@ -72,16 +73,20 @@ def idle_between(a: CpuSnapshot, b: CpuSnapshot, cpus: list[int]) -> float:
 def idle_cpus(cpus: list[int], window_s: float = IDLE_SAMPLE_S,
               since: CpuSnapshot | None = None) -> float:
     """How many of ``cpus`` other processes left idle, summed (0..len(cpus)): since the
-    snapshot ``since`` if it is between MIN_WINDOW_S and MAX_AGE_S old (no wait), else
-    over the next ``window_s``; len(cpus) if /proc cannot be read (nothing is known to
+    snapshot ``since`` if it is between MIN_WINDOW_S and MAX_AGE_S old (no wait), or
+    younger (then after the rest of MIN_WINDOW_S), else over the next ``window_s``; len(cpus) if /proc cannot be read (nothing is known to
     be busy)."""
     now = snapshot()
     if now is None:
         return float(len(cpus))
-    if since is None or not MIN_WINDOW_S <= now.t_s - since.t_s <= MAX_AGE_S:
+    age = now.t_s - since.t_s if since is not None else math.inf
+    if 0.0 <= age < MIN_WINDOW_S:          # young: wait for the rest of the window only
+        time.sleep(MIN_WINDOW_S - age)
+        now = snapshot()
+    elif not 0.0 <= age <= MAX_AGE_S:
         time.sleep(window_s)
         since, now = now, snapshot()
-        if now is None:
-            return float(len(cpus))
+    if now is None:
+        return float(len(cpus))
     return idle_between(since, now, cpus)
 

@@ -86,10 +86,14 @@ def test_idle_cpus_samples_when_the_snapshot_is_stale(monkeypatch):
     monkeypatch.setattr(cpu_idle.time, "sleep", lambda s: slept.append(s))
     cpus = sorted(os.sched_getaffinity(0))
     young = cpu_idle.snapshot()
-    cpu_idle.idle_cpus(cpus, 0.05, since=young)           # too young: a 10 ms tick
+    cpu_idle.idle_cpus(cpus, 0.05, since=young)           # too young: waits for the rest
+    assert len(slept) == 1 and 0.0 < slept[0] <= 0.05
     old = cpu_idle.CpuSnapshot(young.per_cpu, young.own_ticks, young.t_s - 10.0)
     cpu_idle.idle_cpus(cpus, 0.05, since=old)             # long before this call
-    assert slept == [0.05, 0.05]
+    assert slept[1:] == [0.05]
+    older = cpu_idle.CpuSnapshot(young.per_cpu, young.own_ticks, young.t_s - 0.03)
+    cpu_idle.idle_cpus(cpus, 0.05, since=older)           # 30 ms old: 20 ms more
+    assert len(slept) == 3 and slept[2] < 0.0201
     fine = cpu_idle.CpuSnapshot(young.per_cpu, young.own_ticks, young.t_s - 0.2)
     cpu_idle.idle_cpus(cpus, 0.05, since=fine)
-    assert slept == [0.05, 0.05]                          # no wait
+    assert len(slept) == 3                                # no wait
