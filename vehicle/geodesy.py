@@ -16,12 +16,32 @@ degenerate points (the poles, the Earth's centre).
 from __future__ import annotations
 
 import math
+import sys
 from functools import lru_cache
 
-import pymap3d
-from pymap3d.ellipsoid import Ellipsoid
-
 from vehicle.types import Vec3
+
+
+def _import_pymap3d():
+    """pymap3d, imported without python-dateutil when nothing has loaded it yet: its
+    ``timeconv`` imports ``dateutil.parser`` (if installed) only for ``str2dt`` on
+    strings, which no conversion here uses, and that import was two thirds of
+    pymap3d's (about 20 of 30 ms of every fc-sim start, measured 2026-12-25). The block
+    is lifted at once, so a later ``import dateutil`` works as ever."""
+    if "dateutil" in sys.modules:
+        import pymap3d
+        return pymap3d
+    sys.modules["dateutil"] = None      # an ImportError for pymap3d's optional import
+    try:
+        import pymap3d
+    finally:
+        if sys.modules.get("dateutil", 0) is None:
+            del sys.modules["dateutil"]
+    return pymap3d
+
+
+pymap3d = _import_pymap3d()
+from pymap3d.ellipsoid import Ellipsoid  # noqa: E402  (after the import above)
 
 LatLonAlt = tuple[float, float, float]    # deg, deg, m AMSL
 
