@@ -1,8 +1,9 @@
 """Row 4c of tools/bench.py: where fc-sim's start goes, part by part.
 
-fc-sim's start is two processes working at once, one CPU each: fc-sim itself (its imports,
-the ground links, the flight controller, the MAVLink bridge, numba and its three kernels
-loaded in a thread) and the plant it launches (its imports, numba, the plant kernel). The
+fc-sim's start is two processes working at once, one CPU each: fc-sim itself (its command
+line, then the plant's launch, its parameters, the ground links, the flight controller,
+the MAVLink bridge, numba and its three kernels loaded in a thread) and the plant it
+launches (its imports, numba, the plant kernel). The
 vehicle flies its first tick when both are done (row 4b). Each part is timed here in a
 fresh interpreter of its own, in the order fc-sim does them, best of 3, with Python's
 bytecode cache and numba's cache warm.
@@ -17,9 +18,11 @@ from bench_common import TREE, Bench, child_env
 
 # each part: (key, what, code run after the previous parts in the same interpreter)
 FC_PARTS = (
-    ("cli", "fc-sim's command line (click, parameters, airframes, numpy)", "import fcsim.cli"),
+    ("cli", "fc-sim's command line and the plant's launch (click, airframes)",
+     "import fcsim.cli, fcsim.startup"),
+    ("params", "the parameters (fc.params, numpy)", "import fc.params"),
     ("ground", "the ground links (pymavlink, the ardupilotmega dialect)",
-     "import mavlink_bridge.boot, fcsim.startup"),
+     "import mavlink_bridge.boot"),
     ("fc", "the flight controller's modules", "import fcsim.sitl_run"),
     ("bridge", "the MAVLink bridge and the DataFlash logger",
      "import mavlink_bridge.bridge, dataflash.logger"),
