@@ -242,3 +242,49 @@ def test_two_endpoints_both_receive():
         h.close()
         for c in clients:
             c.close()
+
+
+def test_frames_due_together_share_a_datagram_and_all_arrive():
+    """UDP links send the frames of one bridge call together (mavlink_bridge.links.
+    DatagramBatch, as ArduPilot's UDP links do): fewer datagrams than messages, none
+    longer than DATAGRAM_BYTES unless it is one frame, every frame whole and in order, and
+    the parameter list complete."""
+    import socket
+    from mavlink_bridge.links import DATAGRAM_BYTES
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.bind(("127.0.0.1", 0))
+    sock.settimeout(0.5)
+    h = Harness([sock.getsockname()[1]])
+    parser = ml.MAVLink(None)
+    parser.robust_parsing = True
+    sender = ml.MAVLink(None, srcSystem=255)
+    datagrams = sizes = 0
+    msgs: list = []
+    try:
+        deadline = time.monotonic() + 1.5
+        asked = False
+        while time.monotonic() < deadline:
+            try:
+                data, addr = sock.recvfrom(65536)
+            except socket.timeout:
+                continue
+            if not asked:              # the whole parameter list, in bursts
+                sock.sendto(sender.param_request_list_encode(1, 1).pack(sender), addr)
+                asked = True
+            datagrams += 1
+            got = parser.parse_buffer(data) or []
+            assert sum(len(m.get_msgbuf()) for m in got) == len(data), "a frame cut in two"
+            if len(got) > 1:
+                sizes = max(sizes, len(data))
+            msgs += got
+    finally:
+        h.close()
+        sock.close()
+    assert not [m for m in msgs if m.get_type() == "BAD_DATA"]
+    assert len(msgs) > 2 * datagrams                      # several frames per datagram
+    assert 0 < sizes <= DATAGRAM_BYTES
+    seqs = [m.get_seq() for m in msgs]                    # in the order they were sent
+    assert all((b - a) % 256 == 1 for a, b in zip(seqs, seqs[1:]))
+    params = {m.param_index for m in msgs if m.get_type() == "PARAM_VALUE"}
+    count = next(m.param_count for m in msgs if m.get_type() == "PARAM_VALUE")
+    assert params == set(range(count))
