@@ -124,9 +124,10 @@ def one(tree: Path, row: str, sim_s: float) -> float | None:
         return None
 
 
-def bench_compare(b: Bench, baseline: str, sim_s: float, repeat: int = 2) -> None:
+def bench_compare(b: Bench, baseline: str, sim_s: float, repeat: int = 4) -> None:
     """Rows C<row>: this tree against ``baseline`` (a git revision), best of ``repeat``
-    alternating runs of each."""
+    alternating runs of each (4: with 2, rows 2a and 4 moved by ±20 % between two runs of
+    the same trees on this shared machine, 2026-12-25)."""
     rev = subprocess.run(["git", "rev-parse", "--short", baseline], cwd=ROOT, check=True,
                          capture_output=True, text=True).stdout.strip()
     tmp = Path(tempfile.mkdtemp(prefix="fc-bench-base-")) / "tree"
