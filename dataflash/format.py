@@ -172,38 +172,58 @@ if len({m.id for m in MESSAGES}) != len(MESSAGES):
     raise RuntimeError("two DataFlash messages share an id")
 
 
-def _field(c: str, v):
-    if type(v) is int and c in _INT:          # the common case: an int in range, as it is
-        lo, hi = _RANGE[c]
-        if c not in _SCALED and lo <= v <= hi:
-            return v
-    if c in "nNZ":
-        b = v.encode("ascii", "replace") if isinstance(v, str) else bytes(v)
-        return b
-    if c in _INT:
-        x = float(v) * _SCALED.get(c, 1.0)
-        lo, hi = _RANGE[c]
-        if x != x:
-            return 0
-        return max(lo, min(hi, int(round(x)))) if abs(x) != float("inf") else (
-            hi if x > 0 else lo)
-    return float(v)
+_PLANS: dict[int, tuple] = {}
+
+
+def _plan(m: Message) -> tuple:
+    """(header bytes, the struct's pack, the converted columns) of message ``m``, made once:
+    each converted column as (index, kind, lo, hi, scale), kind 0 an int column, 1 a
+    scaled int column (c C e E L), 2 a string (n N Z), 3 anything else but f and d."""
+    conv = []
+    for i, c in enumerate(m.fmt):
+        if c in "fd":
+            continue
+        if c in _INT:
+            lo, hi = _RANGE[c]
+            conv.append((i, 1 if c in _SCALED else 0, lo, hi, _SCALED.get(c, 1.0)))
+        else:
+            conv.append((i, 2 if c in "nNZ" else 3, 0, 0, 1.0))
+    plan = _PLANS[m.id] = (HEAD + bytes((m.id,)), _structs(m).pack, tuple(conv))
+    return plan
+
+
+def _to_int(v, lo: int, hi: int, scale: float) -> int:
+    x = float(v) * scale
+    if x != x:
+        return 0
+    if abs(x) == float("inf"):
+        return hi if x > 0 else lo
+    return max(lo, min(hi, int(round(x))))
 
 
 def pack(m: Message, *values) -> bytes:
     """One message, header included. Values in the columns' order and the log's units
     (a scaled field, c C e E L, takes the unscaled value: 12.34 for 1234 in a 'c'); ints
     are rounded and clamped to the field's range, strings cut to the field's size. Only the
-    columns that are not f or d are converted (the flight log packs at tens of Hz)."""
-    conv = m.converted
+    columns that are not f or d are converted, by a plan made once per message type
+    (``_plan``: the flight log packs ~200 messages per simulated second, and looking the
+    format characters up for each field was a third of its cost)."""
+    head, spack, conv = _PLANS.get(m.id) or _plan(m)
     if conv:
         values = list(values)
-        for i, c in conv:
-            values[i] = _field(c, values[i])
-    head = _HEADS.get(m.id)
-    if head is None:
-        head = _HEADS[m.id] = HEAD + bytes((m.id,))
-    return head + m.struct.pack(*values)
+        for i, kind, lo, hi, scale in conv:
+            v = values[i]
+            if kind == 0:
+                if type(v) is int and lo <= v <= hi:     # the common case: as it is
+                    continue
+                values[i] = _to_int(v, lo, hi, scale)
+            elif kind == 1:
+                values[i] = _to_int(v, lo, hi, scale)
+            elif kind == 2:
+                values[i] = v.encode("ascii", "replace") if isinstance(v, str) else bytes(v)
+            else:
+                values[i] = float(v)
+    return head + spack(*values)
 
 
 def header_messages(time_us: int = 0) -> bytes:

@@ -78,6 +78,12 @@ def test_ints_are_rounded_and_clamped_and_strings_cut():
     b = F.pack(F.CTUN, 0, 0, 0, 0, 0, 0, 0, 1e12, 0, 0, 0, math.nan, -1e9)
     assert F.CTUN.struct.unpack(b[3:])[-2:] == (0, -32768)
     assert F.MSG.struct.unpack(F.pack(F.MSG, 0, "x" * 100)[3:])[1] == b"x" * 64
+    # scaled columns take the unscaled value; infinities clamp to the range, NaN is 0
+    gps = F.GPS.struct.unpack(F.pack(F.GPS, 7, True, 3, 1000, 2300, 12.0, 1.21, 47.3977421,
+                                     math.inf, -1e30, 1.0, 2.0, 3.0, 4.0, math.nan)[3:])
+    assert gps[:7] == (7, 1, 3, 1000, 2300, 12, 121)
+    assert gps[7:10] == (473977421, 2**31 - 1, -2**31) and gps[-1] == 0
+    assert F.pack(F.EV, 2**70, 3) == F.pack(F.EV, 2**64 - 1, 3)     # TimeUS clamped
 
 
 def test_the_log_folder_is_numbered_pruned_and_erased_as_ardupilots(tmp_path):
