@@ -69,23 +69,12 @@ class Message:
         return _structs(self)
 
     @property
-    def converted(self) -> tuple[tuple[int, str], ...]:
-        """(index, format character) of the columns ``pack`` converts (all but f and d)."""
-        c = _CONVERTED.get(self.id)
-        if c is None:
-            c = _CONVERTED[self.id] = tuple((i, ch) for i, ch in enumerate(self.fmt)
-                                            if ch not in "fd")
-        return c
-
-    @property
     def length(self) -> int:
         """The whole message's length, header included (FMT's Length)."""
         return 3 + self.struct.size
 
 
 _CACHE: dict[int, struct.Struct] = {}
-_CONVERTED: dict[int, tuple[tuple[int, str], ...]] = {}
-_HEADS: dict[int, bytes] = {}
 
 
 def _structs(m: Message) -> struct.Struct:

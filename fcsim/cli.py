@@ -149,7 +149,7 @@ def main(rate_hz, speedup, plant, frame, parm_file, params, airframe_file, home_
     except ImportError as exc:
         raise click.BadParameter(str(exc), param_hint="--backend") from None
     if in_process:
-        store, _ = _param_store(airframe, home, parm_file, params, None, True, True)
+        store, _ = _param_store(airframe, home, parm_file, params, None, True)
         _in_process_demo(store, airframe, plant, frame, rate_hz, duration_s or 20.0,
                          fc_backend, plant_backend, plant_airframe, plant_airframe_file)
         return
@@ -181,7 +181,7 @@ def main(rate_hz, speedup, plant, frame, parm_file, params, airframe_file, home_
     ground = None
     try:
         store, storage = _param_store(airframe, home, parm_file, params, param_store,
-                                      no_param_store, False, sysid)
+                                      no_param_store, sysid)
         scenario = None
         if scenario_file:
             from fcsim.scenario import load_scenario
@@ -242,13 +242,13 @@ def _airframes(airframe_file, plant_airframe_file, plant_addr):
     return airframe, plant_airframe, plant_airframe_file
 
 
-def _param_store(airframe, home, parm_file, params, param_store, no_param_store, in_process,
-                 sysid=None):
-    """(the ParamStore, its ParamStorage or None): defaults < store < --params < --param."""
+def _param_store(airframe, home, parm_file, params, param_store, no_param_store, sysid=None):
+    """(the ParamStore, its ParamStorage or None): defaults < store < --params < --param
+    (no store with no_param_store: --no-param-store, and --in-process)."""
     from fc.params import ParamStore
     store = ParamStore.for_airframe(airframe)
     storage = None
-    if not (in_process or no_param_store):
+    if not no_param_store:
         from fcsim.param_storage import ParamStorage, ParamStoreError, default_store_path
         storage = ParamStorage(param_store or default_store_path(sysid or 1))
         try:

@@ -74,8 +74,8 @@ def idle_cpus(cpus: list[int], window_s: float = IDLE_SAMPLE_S,
               since: CpuSnapshot | None = None) -> float:
     """How many of ``cpus`` other processes left idle, summed (0..len(cpus)): since the
     snapshot ``since`` if it is between MIN_WINDOW_S and MAX_AGE_S old (no wait), or
-    younger (then after the rest of MIN_WINDOW_S), else over the next ``window_s``; len(cpus) if /proc cannot be read (nothing is known to
-    be busy)."""
+    younger (then after the rest of MIN_WINDOW_S), else over the next ``window_s``;
+    len(cpus) if /proc cannot be read (nothing is known to be busy)."""
     now = snapshot()
     if now is None:
         return float(len(cpus))

@@ -19,15 +19,13 @@ def warm_up() -> dict[str, float]:
         return {}
     out: dict[str, float] = {}
     t = time.perf_counter()
-    from fc.runtime.flight_controller import FlightController
-    from fc.params import ParamStore, controller_gains
-    from vehicle.airframe import THESIS_AIRFRAME
-    FlightController(ParamStore(), THESIS_AIRFRAME, backend="numba")   # warms its kernels
+    from fc.runtime.flight_controller import load_kernels
+    load_kernels()
     out["control laws (fc.laws.tick, compiled)"] = time.perf_counter() - t
 
     t = time.perf_counter()
-    from sitl import Plant
-    Plant("rigid_body", backend="numba").advance((0.0, 0.0, 0.0, 0.0), 0.002)
+    from sitl.plant import load_kernel
+    load_kernel()
     out["plant (sitl.plant_kernel.plant_tick)"] = time.perf_counter() - t
 
     t = time.perf_counter()
@@ -37,6 +35,7 @@ def warm_up() -> dict[str, float]:
     out["batch plant (sitl.batch.batch_step)"] = time.perf_counter() - t
 
     t = time.perf_counter()
+    from fc.params import ParamStore, controller_gains
     from fcsim.closed_loop import SimConfig, position_tick, simulate
     from vehicle.types import PositionSetpoint
     cfg = SimConfig(fc_backend="numba", plant_backend="numba")

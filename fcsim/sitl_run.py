@@ -16,9 +16,6 @@ from vehicle.airframe import Airframe
 from vehicle.geometry import frame_by_name
 from vehicle.jit import kernel_cache_warm
 
-# the compiled entry points the flight controller loads (numba's cache index names)
-FC_KERNELS = KERNEL_ENTRIES
-
 __version__ = (0, 1, 0)
 
 
@@ -74,7 +71,7 @@ def run_sitl(store: ParamStore, airframe: Airframe, plant: str, frame: str, rate
     # and so for the plant (pinned to one CPU with a spinning link, a plant still loading
     # halved the lockstep rate: docs/benchmarks.md, 2026-12-17)
     defer = speedup > 0
-    cold = fc_backend == "numba" and not kernel_cache_warm(FC_KERNELS)
+    cold = fc_backend == "numba" and not kernel_cache_warm(KERNEL_ENTRIES)
     fc_cpu, plant_cpu = plant_start.fc_cpu, plant_start.plant_cpu
     links: list = []
     bridge = port = proc = None

@@ -51,11 +51,6 @@ from vehicle.plant_link import (STATE_FLAGS_OFFSET, STATE_VALUE_COUNT, STATE_VAL
                                 encode_state_values, set_frame, state_from_values,
                                 state_template)
 from vehicle.types import Vec3, VehicleState
-
-#: how a deferred load compiles plant_tick on a cold cache: in a child interpreter
-#: (vehicle.jit.background_loader), as a non-deferred Plant's first step does
-COMPILE_IN_CHILD = ("from sitl.plant import Plant\n"
-                    "Plant('rigid_body', backend='numba').advance((0.0, 0.0, 0.0, 0.0), 0.002)")
 from vehicle.world import WORLD_DEFAULTS
 
 from sitl import plant_kernel as K
@@ -67,6 +62,11 @@ from sitl.sensors import observation as _observation
 from sitl.world_inputs import WorldInputs
 from sitl.uncertainty import Uncertainty
 
+#: the compiled kernel the numba plant steps on (numba's cache index name), and how a
+#: deferred load compiles it on a cold cache: ``load_kernel`` in a child interpreter
+#: (vehicle.jit.background_loader)
+KERNEL_ENTRIES = ("plant_kernel.plant_tick",)
+COMPILE_IN_CHILD = "from sitl.plant import load_kernel; load_kernel()"
 MODELS = ("rigid_body", "thesis")
 BACKENDS = ("auto", "python", "numba")
 
@@ -151,7 +151,7 @@ class Plant(WorldInputs):
             if self.backend == "numba" and defer_compile:   # Python until the kernel is loaded
                 self._loader = background_loader(lambda: self._load_compiled(packed),
                                                  "plant-kernel", COMPILE_IN_CHILD,
-                                                 ("plant_kernel.plant_tick",))
+                                                 KERNEL_ENTRIES)
             if self._numba:
                 self._tick = compiled(K.plant_tick)
                 self._jit_params = packed
@@ -426,6 +426,12 @@ class Plant(WorldInputs):
         self._state = self._accel = self._values = self._reading = None
         if status > 1:                             # a battery error bit
             raise_battery_error(status)
+
+
+def load_kernel() -> None:
+    """Compile, or load from numba's cache, the kernel a numba Plant steps on
+    (KERNEL_ENTRIES): what fcsim.kernels.warm_up and a first run's child compile do."""
+    Plant("rigid_body", backend="numba").advance((0.0, 0.0, 0.0, 0.0), 0.002)
 
 
 _isfinite = math.isfinite

@@ -29,16 +29,13 @@ FC_PARTS = (
     ("numba", "import numba", "import numba"),
     ("kernels", "the FC's three kernels from numba's cache (fly_position, fly_attitude, "
      "ekf_tick)",
-     "from fc.runtime.flight_controller import FlightController\n"
-     "from fc.params import ParamStore\nfrom vehicle.airframe import THESIS_AIRFRAME\n"
-     "FlightController(ParamStore(), THESIS_AIRFRAME, backend='numba')"),
+     "from fc.runtime.flight_controller import load_kernels\nload_kernels()"),
 )
 PLANT_PARTS = (
     ("plant_imports", "the plant's modules (click, numpy, sitl)", "import sitl.server"),
     ("plant_numba", "import numba", "import numba"),
     ("plant_kernel", "the plant kernel from numba's cache",
-     "from sitl import Plant\nPlant('rigid_body', backend='numba').advance((0.0, 0.0, 0.0, 0.0),"
-     " 0.002)"),
+     "from sitl.plant import load_kernel\nload_kernel()"),
 )
 
 _CHILD = """

@@ -34,19 +34,16 @@ from fc.status import FlightStatus, LoopTiming, SystemStatus
 from mixer import Mixer
 from mixer.kernel import M_F_MIN, M_L, M_W_MIN
 from mixer.mix import limits_code
-from vehicle.airframe import Airframe
+from vehicle.airframe import THESIS_AIRFRAME, Airframe
 from vehicle.geometry import PLUS, FrameGeometry
 from vehicle.jit import background_loader, entry_point
 from vehicle.types import ControlOutput, MotorCommand, NO_LIMITS, SensorSample, Vec4, ZERO3
 
 #: the compiled kernels a FlightController flies on (numba's cache index names)
 KERNEL_ENTRIES = ("tick.fly_position", "tick.fly_attitude", "ekf.ekf_tick")
-#: how a deferred load compiles them on a cold cache: in a child interpreter
-#: (vehicle.jit.background_loader), as this module's own non-deferred load does
-COMPILE_IN_CHILD = ("from fc.runtime.flight_controller import FlightController\n"
-                    "from fc.params import ParamStore\n"
-                    "from vehicle.airframe import THESIS_AIRFRAME\n"
-                    "FlightController(ParamStore(), THESIS_AIRFRAME, backend='numba')")
+#: how a deferred load compiles them on a cold cache: ``load_kernels`` in a child
+#: interpreter (vehicle.jit.background_loader)
+COMPILE_IN_CHILD = "from fc.runtime.flight_controller import load_kernels; load_kernels()"
 
 
 # where the memory of the laws is (FlightController._mem_src)
@@ -112,10 +109,10 @@ class FlightController:
         self.compiled_after_s: float | None = None   # seconds the deferred load took
         self._on_compiled = on_compiled
         if self.backend == "numba":
+            self._load_t0 = time.perf_counter()     # compiled_after_s counts a child's compile
             if defer_compile:
                 self._loader = background_loader(self._load_compiled, "fc-kernels",
                                                  COMPILE_IN_CHILD, KERNEL_ENTRIES)
-                self._load_t0 = time.perf_counter()    # compiled_after_s counts a child's compile
                 self._loader.start()
             else:
                 self._load_compiled()
@@ -134,7 +131,7 @@ class FlightController:
         on scratch arrays (the first call is what loads them); then take their compiled
         entries for those argument types (``vehicle.jit.entry_point``: no per-call dispatch)."""
         from vehicle.jit import compiled
-        t0 = getattr(self, "_load_t0", None) or time.perf_counter()
+        t0 = self._load_t0
         fly_position = compiled(laws.fly_position)
         fly_attitude = compiled(laws.fly_attitude)
         S = laws.new_state()
@@ -421,3 +418,9 @@ class FlightController:
             failsafe=",".join(name for name, on in (("gcs", c.failsafe.gcs_lost),
                                                      ("battery", c.failsafe.batt_low),
                                                      ("fence", c.failsafe.fence_breached)) if on))
+
+
+def load_kernels() -> None:
+    """Compile, or load from numba's cache, the kernels a numba FlightController flies on
+    (KERNEL_ENTRIES): what fcsim.kernels.warm_up and a first run's child compile do."""
+    FlightController(ParamStore(), THESIS_AIRFRAME, backend="numba")
