@@ -8,6 +8,7 @@ hover scenario in one process, with no sockets, and prints what happened.
 from __future__ import annotations
 
 import math
+import signal
 import sys
 import time
 from typing import TYPE_CHECKING
@@ -175,6 +176,11 @@ def main(rate_hz, speedup, plant, frame, parm_file, params, airframe_file, home_
     # HEARTBEATs, as ArduPilot while it initialises) before the flight controller's
     # modules load (fcsim/startup.py); anything refused from here on stops the plant
     from fcsim.startup import PlantStart, open_ground
+    # SIGTERM from here until the loop's own handler (fcsim.sitl_run) unwinds fc-sim's
+    # start, so that the handlers below stop the plant: its default (die at once) left the
+    # plant loading on, orphaned, for ~0.4 s of a CPU (a script stopping fc-sim on its
+    # first HEARTBEAT, as row 4a of tools/bench.py does)
+    signal.signal(signal.SIGTERM, _terminated_while_starting)
     plant_start = PlantStart(plant, frame, plant_backend, speedup > 0,
                              plant_airframe_file or airframe_file, addr, plant_link,
                              cpu_affinity, speedup, seed, CPU_AT_IMPORT)
@@ -214,6 +220,14 @@ def main(rate_hz, speedup, plant, frame, parm_file, params, airframe_file, home_
                     plant_airframe_file=plant_airframe_file, plant_airframe=plant_airframe,
                     bin_dir=bin_dir)
     sys.exit(code)
+
+
+def _terminated_while_starting(signum, _frame):
+    """SIGTERM before the loop runs: exit 128 + signum through fc-sim's clean-up (its
+    ``except BaseException`` blocks stop the plant and close the links); a second signal
+    is ignored so that the clean-up finishes."""
+    signal.signal(signum, signal.SIG_IGN)
+    raise SystemExit(128 + signum)
 
 
 def _airframes(airframe_file, plant_airframe_file, plant_addr):

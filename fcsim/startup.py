@@ -108,17 +108,18 @@ def open_ground(endpoints: list[str], sysid: int, signing_key: bytes | None,
     return ground
 
 
-def _start_shm_plant(args: list[str], spin_yield: bool, plant_cpu: int | None
-                     ) -> tuple[ShmChannel, object]:
+def _start_shm_plant(args: list[str], spin_yield: bool, plant_cpu: int | None,
+                     on_spawn=None) -> tuple[ShmChannel, object]:
     """Create the channel, start the plant on it, unlink the name once the plant has
     attached; (channel, plant process). spin_yield: both ends spin with sched_yield()
-    (they may share a CPU: a busy spin would hold it from the peer it waits for)."""
+    (they may share a CPU: a busy spin would hold it from the peer it waits for).
+    on_spawn: called with the process as soon as it exists (``sitl.process._launch``)."""
     channel = ShmChannel.create(spin_s=DEFAULT_SPIN_S, spin_yield=spin_yield)
     try:
         proc = plant_process.start_shm(channel.path, *args, "--shm-spin-us",
                                        f"{DEFAULT_SPIN_S * 1e6:g}",
                                        *(["--shm-spin-yield"] if spin_yield else []),
-                                       cpu=plant_cpu)
+                                       cpu=plant_cpu, on_spawn=on_spawn)
     except BaseException:
         channel.close()
         raise
@@ -153,6 +154,7 @@ class PlantStart:
         if self.fc_cpu is not None:
             os.sched_setaffinity(0, {self.fc_cpu})
         self._started: dict = {}
+        self._spawned = None          # the plant's process as soon as it exists (abort)
         self._thread = None
         if plant_addr is None:
             args = ["--model", plant, "--frame", frame, "--idle-timeout", "3",
@@ -167,13 +169,15 @@ class PlantStart:
             self._thread.start()
 
     def _start(self, args: list[str]) -> None:
+        def spawned(proc) -> None:
+            self._spawned = proc
         try:
             if self.link == "shm":
                 self._started["channel"], self._started["proc"] = _start_shm_plant(
-                    args, self.spin_yield, self.plant_cpu)
+                    args, self.spin_yield, self.plant_cpu, spawned)
             else:
                 self._started["proc"], self._started["addr"] = plant_process.start(
-                    *args, cpu=self.plant_cpu)
+                    *args, cpu=self.plant_cpu, on_spawn=spawned)
         except BaseException as exc:  # noqa: BLE001 - raised again by result()
             self._started["error"] = exc
 
@@ -188,10 +192,15 @@ class PlantStart:
                 self._started.get("addr", self.plant_addr))
 
     def abort(self) -> None:
-        """After a failure before the loop: wait for the start, then close the channel and
-        stop the plant by its PID."""
+        """After a failure before the loop (a refused option, SIGTERM while fc-sim starts):
+        stop the plant by its PID at once, even while it still loads (it would otherwise
+        load on, ~0.4 s of a CPU, before it noticed), then wait for the start thread and
+        close the channel."""
         if self._thread is None:
             return
+        spawned = self._spawned
+        if spawned is not None and self._thread.is_alive():
+            spawned.terminate()       # its announcement never comes: the thread ends
         self._thread.join()
         channel, proc = self._started.pop("channel", None), self._started.pop("proc", None)
         if channel is not None:

@@ -6,18 +6,22 @@ import contextlib
 import os
 import subprocess
 import sys
-from typing import Iterator
+from typing import Callable, Iterator
 
 READY_PREFIX = "sitl-plant listening on "
 
 
-def _launch(argv: list[str], cpu: int | None) -> tuple[subprocess.Popen, str]:
+def _launch(argv: list[str], cpu: int | None, on_spawn: Callable | None = None
+            ) -> tuple[subprocess.Popen, str]:
     """Start ``python -m sitl.server ARGV`` (pinned to ``cpu`` if given); (process, what it
-    announced after READY_PREFIX). Raises RuntimeError (after killing it) if it does not
-    announce itself."""
+    announced after READY_PREFIX). ``on_spawn(process)`` is called as soon as it exists,
+    before its announcement (a caller in another thread can then stop it while it loads).
+    Raises RuntimeError (after killing it) if it does not announce itself."""
     proc = subprocess.Popen([sys.executable, "-m", "sitl.server", *argv],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
+        if on_spawn is not None:
+            on_spawn(proc)
         if cpu is not None:
             try:
                 os.sched_setaffinity(proc.pid, {cpu})
@@ -36,25 +40,28 @@ def _launch(argv: list[str], cpu: int | None) -> tuple[subprocess.Popen, str]:
     return proc, line[len(READY_PREFIX):].strip()
 
 
-def start(*args: str, cpu: int | None = None) -> tuple[subprocess.Popen, tuple[str, int]]:
+def start(*args: str, cpu: int | None = None, on_spawn: Callable | None = None
+          ) -> tuple[subprocess.Popen, tuple[str, int]]:
     """Start the plant server on an ephemeral loopback port; return (process, address).
 
     ``args`` are extra ``sitl-plant`` options (``--model``, ``--idle-timeout``, ...).
-    cpu: pin the process to this CPU (``os.sched_setaffinity``), or None.
+    cpu: pin the process to this CPU (``os.sched_setaffinity``), or None. on_spawn: called
+    with the process as soon as it exists (``_launch``).
     Raises RuntimeError (after killing it) if the server does not announce its port.
     """
-    proc, where = _launch(["--bind", "127.0.0.1:0", *args], cpu)
+    proc, where = _launch(["--bind", "127.0.0.1:0", *args], cpu, on_spawn)
     host, _, port = where.rpartition(":")
     return proc, (host, int(port))
 
 
-def start_shm(path: str, *args: str, cpu: int | None = None) -> subprocess.Popen:
+def start_shm(path: str, *args: str, cpu: int | None = None,
+              on_spawn: Callable | None = None) -> subprocess.Popen:
     """Start the plant server on the shared-memory channel at ``path`` (made by
     ``vehicle.shm_link.ShmChannel.create``); return the process once it has attached.
 
     Raises RuntimeError (after killing it) if the server does not announce itself.
     """
-    proc, where = _launch(["--shm", path, *args], cpu)
+    proc, where = _launch(["--shm", path, *args], cpu, on_spawn)
     if where != f"shm:{path}":
         proc.kill()
         stop(proc, 1.0)

@@ -148,3 +148,47 @@ def test_on_the_air_while_it_boots_and_nothing_sent_meanwhile_is_lost():
         m = re.search(r"\(pid (\d+)\)", err)
         if m and not _wait_gone(int(m.group(1)), 10):
             os.kill(int(m.group(1)), signal.SIGKILL)
+
+
+def _children(pid):
+    out = []
+    for task in os.listdir(f"/proc/{pid}/task"):
+        try:
+            with open(f"/proc/{pid}/task/{task}/children") as fh:
+                out += [int(x) for x in fh.read().split()]
+        except OSError:
+            pass
+    return out
+
+
+def test_terminated_while_it_starts_it_stops_its_plant_first():
+    """SIGTERM on the first (boot) HEARTBEAT, while fc-sim still loads and its plant too:
+    fc-sim stops the plant by its PID before it exits (it used to die at once, leaving the
+    plant loading on as an orphan), and leaves no shared-memory file behind."""
+    port = free_udp_port()
+    conn = client(port)
+    proc = subprocess.Popen([sys.executable, "-m", "fcsim.cli", "--no-param-store", "--speedup",
+                             "0", "--gcs", f"udpout:127.0.0.1:{port}"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    plants = []
+    try:
+        hb = conn.recv_match(type="HEARTBEAT", blocking=True, timeout=60)
+        assert hb is not None and hb.system_status == MAV.MAV_STATE_BOOT
+        deadline = time.time() + 10
+        while not plants and time.time() < deadline:
+            plants = _children(proc.pid)
+        assert plants, "no plant process started"
+        proc.send_signal(signal.SIGTERM)
+        err = proc.communicate(timeout=30)[1]
+        assert proc.returncode in (0, 143), (proc.returncode, err)   # not killed by it
+        assert "Traceback" not in err
+        assert not [p for p in plants if _alive(p)]      # reaped before fc-sim exited
+        assert not [f for f in os.listdir("/dev/shm") if f.startswith(f"qdst-link-{proc.pid}-")]
+    finally:
+        conn.close()
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+        for p in plants:
+            if _alive(p):
+                os.kill(p, signal.SIGKILL)
