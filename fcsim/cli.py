@@ -7,9 +7,11 @@ hover scenario in one process, with no sockets, and prints what happened.
 """
 from __future__ import annotations
 
+import contextlib
 import math
 import signal
 import sys
+import threading
 import time
 from typing import TYPE_CHECKING
 
@@ -176,50 +178,68 @@ def main(rate_hz, speedup, plant, frame, parm_file, params, airframe_file, home_
     # HEARTBEATs, as ArduPilot while it initialises) before the flight controller's
     # modules load (fcsim/startup.py); anything refused from here on stops the plant
     from fcsim.startup import PlantStart, open_ground
-    # SIGTERM from here until the loop's own handler (fcsim.sitl_run) unwinds fc-sim's
-    # start, so that the handlers below stop the plant: its default (die at once) left the
-    # plant loading on, orphaned, for ~0.4 s of a CPU (a script stopping fc-sim on its
-    # first HEARTBEAT, as row 4a of tools/bench.py does)
-    signal.signal(signal.SIGTERM, _terminated_while_starting)
-    plant_start = PlantStart(plant, frame, plant_backend, speedup > 0,
-                             plant_airframe_file or airframe_file, addr, plant_link,
-                             cpu_affinity, speedup, seed, CPU_AT_IMPORT)
-    ground = None
-    try:
-        store, storage = _param_store(airframe, home, parm_file, params, param_store,
-                                      no_param_store, sysid)
-        scenario = None
-        if scenario_file:
-            from fcsim.scenario import load_scenario
-            try:
-                scenario = load_scenario(scenario_file)
-            except (OSError, ValueError) as exc:
-                raise click.BadParameter(str(exc), param_hint="--scenario") from None
-        signing_key = None
-        if signing_key_file:                     # the key itself never on the command line
-            from mavlink_bridge.signing import KeyFileError, load_key_file
-            try:
-                signing_key = load_key_file(signing_key_file)
-            except KeyFileError as exc:
-                raise click.BadParameter(str(exc), param_hint="--signing-key-file") from None
-        if tlog_path is None and log_dir:
-            import os
-            tlog_path = os.path.join(log_dir, "flight.tlog")
-        ground = open_ground(endpoints, int(store.get("SYSID_THISMAV")), signing_key,
-                             tlog_path, log_dir)
-        from fcsim.sitl_run import run_sitl
-    except BaseException:
-        if ground is not None:
-            ground.close()
-        plant_start.abort()
-        raise
-    code = run_sitl(store, airframe, plant, frame, rate_hz, speedup, home, endpoints,
-                    duration_s, scenario, ground=ground, plant_start=plant_start,
-                    param_storage=storage, signing_key=signing_key,
-                    plant_backend=plant_backend, fc_backend=fc_backend,
-                    plant_airframe_file=plant_airframe_file, plant_airframe=plant_airframe,
-                    bin_dir=bin_dir)
+    with _fc_sim_process():      # SIGTERM unwinds the start; numba imported lean
+        plant_start = PlantStart(plant, frame, plant_backend, speedup > 0,
+                                 plant_airframe_file or airframe_file, addr, plant_link,
+                                 cpu_affinity, speedup, seed, CPU_AT_IMPORT)
+        ground = None
+        try:
+            store, storage = _param_store(airframe, home, parm_file, params, param_store,
+                                          no_param_store, sysid)
+            scenario = None
+            if scenario_file:
+                from fcsim.scenario import load_scenario
+                try:
+                    scenario = load_scenario(scenario_file)
+                except (OSError, ValueError) as exc:
+                    raise click.BadParameter(str(exc), param_hint="--scenario") from None
+            signing_key = None
+            if signing_key_file:                     # the key itself never on the command line
+                from mavlink_bridge.signing import KeyFileError, load_key_file
+                try:
+                    signing_key = load_key_file(signing_key_file)
+                except KeyFileError as exc:
+                    raise click.BadParameter(str(exc), param_hint="--signing-key-file") from None
+            if tlog_path is None and log_dir:
+                import os
+                tlog_path = os.path.join(log_dir, "flight.tlog")
+            ground = open_ground(endpoints, int(store.get("SYSID_THISMAV")), signing_key,
+                                 tlog_path, log_dir)
+            from fcsim.sitl_run import run_sitl
+        except BaseException:
+            if ground is not None:
+                ground.close()
+            plant_start.abort()
+            raise
+        code = run_sitl(store, airframe, plant, frame, rate_hz, speedup, home, endpoints,
+                        duration_s, scenario, ground=ground, plant_start=plant_start,
+                        param_storage=storage, signing_key=signing_key,
+                        plant_backend=plant_backend, fc_backend=fc_backend,
+                        plant_airframe_file=plant_airframe_file, plant_airframe=plant_airframe,
+                        bin_dir=bin_dir)
     sys.exit(code)
+
+
+@contextlib.contextmanager
+def _fc_sim_process():
+    """What fc-sim's start sets in its process, for the call (the CLI run in a test's
+    process leaves nothing behind): SIGTERM, until the loop's own handler
+    (fcsim.sitl_run), unwinds the start so that the handlers stop the plant (its default,
+    die at once, left the plant loading on, orphaned, for ~0.4 s of a CPU: a script
+    stopping fc-sim on its first HEARTBEAT, as row 4a of tools/bench.py does); and numba
+    is imported without scipy and yaml (``vehicle.jit.lean_numba_import``: no thread of
+    fc-sim imports either)."""
+    from vehicle import jit
+    main_thread = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGTERM, _terminated_while_starting) if main_thread \
+        else None
+    lean = jit.lean_numba_import(True)
+    try:
+        yield
+    finally:
+        jit.lean_numba_import(lean)
+        if main_thread:
+            signal.signal(signal.SIGTERM, previous)
 
 
 def _terminated_while_starting(signum, _frame):

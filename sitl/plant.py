@@ -46,7 +46,7 @@ import numpy as np
 
 from vehicle.airframe import THESIS_AIRFRAME, Airframe
 from vehicle.geometry import PLUS, FrameGeometry
-from vehicle.jit import background_loader, compiled, numba_importable
+from vehicle.jit import background_loader, compiled, entry_point, numba_importable
 from vehicle.plant_link import (STATE_FLAGS_OFFSET, STATE_VALUE_COUNT, STATE_VALUES_OFFSET,
                                 encode_state_values, set_frame, state_from_values,
                                 state_template)
@@ -171,8 +171,18 @@ class Plant(WorldInputs):
         self._battery = (Battery(battery, airframe.kd_nm_s2_rad2, airframe.rotor_kd_scale)
                          if battery is not None else None)
         self.reset(initial if initial is not None else VehicleState(time_s=0.0))
+        if self._numba:     # reset's call loaded the kernel: its entry, without dispatch
+            self._tick = self._entry(self._tick)
         if getattr(self, "_loader", None) is not None:
             self._loader.start()
+
+    def _entry(self, tick):
+        """The compiled entry of ``tick`` for this plant's arrays and float arguments
+        (``vehicle.jit.entry_point``: ~0.3 µs of the ~2.5 µs call, the dispatcher's type
+        resolution of its eight arguments; the dispatcher itself if numba has no such
+        entry)."""
+        return entry_point(tick, (self._w, self._obs, self._jit_params, 0.0, 0.0, 0.0, 0.0,
+                                  0.0))
 
     def _load_compiled(self, packed) -> None:
         """defer_compile: load (or compile) ``plant_tick`` and call it once on scratch
@@ -194,6 +204,7 @@ class Plant(WorldInputs):
         self._obs = np.frombuffer(self._wire, np.float64, STATE_VALUE_COUNT, STATE_VALUES_OFFSET)
         self._obs[:] = obs
         self._wire[STATE_FLAGS_OFFSET] = 1 if self._on_ground else 0
+        self._tick = self._entry(self._tick)
         self._numba = True
         self._observed = True
 

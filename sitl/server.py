@@ -404,4 +404,6 @@ def _main_shm(path: str, spin_s: float, spin_yield: bool, lockstep: Lockstep,
 
 
 if __name__ == "__main__":
+    from vehicle.jit import lean_numba_import
+    lean_numba_import()     # the plant process: no thread of it imports scipy or yaml
     main(prog_name="sitl-plant")

@@ -60,7 +60,7 @@ from bench_campaign import bench_campaign  # noqa: E402
 from bench_common import Bench  # noqa: E402
 from bench_compare import ROWS as COMPARED  # noqa: E402
 from bench_compare import bench_compare  # noqa: E402
-from bench_flight import bench_scripted_flight  # noqa: E402
+from bench_flight import bench_scripted_flights  # noqa: E402
 from bench_in_process import bench_in_process  # noqa: E402
 from bench_kernels import bench_kernels  # noqa: E402
 from bench_lockstep import bench_lockstep  # noqa: E402
@@ -108,7 +108,7 @@ def main(argv: list[str] | None = None) -> int:
         ("2 two-process lockstep + UDP ceiling + RSS",
          lambda: bench_lockstep(b, 5.0 if q else 60.0, 2000 if q else 20000)),
         ("3 real time", lambda: bench_real_time(b, 5.0 if q else 60.0)),
-        ("4 scripted flight", lambda: bench_scripted_flight(b)),
+        ("4 scripted flight", lambda: bench_scripted_flights(b, 1 if q else 3)),
         ("4c start-up parts", lambda: bench_start(b)),
         ("5 batch plant", lambda: bench_batch(b, 0.2 if q else 1.0)),
         ("7 RotorPy", lambda: bench_rotorpy(b, 1.0 if q else 5.0)),

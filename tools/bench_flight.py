@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 import socket
+import statistics
 import time
 
 from bench_common import HOME, LOOPBACK, Bench, FcSimRun, fmt_cmd, met
@@ -30,6 +31,37 @@ def launch_to_heartbeat(args: list[str], tries: int = 3) -> float:
             conn.close()
             run.stop()
     return best
+
+
+FLIGHT_RUNS = 3
+
+
+def _seconds(bench: Bench, key: str) -> float:
+    r = bench.rows.get(key)
+    return float(r.result.split()[0]) if r is not None and r.result[:1].isdigit() else math.inf
+
+
+def bench_scripted_flights(b: Bench, runs: int = FLIGHT_RUNS) -> None:
+    """Rows 4, 4a, 4b, 6c, 6d from ``runs`` scripted flights, each from a launch of its
+    own: those of the flight with the best row 4b (launch → disarm), as row 4a is the best
+    of its launches; a note gives every flight's 4 and 4b (this machine's speed moves by
+    2x within minutes: one flight says more about the host than about fc-sim)."""
+    done = []
+    for _ in range(runs):
+        one = Bench(quick=b.quick, tmp=b.tmp)
+        bench_scripted_flight(one)
+        done.append(one)
+    best = min(done, key=lambda one: _seconds(one, "4b"))
+    b.rows.update(best.rows)
+    b.notes.extend(best.notes)
+    b.errors.extend(e for one in done for e in one.errors)
+    r = b.rows.get("4b")
+    if r is not None:
+        r.how += f"; the best of {runs} flights, each launched afresh (row 4a likewise)"
+    fig = lambda key: ", ".join(f"{_seconds(one, key):.2f}" for one in done)  # noqa: E731
+    b.notes.append(f"Rows 4 and 4b are those of the best of {runs} flights by row 4b; all "
+                   f"{runs}: row 4b {fig('4b')} s, row 4 {fig('4')} s (median row 4b "
+                   f"{statistics.median(_seconds(one, '4b') for one in done):.2f} s).")
 
 
 def bench_scripted_flight(b: Bench) -> None:

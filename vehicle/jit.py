@@ -41,6 +41,48 @@ def jitable(fn=None, *, inline: bool = False):
     return mark if fn is None else mark(fn)
 
 
+# Modules numba's import loads that fc-sim's processes never use (lean_numba_import).
+# numba.core.config reads this file from the working directory (with PyYAML) if it exists.
+NUMBA_SKIPPED_MODULES = ("scipy", "yaml")
+NUMBA_CONFIG_FILE = ".numba_config.yaml"
+_LEAN_IMPORT = False
+
+
+def lean_numba_import(on: bool = True) -> bool:
+    """Whether numba is imported without scipy and PyYAML (``import_numba``) from now on
+    in this process; returns the previous setting. About 20 ms of each of fc-sim's and
+    its plant's starts, both on the way to the first flying tick. For the entry points
+    that own their process and its threads (``fc-sim``, ``sitl-plant``): while numba
+    imports, an import of scipy or yaml in another thread would fail, and none of
+    theirs makes one."""
+    global _LEAN_IMPORT
+    previous, _LEAN_IMPORT = _LEAN_IMPORT, bool(on)
+    return previous
+
+
+def import_numba():
+    """numba, imported as ``compiled`` needs it. After ``lean_numba_import``, the modules
+    of NUMBA_SKIPPED_MODULES not yet loaded are answered absent while numba imports, then
+    unmarked (a later ``import scipy`` works as usual): scipy only serves numba's check of
+    its version at import (numba's linalg looks for scipy again when a kernel uses it, none
+    of ours does), PyYAML only numba's config file, so yaml is left alone when that file
+    is in the working directory."""
+    if "numba" in sys.modules or not _LEAN_IMPORT:
+        import numba
+        return numba
+    skip = [m for m in NUMBA_SKIPPED_MODULES if m not in sys.modules
+            and not (m == "yaml" and os.path.exists(NUMBA_CONFIG_FILE))]
+    for m in skip:
+        sys.modules[m] = None           # import of it raises ImportError at once
+    try:
+        import numba
+    finally:
+        for m in skip:
+            if m in sys.modules and sys.modules[m] is None:
+                del sys.modules[m]
+    return numba
+
+
 def numba_importable() -> bool:
     import importlib.util
     return importlib.util.find_spec("numba") is not None
@@ -255,7 +297,7 @@ def compiled(fn, parallel: bool = False):
     got = _COMPILED.get(fn)
     if got is not None:
         return got
-    import numba
+    numba = import_numba()
     _load_without_registries()
     _register_all(numba)
     numba.config.CACHE_DIR = str(cache_dir())

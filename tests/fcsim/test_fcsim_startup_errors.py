@@ -65,3 +65,27 @@ def test_no_telemetry_log_without_a_mavlink_link(tmp_path):
     assert r.exit_code == 0, r.output
     assert (tmp_path / "log" / "flight.csv").exists()
     assert not (tmp_path / "log" / "flight.tlog").exists()
+
+
+def test_the_cli_run_in_a_process_of_its_own_leaves_that_process_as_it_was(tmp_path,
+                                                                          monkeypatch):
+    """fc-sim sets SIGTERM (its start, then its loop) and numba's lean import for its own
+    run only: called in a test's process, whether it flew or failed, the handler and the
+    setting are what they were before."""
+    import signal
+    import vehicle.jit as jit
+    scen = tmp_path / "s.json"
+    scen.write_text(json.dumps([{"t": 0.1, "cmd": "mode", "mode": "GUIDED"}]))
+    before = signal.getsignal(signal.SIGTERM)
+    r = CliRunner().invoke(main, ["--no-param-store", "--speedup", "0", "--duration", "0.5",
+                                  "--scenario", str(scen), "--bin-dir", str(tmp_path)])
+    assert r.exit_code == 0, r.output
+    assert signal.getsignal(signal.SIGTERM) is before and jit._LEAN_IMPORT is False
+
+    def broken_loop(*_a, **_k):
+        raise RuntimeError("no loop today")
+    monkeypatch.setattr(sitl_run, "FlightLoop", broken_loop)
+    r = CliRunner().invoke(main, ["--no-param-store", "--duration", "1", "--scenario",
+                                  str(scen), "--bin-dir", str(tmp_path)])
+    assert isinstance(r.exception, RuntimeError)
+    assert signal.getsignal(signal.SIGTERM) is before and jit._LEAN_IMPORT is False

@@ -64,3 +64,33 @@ def test_a_failing_child_leaves_the_compile_to_the_thread(tmp_path, monkeypatch,
     err = capsys.readouterr().err
     assert "compiling in a child failed (exit 1): no compiler here" in err
     assert "compiling in this process instead" in err
+
+
+def _fresh(code, cwd):
+    import subprocess
+    import sys
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                       timeout=120, cwd=cwd)
+    assert r.returncode == 0, r.stderr
+    return r.stdout.split()
+
+
+def test_lean_numba_import_leaves_out_scipy_and_yaml_and_unmarks_them(tmp_path):
+    """fc-sim's processes import numba without scipy (its version check) and PyYAML (its
+    config file); afterwards both import as usual. The plain import loads both (what the
+    lean one saves), and yaml is loaded as before when numba's config file is there."""
+    import os
+    root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    probe = ("import sys; sys.path.insert(0, %r)\n"
+             "import vehicle.jit as j\n"
+             "LEAN\n"
+             "j.import_numba()\n"
+             "print('scipy' in sys.modules, 'yaml' in sys.modules)\n"
+             "import scipy, yaml\n"
+             "print(scipy.__name__, yaml.__name__)\n") % root
+    assert _fresh(probe.replace("LEAN", "j.lean_numba_import()"), tmp_path) == [
+        "False", "False", "scipy", "yaml"]
+    assert _fresh(probe.replace("LEAN", "pass"), tmp_path)[:2] == ["True", "True"]
+    (tmp_path / ".numba_config.yaml").write_text("# numba's own config file\n")
+    assert _fresh(probe.replace("LEAN", "j.lean_numba_import()"), tmp_path)[:2] == [
+        "False", "True"]
