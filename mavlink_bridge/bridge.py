@@ -249,7 +249,6 @@ class MavlinkBridge(LinkIO, TelemetrySender, Routing, MessageHandlers):
             self._ctx = replace(self._ctx, mission_count=self.missions.count)
         if self.tlog is not None:
             self.tlog.tick()
-        self._flush()
         self.stats["handled"] += handled
         if handled:
             self._recheck = 2
@@ -274,12 +273,10 @@ class MavlinkBridge(LinkIO, TelemetrySender, Routing, MessageHandlers):
         except Exception:
             self.stats["errors"] += 1
             log.exception("feed on %s failed", lk.endpoint)
-        self._flush()
         self.stats["handled"] += handled
         return handled
 
     def close(self) -> None:
-        self._flush()
         for link in self._links:
             try:
                 link.conn.close()

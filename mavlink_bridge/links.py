@@ -26,34 +26,6 @@ MAX_READS_PER_POLL = 20           # datagrams / stream reads per link and poll (
 POLL_WALL_BUDGET_S = 0.0005       # wall time per link and poll spent on input, about
 MAX_PENDING = 4 * MAX_MESSAGES_PER_POLL   # decoded, not yet handled; more are dropped (counted)
 STREAM_READ_BYTES = 4096
-DATAGRAM_BYTES = 1200   # what one outgoing UDP datagram carries at most (below a path MTU)
-
-
-class DatagramBatch:
-    """The writer of a UDP link's MAVLink (``conn.mav.file``): the frames one call of the
-    bridge sends go out together, in as few datagrams as DATAGRAM_BYTES allows (whole
-    frames, in order), as ArduPilot's UDP links send several frames per datagram. At
-    ``--speedup 0`` the streams due at one tick then cost the ground tool one wake-up and
-    one receive-buffer slot instead of one per message (row 4's flight: ~2300 messages);
-    every MAVLink tool parses several frames from one datagram. ``flush`` is called at
-    the end of every bridge call that sends."""
-
-    def __init__(self, conn) -> None:
-        self.conn = conn
-        self.parts: list[bytes] = []
-        self.size = 0
-
-    def write(self, buf) -> None:
-        if self.parts and self.size + len(buf) > DATAGRAM_BYTES:
-            self.flush()
-        self.parts.append(bytes(buf))
-        self.size += len(buf)
-
-    def flush(self) -> None:
-        if self.parts:
-            data = b"".join(self.parts) if len(self.parts) > 1 else self.parts[0]
-            self.parts, self.size = [], 0
-            self.conn.write(data)
 
 
 @dataclass
@@ -67,12 +39,6 @@ class _Link:
     scanner: FrameScanner = field(default_factory=FrameScanner)
     pending: collections.deque = field(default_factory=collections.deque)
     link_id: int = 0              # MAVLink 2 signing link id of our outgoing frames
-    batch: DatagramBatch | None = None   # UDP: the frames waiting for the call's end
-
-    def __post_init__(self) -> None:
-        if self.datagram and hasattr(self.conn, "mav"):
-            self.batch = DatagramBatch(self.conn)
-            self.conn.mav.file = self.batch
 
 
 class LinkIO:
@@ -155,14 +121,3 @@ class LinkIO:
     def _send_all(self, msg) -> None:
         for link in self._links:
             self._send(link, msg)
-
-    def _flush(self) -> None:
-        """Send what the batches of the UDP links hold (``DatagramBatch``)."""
-        for link in self._links:
-            batch = link.batch
-            if batch is not None and batch.parts:
-                try:
-                    batch.flush()
-                except Exception as exc:     # no peer yet, buffer full
-                    self.stats["send_errors"] += 1
-                    log.debug("send on %s failed: %s", link.endpoint, exc)

@@ -35,12 +35,6 @@ class TelemetrySender:
         if status is None and self._status_source is None:
             raise ValueError("send_telemetry needs a status, or a status source (set_status_source)")
         self._now_s = now_s
-        try:
-            self._send_due(now_s, status)
-        finally:
-            self._flush()
-
-    def _send_due(self, now_s: float, status: FlightStatus | None) -> None:
         if self._reached_pending is not None:   # ArduCopter's one pending report per link
             self._send_all(self._mav.mission_item_reached_encode(self._reached_pending))
             self._reached_pending = None
@@ -94,7 +88,6 @@ class TelemetrySender:
         if len(st.text.encode("utf-8", errors="replace")) > STATUSTEXT_LEN:
             log.info("STATUSTEXT cut to %d bytes: %s", STATUSTEXT_LEN, st.text)
         self._send_all(encode_statustext(self._mav, st.severity, st.text))
-        self._flush()
 
     def _encode(self, msg_id: int, status: FlightStatus | None):
         enc = ENCODERS.get(msg_id)

@@ -26,14 +26,16 @@ FC_PARTS = (
     ("fc", "the flight controller's modules", "import fcsim.sitl_run"),
     ("bridge", "the MAVLink bridge and the DataFlash logger",
      "import mavlink_bridge.bridge, dataflash.logger"),
-    ("numba", "import numba", "import numba"),
+    ("numba", "import numba (without scipy and PyYAML, as fc-sim: vehicle.jit.import_numba)",
+     "import vehicle.jit as j\nj.lean_numba_import()\nj.import_numba()"),
     ("kernels", "the FC's three kernels from numba's cache (fly_position, fly_attitude, "
      "ekf_tick)",
      "from fc.runtime.flight_controller import load_kernels\nload_kernels()"),
 )
 PLANT_PARTS = (
     ("plant_imports", "the plant's modules (click, numpy, sitl)", "import sitl.server"),
-    ("plant_numba", "import numba", "import numba"),
+    ("plant_numba", "import numba (as fc-sim)",
+     "import vehicle.jit as j\nj.lean_numba_import()\nj.import_numba()"),
     ("plant_kernel", "the plant kernel from numba's cache",
      "from sitl.plant import load_kernel\nload_kernel()"),
 )

@@ -244,13 +244,12 @@ def test_two_endpoints_both_receive():
             c.close()
 
 
-def test_frames_due_together_share_a_datagram_and_all_arrive():
-    """UDP links send the frames of one bridge call together (mavlink_bridge.links.
-    DatagramBatch, as ArduPilot's UDP links do): fewer datagrams than messages, none
-    longer than DATAGRAM_BYTES unless it is one frame, every frame whole and in order, and
-    the parameter list complete."""
+def test_every_frame_is_a_datagram_of_its_own_and_all_arrive_in_order():
+    """A UDP link sends every frame in a datagram of its own (docs/mavlink.md,
+    "Datagrams": packing a call's frames together measured slower at --speedup 0 on two
+    CPUs): each datagram one whole frame, in sequence order, the parameter list
+    complete."""
     import socket
-    from mavlink_bridge.links import DATAGRAM_BYTES
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sock.bind(("127.0.0.1", 0))
     sock.settimeout(0.5)
@@ -258,7 +257,7 @@ def test_frames_due_together_share_a_datagram_and_all_arrive():
     parser = ml.MAVLink(None)
     parser.robust_parsing = True
     sender = ml.MAVLink(None, srcSystem=255)
-    datagrams = sizes = 0
+    datagrams = 0
     msgs: list = []
     try:
         deadline = time.monotonic() + 1.5
@@ -273,16 +272,13 @@ def test_frames_due_together_share_a_datagram_and_all_arrive():
                 asked = True
             datagrams += 1
             got = parser.parse_buffer(data) or []
-            assert sum(len(m.get_msgbuf()) for m in got) == len(data), "a frame cut in two"
-            if len(got) > 1:
-                sizes = max(sizes, len(data))
+            assert len(got) == 1 and len(got[0].get_msgbuf()) == len(data), len(got)
             msgs += got
     finally:
         h.close()
         sock.close()
     assert not [m for m in msgs if m.get_type() == "BAD_DATA"]
-    assert len(msgs) > 2 * datagrams                      # several frames per datagram
-    assert 0 < sizes <= DATAGRAM_BYTES
+    assert len(msgs) == datagrams > 100
     seqs = [m.get_seq() for m in msgs]                    # in the order they were sent
     assert all((b - a) % 256 == 1 for a, b in zip(seqs, seqs[1:]))
     params = {m.param_index for m in msgs if m.get_type() == "PARAM_VALUE"}
