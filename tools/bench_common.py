@@ -118,6 +118,15 @@ def vm_hwm_kb(pid: int) -> int | None:
     return int(m.group(1)) if m else None
 
 
+def _running(pid: int) -> bool:
+    """The process exists and is not a zombie (a zombie holds no CPU)."""
+    try:
+        with open(f"/proc/{pid}/stat") as fh:
+            return fh.read().rpartition(")")[2].split()[0] != "Z"
+    except (OSError, IndexError):
+        return False
+
+
 def children_of(pid: int) -> list[int]:
     out: list[int] = []
     for task in Path(f"/proc/{pid}/task").glob("*"):
@@ -206,6 +215,14 @@ class FcSimRun:
             shutil.rmtree(self.bin_dir, ignore_errors=True)
 
     def stop(self) -> None:
+        """Stop fc-sim by its PID, then every child it had (its plant) that outlives it:
+        a tree whose fc-sim leaves its plant behind when it is stopped while it starts
+        (row 4a stops it on its first HEARTBEAT; this tree's did until 2026-12-25) would
+        otherwise leave it loading on, and the next launch, of either tree, would see a
+        busy machine (and choose not to pin its CPUs)."""
+        kids = set(children_of(self.proc.pid)) if self.proc.poll() is None else set()
+        if self.plant_pid is not None:
+            kids.add(self.plant_pid)
         if self.proc.poll() is None:
             self.proc.terminate()
             try:
@@ -215,13 +232,17 @@ class FcSimRun:
                 self.proc.wait()
         self._reader.join(5)
         self._drop_logs()
-        if self.plant_pid is not None:   # fc-sim stops its plant; make sure, by its PID
-            try:
-                os.kill(self.plant_pid, 0)
+        for pid in kids:                 # fc-sim stops its plant; make sure, by its PID
+            if _running(pid):
                 time.sleep(0.5)
-                os.kill(self.plant_pid, 15)
-            except (ProcessLookupError, PermissionError):
-                pass
+            if _running(pid):
+                try:
+                    os.kill(pid, 9)
+                except (ProcessLookupError, PermissionError):
+                    pass
+            deadline = time.monotonic() + 5.0
+            while _running(pid) and time.monotonic() < deadline:
+                time.sleep(0.01)
 
     def exit_line(self) -> re.Match | None:
         for line in self.lines:
