@@ -238,7 +238,7 @@ def _fc_sim_process():
         yield
     finally:
         jit.lean_numba_import(lean)
-        if main_thread:
+        if main_thread and previous is not None:   # None: a handler not set from Python
             signal.signal(signal.SIGTERM, previous)
 
 
