@@ -21,6 +21,7 @@ starts a fresh cache instead of loading stale machine code.
 """
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import os
 import sys
@@ -72,15 +73,24 @@ def import_numba():
         return numba
     skip = [m for m in NUMBA_SKIPPED_MODULES if m not in sys.modules
             and not (m == "yaml" and os.path.exists(NUMBA_CONFIG_FILE))]
-    for m in skip:
-        sys.modules[m] = None           # import of it raises ImportError at once
-    try:
+    with _absent(skip):
         import numba
+    return numba
+
+
+@contextlib.contextmanager
+def _absent(names):
+    """While the block runs, an import of each module of ``names`` raises ImportError at
+    once (the module marked None in sys.modules); unmarked afterwards, so that it imports
+    as usual later. For modules not loaded yet."""
+    for m in names:
+        sys.modules[m] = None
+    try:
+        yield
     finally:
-        for m in skip:
+        for m in names:
             if m in sys.modules and sys.modules[m] is None:
                 del sys.modules[m]
-    return numba
 
 
 def numba_importable() -> bool:
@@ -228,14 +238,9 @@ def _init_numba_target() -> None:
         return
     from numba.core.registry import cpu_target
     blocked = "scipy.linalg" not in sys.modules and BLAS_PROBE not in sys.modules
-    if blocked:
-        sys.modules[BLAS_PROBE] = None      # import of it raises ImportError at once
-    try:
+    with _absent([BLAS_PROBE] if blocked else []):
         cpu_target.typing_context.refresh()
         cpu_target.target_context.refresh()
-    finally:
-        if blocked and sys.modules.get(BLAS_PROBE, 0) is None:
-            del sys.modules[BLAS_PROBE]
     _TARGET_READY = True
 
 
