@@ -11,6 +11,7 @@ tree's fc-sim (``bench_common.TREE``).
 from __future__ import annotations
 
 import json
+import math
 import os
 import subprocess
 import sys
@@ -106,10 +107,10 @@ def _fcsim_row(tree: Path, row: str, sim_s: float) -> float | None:
             from bench_lockstep import lockstep_run
             rtf, _ = lockstep_run(scratch, "2a", "", sim_s, [])
             return rtf
-        from bench_flight import bench_scripted_flight
+        from bench_flight import bench_scripted_flight, row_seconds
         bench_scripted_flight(scratch)
-        r = scratch.rows.get("4")
-        return None if r is None or not r.result[0].isdigit() else float(r.result.split()[0])
+        wall = row_seconds(scratch, "4")
+        return None if wall == math.inf else wall
     finally:
         bench_common.TREE = old
 

@@ -36,7 +36,9 @@ def launch_to_heartbeat(args: list[str], tries: int = 3) -> float:
 FLIGHT_RUNS = 3
 
 
-def _seconds(bench: Bench, key: str) -> float:
+def row_seconds(bench: Bench, key: str) -> float:
+    """The figure row ``key`` of ``bench`` starts with (seconds for rows 4 and 4b);
+    math.inf if the row is missing or says an error."""
     r = bench.rows.get(key)
     return float(r.result.split()[0]) if r is not None and r.result[:1].isdigit() else math.inf
 
@@ -51,17 +53,17 @@ def bench_scripted_flights(b: Bench, runs: int = FLIGHT_RUNS) -> None:
         one = Bench(quick=b.quick, tmp=b.tmp)
         bench_scripted_flight(one)
         done.append(one)
-    best = min(done, key=lambda one: _seconds(one, "4b"))
+    best = min(done, key=lambda one: row_seconds(one, "4b"))
     b.rows.update(best.rows)
     b.notes.extend(best.notes)
     b.errors.extend(e for one in done for e in one.errors)
     r = b.rows.get("4b")
     if r is not None:
         r.how += f"; the best of {runs} flights, each launched afresh (row 4a likewise)"
-    fig = lambda key: ", ".join(f"{_seconds(one, key):.2f}" for one in done)  # noqa: E731
+    fig = lambda key: ", ".join(f"{row_seconds(one, key):.2f}" for one in done)  # noqa: E731
     b.notes.append(f"Rows 4 and 4b are those of the best of {runs} flights by row 4b; all "
                    f"{runs}: row 4b {fig('4b')} s, row 4 {fig('4')} s (median row 4b "
-                   f"{statistics.median(_seconds(one, '4b') for one in done):.2f} s).")
+                   f"{statistics.median(row_seconds(one, '4b') for one in done):.2f} s).")
 
 
 def bench_scripted_flight(b: Bench) -> None:
