@@ -22,7 +22,7 @@ from fc.estimation.layout import (E_ALIGN_T, E_ALIGNED, E_BA, E_BARO_T, E_BG, E_
                                   E_POS_OK_T, E_POS_REJ_T, E_R_HGT, E_R_MAG, E_R_POS, E_R_VEL,
                                   E_RESETS, E_T, E_VEL_OK_T, N_OUT, NX, X_ATT, X_POS, X_VEL)
 from fc.estimation.params import AHRS_EKF3, GPS_RETRY_S, pack
-from vehicle.plant_link import new_sensor_sample
+from vehicle.slot_new import new_sensor_sample
 from vehicle.sensor_layout import N_SENSORS, S_GPS_FIX, S_GPS_SATS
 from vehicle.types import SensorSample
 

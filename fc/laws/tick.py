@@ -12,7 +12,6 @@ Python ``Mixer.mix``.
 from __future__ import annotations
 
 import math
-from dataclasses import fields
 
 import numpy as np
 
@@ -37,6 +36,7 @@ from vehicle.geometry import PLUS, FrameGeometry
 from vehicle.jit import jitable
 from vehicle.frames import body_rates_to_euler_rates, wrap_pi
 from vehicle.jit_math import py_max
+from vehicle.slot_new import slot_setters
 from vehicle.types import ControlOutput, MotorCommand
 
 
@@ -88,17 +88,8 @@ def setpoint_args(sp) -> tuple:
             0.0 if sy is None else sy)
 
 
-def _slot_setters(cls, names: tuple[str, ...]):
-    """The slot descriptors' setters of the frozen slotted dataclass ``cls``, or None if
-    its fields are no longer exactly ``names`` (as slots) or it has a __post_init__."""
-    if (tuple(f.name for f in fields(cls)) != names or getattr(cls, "__slots__", None) != names
-            or hasattr(cls, "__post_init__")):
-        return None
-    return [getattr(cls, n).__set__ for n in names]
-
-
-_mc = _slot_setters(MotorCommand, ("time_s", "omega_rad_s", "limits", "achieved"))
-_co = _slot_setters(ControlOutput, ("time_s", "thrust_n", "torque_b_nm"))
+_mc = slot_setters(MotorCommand, ("time_s", "omega_rad_s", "limits", "achieved"))
+_co = slot_setters(ControlOutput, ("time_s", "thrust_n", "torque_b_nm"))
 if _mc is None or _co is None:
     def motor_command(r, time_s: float) -> MotorCommand:
         """The MotorCommand of a kernel result ``r`` mixed in the kernel (flag 0)."""

@@ -57,7 +57,7 @@ from vehicle.airframe import THESIS_AIRFRAME, Airframe
 from vehicle.frames import euler_to_quat, quat_to_euler
 from vehicle.geometry import PLUS, FrameGeometry
 from vehicle.jit import jitable
-from vehicle.plant_link import new_vehicle_state
+from vehicle.slot_new import new_vehicle_state
 from vehicle.types import VehicleState
 
 from sitl.models.rotors import rotor_coefficients

@@ -31,8 +31,8 @@ from vehicle.geometry import X
 from vehicle.plant_link import sensors_of
 from vehicle.plant_link import (ServoFrame, StateFrame, decode, encode_servo, encode_state,
                                 encode_state_values, exact_sample_from_values,
-                                new_sensor_sample, new_vehicle_state, sample_from_values,
-                                state_from_values, state_values)
+                                sample_from_values, state_from_values, state_values)
+from vehicle.slot_new import new_sensor_sample, new_vehicle_state
 from vehicle.types import SensorSample, VehicleState
 
 HAVE_NUMBA = importlib.util.find_spec("numba") is not None
