@@ -193,6 +193,12 @@ LOG_SPECS: tuple[ParamSpec, ...] = (
     ParamSpec("LOG_MAX_FILES", 500, 2, 1000, "-", "logs kept in the folder (the oldest go first)", I16),
 )
 PARAM_SPECS += LOG_SPECS
+# the attitude controller's yaw target slew (AC_AttitudeControl's; after the rest, so the
+# indices above stay as they were)
+PARAM_SPECS += (
+    ParamSpec("ATC_SLEW_YAW", 6000.0, 500.0, 18000.0, "cdeg/s",
+              "yaw target slew rate: the fastest a CONDITION_YAW turns (its param2 0 = this)"),
+)
 SPEC_BY_NAME: dict[str, ParamSpec] = {s.name: s for s in PARAM_SPECS}
 
 

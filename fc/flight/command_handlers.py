@@ -10,6 +10,7 @@ from fc.commands import (ACCEPTED, Arm, AttitudeTarget, ChangeSpeed, ClearMissio
                          LoadMission, ManualControl, ResetBattery, Result, ReturnToLaunch,
                          SetCurrentItem, SetHome, SetMode, StartMission, Takeoff)
 from fc.flight.mission import MissionExecutor
+from fc.flight.mission_types import YawSlew, condition_yaw_turn, yaw_slew_rate_rad_s
 from fc.flight.mission_items import Mission, MissionCmd
 from fc.status import LandedState, Severity
 from vehicle.frames import wrap_pi
@@ -134,8 +135,10 @@ class CommandHandlers:
         if cmd.yaw_rad is not None:
             self._target_yaw = wrap_pi(cmd.yaw_rad)
             self._yaw_rate = 0.0
+            self._yaw_slew = None
         elif cmd.yaw_rate_rad_s is not None:
             self._yaw_rate = cmd.yaw_rate_rad_s
+            self._yaw_slew = None
         self._attitude = None
         if self.landed == LandedState.TAKEOFF:
             self.landed = LandedState.IN_AIR
@@ -153,6 +156,7 @@ class CommandHandlers:
             return rejected(Result.TEMPORARILY_REJECTED, "take off first")
         self._attitude = cmd
         self._attitude_until_s = self._now + ATTITUDE_TIMEOUT_S
+        self._yaw_slew = None
         if self._sample is not None and self._target_pos is not None:
             self._alt_hold_m = -self._sample.pos_ned_m[2]
         self._target_pos = None
@@ -186,11 +190,13 @@ class CommandHandlers:
             return bad_input("yaw angle out of range")
         if self.mode not in (FlightMode.GUIDED, FlightMode.AUTO):
             return rejected(Result.TEMPORARILY_REJECTED, "CONDITION_YAW needs GUIDED or AUTO")
-        if cmd.relative:
-            sign = -1.0 if cmd.direction < 0 else 1.0
-            self._target_yaw = wrap_pi(self._target_yaw + sign * cmd.angle_rad)
-        else:
-            self._target_yaw = wrap_pi(cmd.angle_rad)
+        turn = condition_yaw_turn(self._target_yaw, cmd.angle_rad, cmd.direction, cmd.relative)
+        if self.mode == FlightMode.GUIDED:   # the target turns at ATC_SLEW_YAW (ArduCopter)
+            self._yaw_slew = YawSlew(self._target_yaw, turn, yaw_slew_rate_rad_s(
+                abs(cmd.rate_rad_s), self.params.get("ATC_SLEW_YAW")), self._now)
+            self._yaw_rate = 0.0
+        else:   # AUTO: the heading at once, until the mission sets its own
+            self._target_yaw = wrap_pi(self._target_yaw + turn)
         return ACCEPTED
 
     def _on_LoadMission(self, cmd: LoadMission) -> CommandResult:

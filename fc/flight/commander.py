@@ -28,6 +28,7 @@ from fc.safety.land_detector import LandDetector
 from fc.flight.demands import NO_FEEDBACK, ControlFeedback, Demand, FlyPosition
 from fc.flight.mission import MissionExecutor
 from fc.flight.mission_items import Mission
+from fc.flight.mission_types import YawSlew
 from fc.params import ParamStore
 from fc.status import LandedState, Severity, StatusText
 from vehicle.types import SensorSample, Vec3, ZERO3
@@ -68,6 +69,7 @@ class Commander(CommandHandlers, ModeHandlers, PrearmChecks, SafetyMonitor):
         self._rtl_phase = ""
         self._rtl_phase_since_s = 0.0
         self._yaw_rate = 0.0
+        self._yaw_slew: YawSlew | None = None   # GUIDED's CONDITION_YAW turning the target
         self._tick_dt_s = 0.0
         self._loiter_moving = False
         self.mission = Mission()
@@ -208,6 +210,7 @@ class Commander(CommandHandlers, ModeHandlers, PrearmChecks, SafetyMonitor):
         self._alt_hold_m = -s.pos_ned_m[2]
         self._vel_until_s = -math.inf
         self._yaw_rate = 0.0
+        self._yaw_slew = None
 
     def _disarm(self) -> None:
         self.armed = False

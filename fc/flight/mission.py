@@ -74,9 +74,10 @@ DO/CONDITION commands
 * DO_CHANGE_SPEED: param1 type (0 air, 1 ground: horizontal; 2/3 climb/descent are
   ignored), param2 speed m/s (<= 0, e.g. -1: no change; > 20 or NaN refused). The
   new speed holds until ``start`` (ArduCopter resets it when AUTO is entered).
-* CONDITION_YAW: param1 angle deg, param2 rate deg/s (0: step, the commander's yaw
-  filter shapes it), param3 direction (-1 ccw, 1 cw, 0 shortest), param4 1
-  relative to the current yaw target / 0 absolute. The heading is kept until the
+* CONDITION_YAW: param1 angle deg, param2 rate deg/s (0: ATC_SLEW_YAW, 60 deg/s by
+  default; a faster rate is capped by it, as ArduCopter's ``AutoYaw::set_fixed_yaw``),
+  param3 direction (-1 ccw, 1 cw, 0 shortest), param4 1 relative to the current yaw
+  target / 0 absolute. The heading is kept until the
   next NAV command starts (which sets its own yaw).
 * CONDITION_DELAY: param1 s.
 * Any item that cannot be flown (non-finite position, unknown command, takeoff

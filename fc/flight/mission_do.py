@@ -8,7 +8,7 @@ from vehicle.frames import wrap_pi
 from vehicle.types import SensorSample
 
 from fc.flight.mission_types import (MAX_ITEMS_PER_STEP, MAX_SPEED_M_S, YAW_DONE_RAD, DoState,
-                                     YawSlew, finite)
+                                     YawSlew, condition_yaw_turn, finite, yaw_slew_rate_rad_s)
 
 
 class DoCommands:
@@ -60,15 +60,9 @@ class DoCommands:
             self._texts.append(f"Mission: yaw #{item.seq} skipped (not finite)")
             return
         start = self._yaw if self._yaw is not None else 0.0
-        if relative:
-            delta = -abs(angle) if direction < 0 else abs(angle)
-        else:
-            delta = wrap_pi(angle - start)
-            if direction > 0 and delta < 0:
-                delta += 2 * math.pi
-            elif direction < 0 and delta > 0:
-                delta -= 2 * math.pi
-        self._slew = YawSlew(start, delta, abs(rate), self._now)
+        self._slew = YawSlew(start, condition_yaw_turn(start, angle, direction, relative),
+                             yaw_slew_rate_rad_s(abs(rate), self.params.get("ATC_SLEW_YAW")),
+                             self._now)
         self._yaw_fixed = True
 
     def _verify_do(self, d: DoState, s: SensorSample) -> bool:

@@ -86,6 +86,30 @@ class YawSlew:
         return wrap_pi(self.start_rad + math.copysign(turned, self.delta_rad)), done
 
 
+def condition_yaw_turn(start_rad: float, angle_rad: float, direction: float,
+                       relative: bool) -> float:
+    """The turn (rad, + clockwise) of a CONDITION_YAW from the yaw target ``start_rad``, as
+    ArduCopter's ``Mode::AutoYaw::set_fixed_yaw``: relative, ``angle_rad`` clockwise, or
+    counter-clockwise for direction -1; absolute, the shortest way to ``angle_rad``, the long
+    way round when ``direction`` (+1 cw, -1 ccw) asks for the other sense."""
+    if relative:
+        return -abs(angle_rad) if direction < 0 else abs(angle_rad)
+    turn = wrap_pi(angle_rad - start_rad)
+    if direction > 0 and turn < 0:
+        turn += 2 * math.pi
+    elif direction < 0 and turn > 0:
+        turn -= 2 * math.pi
+    return turn
+
+
+def yaw_slew_rate_rad_s(rate_rad_s: float, slew_cdeg_s: float) -> float:
+    """The rate a CONDITION_YAW turns its yaw target at: ATC_SLEW_YAW (``slew_cdeg_s``), or
+    the command's rate when it is positive and slower (ArduCopter's ``set_fixed_yaw``:
+    ``get_slew_yaw_max_degs``, the command's param2 0 = the default)."""
+    slew = math.radians(slew_cdeg_s / 100.0)
+    return min(slew, rate_rad_s) if rate_rad_s > 0.0 else slew
+
+
 def finite(*v: float) -> bool:
     return all(math.isfinite(x) for x in v)
 

@@ -101,6 +101,10 @@ class ModeHandlers:
             self._hold_here()  # velocity target timed out: stop (GUID_TIMEOUT)
         if self._yaw_rate:
             self._target_yaw = wrap_pi(self._target_yaw + self._yaw_rate * self._dt(s))
+        elif self._yaw_slew is not None:   # CONDITION_YAW (ArduCopter's AutoYaw FIXED)
+            self._target_yaw, done = self._yaw_slew.at(self._now)
+            if done:
+                self._yaw_slew = None
         return self._fly_to(self._target_pos, self._target_vel if self._target_pos is None
                             else ZERO3, self._target_yaw)
 

@@ -150,13 +150,59 @@ def test_velocity_target_times_out_to_hold():
     assert d.setpoint.pos_ned_m == (3, 0, -3.0)
 
 
+def flying_guided(params=None):
+    c = Commander(params or ParamStore())
+    c.step(sample())
+    assert c.handle(SetMode(FlightMode.GUIDED)).ok
+    c.handle(Arm())
+    c.handle(Takeoff(3.0))
+    c.step(sample(0.01, pos=(0, 0, -3.0)), FLYING)
+    return c
+
+
+def yaw_at(c, t):
+    d = c.step(sample(t, pos=(0, 0, -3.0)), FLYING)
+    return math.degrees(d.setpoint.yaw_rad)
+
+
 def test_condition_yaw_relative_and_absolute():
-    c = ready()
+    c = flying_guided()
     assert c.handle(ConditionYaw(math.radians(90))).ok
-    assert c.target_yaw_rad == pytest.approx(math.pi / 2)
+    assert yaw_at(c, 5.0) == pytest.approx(90.0)
     assert c.handle(ConditionYaw(math.radians(30), direction=-1, relative=True)).ok
-    assert c.target_yaw_rad == pytest.approx(math.radians(60))
+    assert yaw_at(c, 10.0) == pytest.approx(60.0)
+    assert c.handle(ConditionYaw(math.radians(300), direction=1)).ok    # the long way, cw
+    assert yaw_at(c, 10.5) == pytest.approx(90.0)
     assert c.handle(ConditionYaw(math.nan)).result == Result.DENIED
+
+
+def test_condition_yaw_turns_the_target_at_atc_slew_yaw():
+    # ArduCopter's AutoYaw::set_fixed_yaw: the target slews at ATC_SLEW_YAW (60 deg/s by
+    # default), or at param2 if that is positive and slower
+    c = flying_guided()
+    assert c.handle(ConditionYaw(math.radians(90))).ok
+    assert yaw_at(c, 0.01) == pytest.approx(0.0, abs=1e-9)
+    assert yaw_at(c, 0.76) == pytest.approx(45.0)
+    assert yaw_at(c, 1.51) == pytest.approx(90.0)
+    assert yaw_at(c, 3.0) == pytest.approx(90.0)
+    assert c.handle(ConditionYaw(math.radians(30), math.radians(10), relative=True)).ok
+    assert yaw_at(c, 4.5) == pytest.approx(105.0)          # 10 deg/s: 1.5 s, 15 deg
+    assert c.handle(ConditionYaw(math.radians(0), math.radians(500))).ok
+    assert yaw_at(c, 5.0) == pytest.approx(105.0 - 30.0)   # 500 deg/s asked: 60 deg/s
+    slow = ParamStore()
+    slow.set("ATC_SLEW_YAW", 3000.0)
+    c = flying_guided(slow)
+    assert c.handle(ConditionYaw(math.radians(90))).ok
+    assert yaw_at(c, 1.01) == pytest.approx(30.0)
+
+
+def test_a_yaw_in_a_guided_target_replaces_a_condition_yaw_turn():
+    c = flying_guided()
+    assert c.handle(ConditionYaw(math.radians(90))).ok
+    assert yaw_at(c, 0.51) == pytest.approx(30.0)
+    assert c.handle(GuidedTarget(pos_ned_m=(0.0, 0.0, -3.0), yaw_rad=math.radians(-20))).ok
+    assert yaw_at(c, 2.0) == pytest.approx(-20.0)
+    assert yaw_at(c, 4.0) == pytest.approx(-20.0)
 
 
 def test_auto_disarm_after_delay_on_ground():

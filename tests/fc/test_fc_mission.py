@@ -334,6 +334,19 @@ def test_condition_yaw_slews_and_gates():
     assert abs(wrap_pi(veh.yaw - math.pi / 2)) < math.radians(2)
 
 
+def test_condition_yaw_without_a_rate_turns_at_atc_slew_yaw():
+    # param2 0: the default rate, ATC_SLEW_YAW (60 deg/s); a faster param2 is capped by it
+    for rate_deg_s, slew_cdeg_s, want_s in ((0.0, 6000.0, 1.5), (200.0, 6000.0, 1.5),
+                                            (0.0, 3000.0, 3.0)):
+        p = ParamStore()
+        p.set("ATC_SLEW_YAW", slew_cdeg_s)
+        ex = MissionExecutor(mission((C.CONDITION_YAW, None, 90.0, rate_deg_s, 0.0, 0.0),
+                                     (C.NAV_LOITER_UNLIM, (0.0, 0.0, -10.0))), p)
+        log = run(ex, Vehicle(p, yaw=0.0), 5.0)
+        t_90 = first_time(log, lambda t, pos, v, s: math.isclose(s.yaw_rad, math.pi / 2))
+        assert want_s - 0.05 <= t_90 <= want_s + 0.05
+
+
 def test_condition_yaw_relative_counter_clockwise():
     p = ParamStore()
     ex = MissionExecutor(mission((C.CONDITION_YAW, None, 30.0, 0.0, -1.0, 1.0),
