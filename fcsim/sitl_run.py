@@ -2,6 +2,8 @@
 from __future__ import annotations
 
 import signal
+import threading
+import time
 
 import click
 
@@ -23,6 +25,20 @@ def _param_set(fc: FlightController, param_storage, name: str, value: float) -> 
     fc.params_changed()
     if param_storage is not None:
         param_storage.record(name, value)
+
+
+def _report_plant_compile(t0: float, timeout_s: float = 600.0) -> None:
+    """On a first run, after the laws' compile (a thread of its own): wait until the
+    plant's child has put its kernel in numba's cache too, and say so, so a user knows the
+    whole first-run compile is over (the plant switches to it by itself)."""
+    from sitl.plant import KERNEL_ENTRIES as PLANT_ENTRIES    # only on a first run
+    deadline = time.perf_counter() + timeout_s
+    while not kernel_cache_warm(PLANT_ENTRIES):
+        if time.perf_counter() > deadline:
+            return
+        time.sleep(0.2)
+    click.echo(f"fc-sim: plant kernel compiled {time.perf_counter() - t0:.0f} s after the "
+               "start; every kernel is cached now", err=True)
 
 
 def airframe_banner(controller, plant_airframe, plant_airframe_file: str | None) -> str:
@@ -64,6 +80,8 @@ def run_sitl(store: ParamStore, airframe: Airframe, plant: str, frame: str, rate
             click.echo(f"fc-sim: control-law kernels compiled in {seconds:.0f} s (first run "
                        "after an install; numba caches them for the next runs); flying on "
                        "them from the next tick", err=True)
+            threading.Thread(target=_report_plant_compile, args=(fc_started,), daemon=True,
+                             name="plant-compile-report").start()
     # the compiled laws load in a thread from now on, while the plant process starts. Paced
     # (speedup > 0), the first ticks fly on the python path of the same code meanwhile, so
     # the vehicle answers at once; as fast as possible (speedup 0) the loop waits for them:
@@ -72,6 +90,7 @@ def run_sitl(store: ParamStore, airframe: Airframe, plant: str, frame: str, rate
     # halved the lockstep rate: docs/benchmarks.md, 2026-12-17)
     defer = speedup > 0
     cold = fc_backend == "numba" and not kernel_cache_warm(KERNEL_ENTRIES)
+    fc_started = time.perf_counter()
     fc_cpu, plant_cpu = plant_start.fc_cpu, plant_start.plant_cpu
     links: list = []
     bridge = port = proc = None
@@ -144,8 +163,8 @@ def run_sitl(store: ParamStore, airframe: Airframe, plant: str, frame: str, rate
                       if proc is not None else f"controller airframe mass {airframe.mass_kg:g} "
                       "kg (the plant at the address flies its own)"), err=True)
         if cold:
-            click.echo("fc-sim: compiling the numba kernels for the first time (about 20 s, "
-                       "in child processes)"
+            click.echo("fc-sim: compiling the numba kernels for the first time (15-20 s on "
+                       "two cores, in child processes)"
                        + ("; flying on the python path of the same code meanwhile" if defer
                           else ""), err=True)
         if not defer:

@@ -138,24 +138,64 @@ def cache_dir() -> Path:
 LOAD_SWITCH_INTERVAL_S = 0.0002   # the interpreter's thread switch interval during a load
 
 
-def compile_in_child(statement: str, timeout_s: float = 900.0) -> None:
-    """Run ``statement`` (Python that compiles kernels into numba's cache) in a child
-    interpreter with this one's import path, and wait for it. A compile is mostly Python
-    (numba's typing and lowering): in a thread it holds the GIL for most of its 10-20 s
-    and the loop beside it falls seconds behind real time (measured 2026-12-25: lateness
-    p99 4.7 s on a first run); a child has its own, and runs at the lowest priority
-    (``lowest_priority``). RuntimeError with the child's last output lines if it fails."""
+def compile_in_child(statements: str | tuple[str, ...], timeout_s: float = 900.0) -> None:
+    """Run each of ``statements`` (Python that compiles kernels into numba's cache) in a
+    child interpreter of its own with this one's import path, all at once, and wait for
+    them. A compile is mostly Python (numba's typing and lowering): in a thread it holds the
+    GIL for most of its 10-20 s and the loop beside it falls seconds behind real time
+    (measured 2026-12-25: lateness p99 4.7 s on a first run); a child has its own, and runs
+    at the lowest priority (``lowest_priority``), and children side by side use the cores a
+    machine has free. RuntimeError with a failed child's last output lines; the others are
+    still waited for (what they compiled is cached)."""
     import subprocess
-    statement = (f"import pathlib, vehicle.jit as _j; _j._cache_dir = "
-                 f"pathlib.Path({str(cache_dir())!r})\n"                  # this cache folder
-                 f"_j.lowest_priority()\n{statement}")
+    if isinstance(statements, str):
+        statements = (statements,)
     env = dict(os.environ)
     env["PYTHONPATH"] = os.pathsep.join(p for p in sys.path if p)
-    r = subprocess.run([sys.executable, "-c", statement], env=env, capture_output=True,
-                       text=True, timeout=timeout_s, stdin=subprocess.DEVNULL)
-    if r.returncode != 0:
-        tail = " | ".join((r.stderr or r.stdout).strip().splitlines()[-3:])
-        raise RuntimeError(f"compiling in a child failed (exit {r.returncode}): {tail}")
+    prologue = (f"import pathlib, vehicle.jit as _j; _j._cache_dir = "
+                f"pathlib.Path({str(cache_dir())!r})\n"                  # this cache folder
+                f"_j.lowest_priority(); _j.die_with_parent({os.getpid()})\n")
+    children = [subprocess.Popen([sys.executable, "-c", prologue + statement], env=env,
+                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                                 stdin=subprocess.DEVNULL) for statement in statements]
+    failed = None
+    try:
+        for child in children:
+            out, err = child.communicate(timeout=timeout_s)
+            if child.returncode != 0 and failed is None:
+                tail = " | ".join((err or out).strip().splitlines()[-3:])
+                failed = f"compiling in a child failed (exit {child.returncode}): {tail}"
+    finally:
+        for child in children:
+            if child.poll() is None:
+                child.kill()
+                child.wait()
+    if failed is not None:
+        raise RuntimeError(failed)
+
+
+def die_with_parent(parent_pid: int) -> None:
+    """End this process when ``parent_pid`` (the process that started it) ends, however it
+    ends: a compile child must not outlive an fc-sim or a plant stopped by its PID (it
+    would compile on for seconds as an orphan). Linux: the kernel sends SIGKILL
+    (``PR_SET_PDEATHSIG``); elsewhere a daemon thread looks at the parent every 0.2 s."""
+    import signal
+    try:
+        import ctypes
+        libc = ctypes.CDLL(None, use_errno=True)
+        if libc.prctl(1, int(signal.SIGKILL), 0, 0, 0) == 0:    # PR_SET_PDEATHSIG
+            if os.getppid() != parent_pid:                    # it ended before the prctl
+                os._exit(1)
+            return
+    except (OSError, AttributeError):
+        pass
+
+    def watch() -> None:
+        import time
+        while os.getppid() == parent_pid:
+            time.sleep(0.2)
+        os._exit(1)
+    threading.Thread(target=watch, daemon=True, name="parent-watch").start()
 
 
 def lowest_priority() -> None:
@@ -172,16 +212,17 @@ def lowest_priority() -> None:
             pass
 
 
-def background_loader(target, name: str, child: str | None = None,
+def background_loader(target, name: str, child: str | tuple[str, ...] | None = None,
                       entries: tuple[str, ...] = ()) -> threading.Thread:
     """A daemon thread (not started) that runs ``target`` (a kernel load) with the
     interpreter's switch interval shortened to LOAD_SWITCH_INTERVAL_S, so the thread that
     paces the loop gets the GIL back within a fraction of a tick instead of after the
     default 5 ms; the interval is restored when the load ends. With ``child`` (a Python
-    statement that compiles the kernels ``target`` loads) and a cache that lacks one of
-    ``entries`` (``kernel_cache_warm``), the compile runs in a child interpreter first
-    (``compile_in_child``: the thread only waits for it) and ``target`` loads from the
-    cache; if the child fails, ``target`` compiles here, as without ``child``."""
+    statement, or a tuple of them, one per child, that compiles the kernels ``target``
+    loads) and a cache that lacks one of ``entries`` (``kernel_cache_warm``), the compile
+    runs in child interpreters first (``compile_in_child``: the thread only waits for them)
+    and ``target`` loads from the cache; if a child fails, ``target`` compiles what is
+    missing here, as without ``child``."""
     def run() -> None:
         if child is not None and not kernel_cache_warm(entries):
             import subprocess

@@ -40,9 +40,12 @@ from vehicle.types import ControlOutput, MotorCommand, NO_LIMITS, SensorSample, 
 
 #: the compiled kernels a FlightController flies on (numba's cache index names)
 KERNEL_ENTRIES = ("tick.fly_position", "tick.fly_attitude", "ekf.ekf_tick")
-#: how a deferred load compiles them on a cold cache: ``load_kernels`` in a child
-#: interpreter (vehicle.jit.background_loader)
-COMPILE_IN_CHILD = "from fc.runtime.flight_controller import load_kernels; load_kernels()"
+#: how a deferred load compiles them on a cold cache: the laws and the filter in two child
+#: interpreters at once (vehicle.jit.background_loader; about 6 s of CPU each, the plant's
+#: child beside them 8.5 s: on 3 free cores a first run's compile is done in ~9 s)
+COMPILE_IN_CHILD = (
+    "from fc.runtime.flight_controller import load_law_kernels; load_law_kernels()",
+    "from fc.runtime.flight_controller import load_estimator_kernel; load_estimator_kernel()")
 
 
 _isfinite = math.isfinite
@@ -122,25 +125,13 @@ class FlightController(LawReadout):
         self._idle_w = 0.0
 
     def _load_compiled(self) -> None:
-        """Compile the two entry points, or load them from numba's cache, and fly each once
-        on scratch arrays (the first call is what loads them); then take their compiled
-        entries for those argument types (``vehicle.jit.entry_point``: no per-call dispatch)."""
-        from vehicle.jit import compiled
+        """Compile the laws' two entry points and the filter's, or load them from numba's
+        cache (``_compiled_laws``, ``Estimator.load_compiled``); the switch to them happens
+        between two ticks (``_use_compiled``)."""
         t0 = self._load_t0
-        fly_position = compiled(laws.fly_position)
-        fly_attitude = compiled(laws.fly_attitude)
-        S = laws.new_state()
-        P = np.array(self._params_arr)
-        M = np.array(self._mixer_arr)
-        laws.init_state(S, 1.0, 0.0, 0.0, 0.0)
-        args_p = (S, P, M, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
-                  True, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, False, 0.0, 5.0, 1.0, 0)
-        args_a = (S, P, M, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
-                  0.0, 0.0, 0.0, False, 0.0, True, 0.5, 0)
-        fly_position(*args_p)
-        fly_attitude(*args_a)
+        entries = _compiled_laws(self._params_arr, self._mixer_arr)
         self.estimator.load_compiled()
-        self._compiled = (entry_point(fly_position, args_p), entry_point(fly_attitude, args_a))
+        self._compiled = entries
         self.compiled_after_s = time.perf_counter() - t0
         if self._on_compiled is not None:
             self._on_compiled(self.compiled_after_s)
@@ -357,7 +348,41 @@ class FlightController(LawReadout):
                                                      ("fence", c.failsafe.fence_breached)) if on))
 
 
+def _compiled_laws(params_arr, mixer_arr) -> tuple:
+    """The compiled entries of ``fly_position`` and ``fly_attitude`` for float64 arrays of
+    these parameters and mixer (``vehicle.jit.entry_point``: no per-call dispatch), each
+    compiled or loaded from numba's cache and flown once on a scratch state (the first call
+    is what loads it)."""
+    from vehicle.jit import compiled
+    fly_position = compiled(laws.fly_position)
+    fly_attitude = compiled(laws.fly_attitude)
+    S = laws.new_state()
+    P = np.array(params_arr)
+    M = np.array(mixer_arr)
+    laws.init_state(S, 1.0, 0.0, 0.0, 0.0)
+    args_p = (S, P, M, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
+              True, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, False, 0.0, 5.0, 1.0, 0)
+    args_a = (S, P, M, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
+              0.0, 0.0, 0.0, False, 0.0, True, 0.5, 0)
+    fly_position(*args_p)
+    fly_attitude(*args_a)
+    return entry_point(fly_position, args_p), entry_point(fly_attitude, args_a)
+
+
 def load_kernels() -> None:
     """Compile, or load from numba's cache, the kernels a numba FlightController flies on
-    (KERNEL_ENTRIES): what fcsim.kernels.warm_up and a first run's child compile do."""
+    (KERNEL_ENTRIES): what fcsim.kernels.warm_up does."""
     FlightController(ParamStore(), THESIS_AIRFRAME, backend="numba")
+
+
+def load_law_kernels() -> None:
+    """The laws' two kernels of ``load_kernels`` alone: one of a first run's two compiles in
+    a child (COMPILE_IN_CHILD), beside the filter's."""
+    fc = FlightController(ParamStore(), THESIS_AIRFRAME, backend="python")
+    _compiled_laws(fc._params_arr, fc._mixer_arr)
+
+
+def load_estimator_kernel() -> None:
+    """The filter's kernel of ``load_kernels`` alone (``fc.estimation.ekf.ekf_tick``): the
+    other compile in a child of a first run."""
+    Estimator(ParamStore(), THESIS_AIRFRAME.gravity_m_s2).load_compiled()

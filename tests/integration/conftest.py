@@ -26,11 +26,12 @@ def _drain(stream, into: list) -> None:
 class Sitl:
     """fc-sim started with its own plant; stopped by PID (terminate, then kill)."""
 
-    def __init__(self, *args: str):
+    def __init__(self, *args: str, env: dict | None = None):
         if "--bin-dir" not in args:     # the DataFlash logs of a test go to a temporary folder
             args = (*args, "--bin-dir", tempfile.mkdtemp(prefix="fcsim-logs-"))
         self.proc = subprocess.Popen([sys.executable, "-m", "fcsim.cli", *args],
-                                     stderr=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+                                     stderr=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
+                                     env=env)
         self.banner, m = "", None
         for _ in range(50):  # warnings may come before the banner line
             line = self.proc.stderr.readline()
@@ -46,6 +47,10 @@ class Sitl:
                         for f, into in ((self.proc.stderr, self._err), (self.proc.stdout, []))]
         for t in self._drains:
             t.start()
+
+    def stderr_so_far(self) -> str:
+        """What fc-sim wrote on stderr after its banner, up to now."""
+        return "".join(self._err)
 
     def stop(self) -> str:
         """Stop fc-sim (SIGTERM, then SIGKILL) and its plant; fc-sim's stderr after the banner."""
@@ -73,8 +78,8 @@ class Sitl:
 def sitl_factory():
     started = []
 
-    def start(*args):
-        s = Sitl(*args)
+    def start(*args, env=None):
+        s = Sitl(*args, env=env)
         started.append(s)
         return s
     yield start

@@ -47,6 +47,78 @@ def test_a_cold_cache_compiles_in_a_child_at_idle_priority_before_the_load(tmp_p
     assert folder == str(tmp_path)
 
 
+def test_several_compiles_run_in_children_side_by_side(tmp_path, monkeypatch):
+    """A first run's compiles (the laws, the filter) run in a child each, at the same time,
+    so a machine with free cores does them in parallel: each child here waits for the
+    other's mark, which only the two running together can give."""
+    import vehicle.jit as jit
+    monkeypatch.setattr(jit, "cache_dir", lambda: tmp_path)
+
+    def child(me, other):
+        return ("import os, time\n"
+                f"open({str(tmp_path / me)!r}, 'w').write(str(os.getpid()))\n"
+                "t = time.monotonic()\n"
+                f"while not os.path.exists({str(tmp_path / other)!r}):\n"
+                "    if time.monotonic() - t > 30: raise SystemExit('ran alone')\n"
+                "    time.sleep(0.01)\n")
+    jit.compile_in_child((child("a", "b"), child("b", "a")), timeout_s=60)
+    assert (tmp_path / "a").read_text() != (tmp_path / "b").read_text()
+
+
+def test_a_failing_child_among_several_is_reported_after_all_ended(tmp_path, monkeypatch):
+    import pytest
+    import vehicle.jit as jit
+    monkeypatch.setattr(jit, "cache_dir", lambda: tmp_path)
+    slow = ("import time; time.sleep(0.5)\n"
+            f"open({str(tmp_path / 'slow')!r}, 'w').write('done')")
+    with pytest.raises(RuntimeError, match="exit 3"):
+        jit.compile_in_child(("raise SystemExit(3)", slow), timeout_s=60)
+    assert (tmp_path / "slow").read_text() == "done"
+
+
+def test_a_compile_child_ends_with_the_process_that_started_it(tmp_path):
+    """fc-sim (or its plant) stopped by its PID while a first run compiles: the compile
+    children end with it instead of compiling on as orphans."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+    root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    pid_file = tmp_path / "child.pid"
+    child = (f"import os, time; open({str(pid_file)!r}, 'w').write(str(os.getpid())); "
+             "time.sleep(120)")
+    parent = subprocess.Popen([sys.executable, "-c",
+                               f"import sys; sys.path.insert(0, {root!r})\n"
+                               "import vehicle.jit as j\n"
+                               f"j._cache_dir = __import__('pathlib').Path({str(tmp_path)!r})\n"
+                               f"j.compile_in_child({child!r})"])
+    try:
+        deadline = time.monotonic() + 60
+        while not (pid_file.exists() and pid_file.read_text()):
+            assert time.monotonic() < deadline and parent.poll() is None
+            time.sleep(0.05)
+        child_pid = int(pid_file.read_text())
+        parent.send_signal(signal.SIGKILL)
+        parent.wait(10)
+        deadline = time.monotonic() + 10
+        while time.monotonic() < deadline:
+            try:       # gone, or a zombie waiting for whoever adopted it to reap it
+                with open(f"/proc/{child_pid}/stat") as f:
+                    if f.read().rpartition(")")[2].split()[0] == "Z":
+                        break
+            except FileNotFoundError:
+                break
+            time.sleep(0.05)
+        else:
+            os.kill(child_pid, signal.SIGKILL)
+            raise AssertionError("the compile child outlived its parent")
+    finally:
+        if parent.poll() is None:
+            parent.kill()
+            parent.wait()
+
+
 def test_a_warm_cache_runs_no_child(tmp_path, monkeypatch):
     import vehicle.jit as jit
     monkeypatch.setattr(jit, "cache_dir", lambda: tmp_path)

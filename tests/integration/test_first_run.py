@@ -1,0 +1,42 @@
+"""The first run after an install: numba's cache is empty (a folder of its own here)."""
+import os
+import time
+
+from conftest import client, free_udp_port, mavutil
+
+MAV = mavutil.mavlink
+
+
+def test_first_run_flies_at_once_and_compiles_beside_it(tmp_path, sitl_factory):
+    """fc-sim with its defaults on a cold cache: it says it compiles, the vehicle is up and
+    answering (its own HEARTBEAT, not MAV_STATE_BOOT) while the child processes compile,
+    then it says the compiled laws took over and the plant's kernel is compiled too; the
+    cache holds every kernel afterwards."""
+    import vehicle.jit as jit
+    from fc.runtime.flight_controller import KERNEL_ENTRIES
+    from sitl.plant import KERNEL_ENTRIES as PLANT_ENTRIES
+    port = free_udp_port()
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "numba"))
+    sitl = sitl_factory("--gcs", f"udpout:127.0.0.1:{port}", env=env)
+    m = client(port)
+    t0 = time.monotonic()
+    while True:      # the vehicle's own state: up on the python path of the same code
+        hb = m.recv_match(type="HEARTBEAT", blocking=True, timeout=1.0)
+        if hb is not None and hb.system_status != MAV.MAV_STATE_BOOT:
+            break
+        assert time.monotonic() - t0 < 30, sitl.stderr_so_far()
+    assert "compiled in" not in sitl.stderr_so_far()      # still compiling, already up
+    assert "compiling the numba kernels for the first time" in sitl.stderr_so_far()
+    for line in ("control-law kernels compiled in", "plant kernel compiled"):
+        while line not in sitl.stderr_so_far():     # flying (answering) all along
+            assert time.monotonic() - t0 < 300, sitl.stderr_so_far()
+            assert m.recv_match(type="HEARTBEAT", blocking=True, timeout=2.0) is not None
+    err = sitl.stop()
+    assert sitl.proc.returncode == 0, err
+    folder = next((tmp_path / "numba").iterdir())          # the kernels' hashed folder
+    jit_dir = jit._cache_dir
+    try:
+        jit._cache_dir = folder
+        assert jit.kernel_cache_warm(KERNEL_ENTRIES) and jit.kernel_cache_warm(PLANT_ENTRIES)
+    finally:
+        jit._cache_dir = jit_dir
