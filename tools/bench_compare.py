@@ -13,6 +13,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -125,10 +126,19 @@ def one(tree: Path, row: str, sim_s: float) -> float | None:
         return None
 
 
+# Row 4 (one scripted flight of ~0.6 s, launched afresh) is compared on the median of more
+# alternating flights: its best of 4 moved between 0.84x and 1.03x in single bench runs of
+# the same two trees (2026-12-25), while 10 alternating flights each gave medians 0.70 s
+# (this tree) against 0.74 s (e0155af) and bests 0.55 against 0.58 s.
+REPEAT_BY_ROW = {"4": 8}
+MEDIAN_ROWS = ("4",)
+
+
 def bench_compare(b: Bench, baseline: str, sim_s: float, repeat: int = 4) -> None:
     """Rows C<row>: this tree against ``baseline`` (a git revision), best of ``repeat``
     alternating runs of each (4: with 2, rows 2a and 4 moved by ±20 % between two runs of
-    the same trees on this shared machine, 2026-12-25)."""
+    the same trees on this shared machine, 2026-12-25); row 4 the median of
+    REPEAT_BY_ROW's alternating flights."""
     rev = subprocess.run(["git", "rev-parse", "--short", baseline], cwd=ROOT, check=True,
                          capture_output=True, text=True).stdout.strip()
     tmp = Path(tempfile.mkdtemp(prefix="fc-bench-base-")) / "tree"
@@ -137,12 +147,16 @@ def bench_compare(b: Bench, baseline: str, sim_s: float, repeat: int = 4) -> Non
     try:
         for row in ROWS:
             got = {"this": [], "base": []}
-            for _ in range(repeat):
+            n = REPEAT_BY_ROW.get(row, repeat)
+            for _ in range(n):
                 for name, tree in (("base", tmp), ("this", ROOT)):
                     v = one(tree, row, sim_s)
                     if v is not None:
                         got[name].append(v)
-            pick = max if HIGHER_IS_BETTER[row] else min
+            pick = (statistics.median if row in MEDIAN_ROWS
+                    else max if HIGHER_IS_BETTER[row] else min)
+            how = (f"median of {n} alternating flights each" if row in MEDIAN_ROWS
+                   else f"best of {n} alternating runs each")
             this = pick(got["this"]) if got["this"] else None
             base = pick(got["base"]) if got["base"] else None
             if this is None or base is None:
@@ -152,8 +166,9 @@ def bench_compare(b: Bench, baseline: str, sim_s: float, repeat: int = 4) -> Non
                 continue
             better = this / base if HIGHER_IS_BETTER[row] else base / this
             b.row("C" + row, f"row {row} against {rev}: {WHAT[row]}",
-                  f"this tree {this:.3g}, {rev} {base:.3g}: {better:.2f}x as good "
-                  f"(best of {repeat} alternating runs each)", "≥ 0.95x (no regression)",
+                  f"this tree {this:.3g}, {rev} {base:.3g}: {better:.2f}x as good ({how}"
+                  + (f"; best {min(got['this']):.3g} and {min(got['base']):.3g}"
+                     if row in MEDIAN_ROWS else "") + ")", "≥ 0.95x (no regression)",
                   "met" if better >= 0.95 else "missed",
                   f"`git worktree` of {rev}; the same measurement on both trees")
     finally:
