@@ -80,8 +80,9 @@ def run_sitl(store: ParamStore, airframe: Airframe, plant: str, frame: str, rate
             click.echo(f"fc-sim: control-law kernels compiled in {seconds:.0f} s (first run "
                        "after an install; numba caches them for the next runs); flying on "
                        "them from the next tick", err=True)
-            threading.Thread(target=_report_plant_compile, args=(fc_started,), daemon=True,
-                             name="plant-compile-report").start()
+            if own_compiled_plant:
+                threading.Thread(target=_report_plant_compile, args=(fc_started,),
+                                 daemon=True, name="plant-compile-report").start()
     # the compiled laws load in a thread from now on, while the plant process starts. Paced
     # (speedup > 0), the first ticks fly on the python path of the same code meanwhile, so
     # the vehicle answers at once; as fast as possible (speedup 0) the loop waits for them:
@@ -91,6 +92,9 @@ def run_sitl(store: ParamStore, airframe: Airframe, plant: str, frame: str, rate
     defer = speedup > 0
     cold = fc_backend == "numba" and not kernel_cache_warm(KERNEL_ENTRIES)
     fc_started = time.perf_counter()
+    # a plant process of our own that flies the compiled kernel: its compile is reported too
+    own_compiled_plant = (plant_start.plant_addr is None and plant == "rigid_body"
+                          and plant_backend == "numba")
     fc_cpu, plant_cpu = plant_start.fc_cpu, plant_start.plant_cpu
     links: list = []
     bridge = port = proc = None
