@@ -130,15 +130,14 @@ def one(tree: Path, row: str, sim_s: float) -> float | None:
 # alternating flights: its best of 4 moved between 0.84x and 1.03x in single bench runs of
 # the same two trees (2026-12-25), while 10 alternating flights each gave medians 0.70 s
 # (this tree) against 0.74 s (e0155af) and bests 0.55 against 0.58 s.
-REPEAT_BY_ROW = {"4": 8}
-MEDIAN_ROWS = ("4",)
+MEDIAN_OF = {"4": 8}    # row -> how many alternating runs of each tree its median takes
 
 
 def bench_compare(b: Bench, baseline: str, sim_s: float, repeat: int = 4) -> None:
     """Rows C<row>: this tree against ``baseline`` (a git revision), best of ``repeat``
     alternating runs of each (4: with 2, rows 2a and 4 moved by ±20 % between two runs of
-    the same trees on this shared machine, 2026-12-25); row 4 the median of
-    REPEAT_BY_ROW's alternating flights."""
+    the same trees on this shared machine, 2026-12-25); the rows of MEDIAN_OF the median
+    of as many alternating runs as it says."""
     rev = subprocess.run(["git", "rev-parse", "--short", baseline], cwd=ROOT, check=True,
                          capture_output=True, text=True).stdout.strip()
     tmp = Path(tempfile.mkdtemp(prefix="fc-bench-base-")) / "tree"
@@ -147,15 +146,15 @@ def bench_compare(b: Bench, baseline: str, sim_s: float, repeat: int = 4) -> Non
     try:
         for row in ROWS:
             got = {"this": [], "base": []}
-            n = REPEAT_BY_ROW.get(row, repeat)
+            median = row in MEDIAN_OF
+            n = MEDIAN_OF.get(row, repeat)
             for _ in range(n):
                 for name, tree in (("base", tmp), ("this", ROOT)):
                     v = one(tree, row, sim_s)
                     if v is not None:
                         got[name].append(v)
-            pick = (statistics.median if row in MEDIAN_ROWS
-                    else max if HIGHER_IS_BETTER[row] else min)
-            how = (f"median of {n} alternating flights each" if row in MEDIAN_ROWS
+            pick = statistics.median if median else max if HIGHER_IS_BETTER[row] else min
+            how = (f"median of {n} alternating flights each" if median
                    else f"best of {n} alternating runs each")
             this = pick(got["this"]) if got["this"] else None
             base = pick(got["base"]) if got["base"] else None
@@ -168,7 +167,7 @@ def bench_compare(b: Bench, baseline: str, sim_s: float, repeat: int = 4) -> Non
             b.row("C" + row, f"row {row} against {rev}: {WHAT[row]}",
                   f"this tree {this:.3g}, {rev} {base:.3g}: {better:.2f}x as good ({how}"
                   + (f"; best {min(got['this']):.3g} and {min(got['base']):.3g}"
-                     if row in MEDIAN_ROWS else "") + ")", "≥ 0.95x (no regression)",
+                     if median else "") + ")", "≥ 0.95x (no regression)",
                   "met" if better >= 0.95 else "missed",
                   f"`git worktree` of {rev}; the same measurement on both trees")
     finally:
