@@ -36,7 +36,10 @@ duration is reached); if stop() comes while the links are served, the reply to t
 SERVO already sent is collected and dropped (the plant is one frame ahead of the FC
 then). The true VehicleState is decoded only if there is an ``on_tick`` consumer.
 
-Sleep-then-spin pacing: sleep until ~1 ms before the deadline, then spin.
+Sleep-then-spin pacing: sleep until a margin before the deadline, then spin; the
+margin is learnt from how late the sleeps wake (``fc.runtime.pacing.WakeMargin``,
+0.1-1 ms), with the thread's timer slack at 1 µs.
+
 If the plant stops answering (``PlantLostError`` after the port's timeout), the
 loop reports the loss, fails safe (``Commander.plant_lost``) and keeps serving the
 ground links on the wall clock until it is stopped; it does not reattach.
@@ -49,11 +52,11 @@ from dataclasses import dataclass
 from typing import Callable, Protocol
 
 from fc.runtime.flight_controller import FlightController
+from fc.runtime.pacing import WakeMargin, tight_timer_slack
 from fc.runtime.plant_port import PlantLostError, PlantPort
 from fc.status import FlightStatus, LoopTiming, StatusText
 from vehicle.world import PUSHES, WORLD_PARAMS
 
-SPIN_MARGIN_S = 0.001
 STATUS_EVERY = 5        # ticks between two telemetry snapshots (100 Hz at 500 Hz)
 TIMING_EVERY = 250      # ticks between two timing statistics (2 Hz at 500 Hz)
 LATENESS_WINDOW = 100_000  # ticks kept for the median and p99
@@ -146,6 +149,7 @@ class FlightLoop:
         self.speedup = speedup
         self.on_tick = on_tick
         self.meter = TimingMeter(fc.dt_s / speedup if speedup > 0 else fc.dt_s)
+        self.margin = WakeMargin()
         self.plant_ok = True
         self.stop_requested = False
         self._tick_count = 0
@@ -267,6 +271,10 @@ class FlightLoop:
                 frame_box[0] = next_frame[0]
         clock = time.perf_counter
         meter = self.meter
+        if paced:
+            tight_timer_slack()
+            woke = self.margin.woke
+            margin_s = self.margin.margin_s
         t0 = clock()
         k = 0
         lost_since = lost_sim_t = 0.0
@@ -275,9 +283,11 @@ class FlightLoop:
                 k += 1
                 if paced:
                     deadline = t0 + k * wall_dt
+                    wake = deadline - margin_s
                     now = clock()
-                    if deadline - now > SPIN_MARGIN_S:
-                        time.sleep(deadline - now - SPIN_MARGIN_S)
+                    if wake > now:
+                        time.sleep(wake - now)
+                        margin_s = woke(clock() - wake)
                     while clock() < deadline:
                         pass
                     start = clock()
