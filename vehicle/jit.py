@@ -145,9 +145,12 @@ def compile_in_child(statements: str | tuple[str, ...], timeout_s: float = 900.0
     GIL for most of its 10-20 s and the loop beside it falls seconds behind real time
     (measured 2026-12-25: lateness p99 4.7 s on a first run); a child has its own, and runs
     at the lowest priority (``lowest_priority``), and children side by side use the cores a
-    machine has free. RuntimeError with a failed child's last output lines; the others are
-    still waited for (what they compiled is cached)."""
+    machine has free. RuntimeError with a failed child's last output lines (the others are
+    still waited for: what they compiled is cached), or when ``timeout_s`` (one bound for
+    all the children) ends first: the children still compiling are killed."""
     import subprocess
+    import tempfile
+    import time
     if isinstance(statements, str):
         statements = (statements,)
     env = dict(os.environ)
@@ -155,21 +158,31 @@ def compile_in_child(statements: str | tuple[str, ...], timeout_s: float = 900.0
     prologue = (f"import pathlib, vehicle.jit as _j; _j._cache_dir = "
                 f"pathlib.Path({str(cache_dir())!r})\n"                  # this cache folder
                 f"_j.lowest_priority(); _j.die_with_parent({os.getpid()})\n")
-    children = [subprocess.Popen([sys.executable, "-c", prologue + statement], env=env,
-                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                                 stdin=subprocess.DEVNULL) for statement in statements]
+    deadline = time.monotonic() + timeout_s          # one bound for all of them
+    children = []
     failed = None
     try:
-        for child in children:
-            out, err = child.communicate(timeout=timeout_s)
+        for statement in statements:      # output to files: no child stalls on a full pipe
+            out = tempfile.TemporaryFile("w+")
+            children.append((subprocess.Popen(
+                [sys.executable, "-c", prologue + statement], env=env, stdout=out,
+                stderr=subprocess.STDOUT, text=True, stdin=subprocess.DEVNULL), out))
+        for child, out in children:
+            try:
+                child.wait(timeout=max(0.0, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                failed = failed or f"compiling in a child took longer than {timeout_s:g} s"
+                break
             if child.returncode != 0 and failed is None:
-                tail = " | ".join((err or out).strip().splitlines()[-3:])
+                out.seek(0)
+                tail = " | ".join(out.read().strip().splitlines()[-3:])
                 failed = f"compiling in a child failed (exit {child.returncode}): {tail}"
     finally:
-        for child in children:
+        for child, out in children:
             if child.poll() is None:
                 child.kill()
                 child.wait()
+            out.close()
     if failed is not None:
         raise RuntimeError(failed)
 

@@ -76,6 +76,40 @@ def test_a_failing_child_among_several_is_reported_after_all_ended(tmp_path, mon
     assert (tmp_path / "slow").read_text() == "done"
 
 
+def test_one_deadline_bounds_all_the_children_and_kills_those_left(tmp_path, monkeypatch):
+    """timeout_s is for the whole compile, not for each child in turn: three children
+    that would sleep 30 s each are stopped about 1 s after the start, all of them."""
+    import os
+    import time
+
+    import pytest
+    import vehicle.jit as jit
+    monkeypatch.setattr(jit, "cache_dir", lambda: tmp_path)
+    sleeper = "import os, time; open(%r + str(os.getpid()), 'w'); time.sleep(30)"
+    t0 = time.monotonic()
+    with pytest.raises(RuntimeError, match="longer than 1 s"):
+        jit.compile_in_child(tuple(sleeper % str(tmp_path / "pid") for _ in range(3)),
+                             timeout_s=1.0)
+    assert time.monotonic() - t0 < 10                 # 90 s with a bound per child in turn
+    pids = [int(p.name[3:]) for p in tmp_path.glob("pid*")]
+    for pid in pids:                                  # every child is gone (reaped)
+        assert not os.path.exists(f"/proc/{pid}")
+
+
+def test_a_child_writing_much_does_not_stall_while_another_is_waited_for(tmp_path,
+                                                                        monkeypatch):
+    """A child that prints more than a pipe holds (64 KB) while the first child is still
+    waited for ends on its own: its output goes to a file, not a pipe nobody reads yet."""
+    import vehicle.jit as jit
+    monkeypatch.setattr(jit, "cache_dir", lambda: tmp_path)
+    first = ("import os, time\n"
+             f"while not os.path.exists({str(tmp_path / 'talked')!r}): time.sleep(0.01)\n")
+    talker = ("import sys\nsys.stdout.write('x' * 1_000_000); sys.stdout.flush()\n"
+              f"open({str(tmp_path / 'talked')!r}, 'w')\n")
+    jit.compile_in_child((first, talker), timeout_s=30)   # a pipe would stall both: timeout
+    assert (tmp_path / "talked").exists()
+
+
 def test_a_compile_child_ends_with_the_process_that_started_it(tmp_path):
     """fc-sim (or its plant) stopped by its PID while a first run compiles: the compile
     children end with it instead of compiling on as orphans."""
