@@ -37,8 +37,9 @@ SERVO already sent is collected and dropped (the plant is one frame ahead of the
 then). The true VehicleState is decoded only if there is an ``on_tick`` consumer.
 
 Sleep-then-spin pacing: sleep until a margin before the deadline, then spin; the
-margin is learnt from how late the sleeps wake (``fc.runtime.pacing.WakeMargin``,
-0.1-1 ms), with the thread's timer slack at 1 µs.
+margin is learnt from how late the sleeps wake (``fc.runtime.pacing.WakeMargin``: a
+high quantile of the last 250 oversleeps, 0.1-1 ms), with the thread's timer slack at
+1 µs.
 
 If the plant stops answering (``PlantLostError`` after the port's timeout), the
 loop reports the loss, fails safe (``Commander.plant_lost``) and keeps serving the

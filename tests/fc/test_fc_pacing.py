@@ -14,40 +14,44 @@ from vehicle.airframe import THESIS_AIRFRAME
 from vehicle.geometry import PLUS
 
 
-def test_margin_starts_at_its_maximum_and_learns_the_largest_oversleep():
-    m = WakeMargin(min_s=1e-4, max_s=1e-3, guard_s=5e-5, window=10)
+def test_margin_starts_at_its_maximum_and_learns_the_window_s_quantile():
+    m = WakeMargin(min_s=1e-4, max_s=1e-3, guard_s=5e-5, window=10, rank=2)
     assert m.margin_s == 1e-3                      # nothing measured yet: the safe side
-    for _ in range(20):                            # two whole windows of 60 µs wakes
-        m.woke(60e-6)
-    assert m.margin_s == pytest.approx(110e-6)     # 60 µs + the 50 µs guard
+    for _ in range(9):
+        assert m.woke(60e-6) == 1e-3               # the first window is not full yet
+    assert m.woke(60e-6) == pytest.approx(110e-6)  # 60 µs + the 50 µs guard
 
 
-def test_a_late_wake_raises_the_margin_at_once_and_it_decays_after_two_windows():
-    m = WakeMargin(min_s=1e-4, max_s=1e-3, guard_s=5e-5, window=10)
-    for _ in range(20):
+def test_a_window_s_rare_late_wakes_above_its_rank_are_not_spun_for():
+    m = WakeMargin(min_s=1e-4, max_s=1e-3, guard_s=5e-5, window=10, rank=2)
+    for over in (60e-6,) * 8 + (900e-6, 300e-6):   # the largest is the rank-1 outlier
+        m.woke(over)
+    assert m.margin_s == pytest.approx(350e-6)     # the 2nd largest + the guard
+    for _ in range(10):                            # a quiet window brings it back down
         m.woke(60e-6)
-    assert m.woke(400e-6) == pytest.approx(450e-6)  # the very next sleep is guarded
-    for _ in range(9):                              # the rest of this window ...
-        assert m.woke(60e-6) == pytest.approx(450e-6)
-    for _ in range(9):                              # ... and the whole next one remember it
-        assert m.woke(60e-6) == pytest.approx(450e-6)
-    m.woke(60e-6)                                   # the late wake's window is forgotten
     assert m.margin_s == pytest.approx(110e-6)
+    for over in (400e-6, 500e-6) + (60e-6,) * 8:   # a noisy window raises it at its end
+        m.woke(over)
+    assert m.margin_s == pytest.approx(450e-6)
 
 
 def test_margin_stays_within_its_bounds_and_ignores_nonsense():
-    m = WakeMargin(min_s=1e-4, max_s=1e-3, guard_s=5e-5, window=4)
-    for _ in range(8):
+    m = WakeMargin(min_s=1e-4, max_s=1e-3, guard_s=5e-5, window=4, rank=1)
+    for _ in range(4):
         m.woke(0.0)
     assert m.margin_s == 1e-4                       # never below min_s
-    assert m.woke(0.05) == 1e-3                     # never above max_s (a 50 ms stall)
-    for bad in (math.nan, -1.0, -math.inf):
-        m.woke(bad)                                 # counts as an on-time wake
-    assert m.margin_s == 1e-3                       # the stall is still in the window
+    for _ in range(4):
+        m.woke(0.05)                                # 50 ms stalls
+    assert m.margin_s == 1e-3                       # never above max_s
+    for bad in (math.nan, -1.0, -math.inf, 0.0):
+        m.woke(bad)                                 # each counts as an on-time wake
+    assert m.margin_s == 1e-4
     with pytest.raises(ValueError):
         WakeMargin(min_s=2e-3, max_s=1e-3)
     with pytest.raises(ValueError):
-        WakeMargin(window=0)
+        WakeMargin(window=4, rank=5)
+    with pytest.raises(ValueError):
+        WakeMargin(rank=0)
 
 
 def test_timer_slack_is_set_on_linux():
@@ -68,8 +72,9 @@ class FakeTime:
     """A clock for the loop: every perf_counter() call costs 1 µs, every sleep wakes
     ``oversleep_s`` late; ``spun`` counts the clock reads (a spin reads it in a loop)."""
 
-    def __init__(self, oversleep_s: float) -> None:
+    def __init__(self, oversleep_s: float, every: int = 0, long_s: float = 0.0) -> None:
         self.t, self.oversleep_s, self.reads = 100.0, oversleep_s, 0
+        self.every, self.long_s, self.sleeps = every, long_s, 0   # every n-th sleep long_s
 
     def perf_counter(self) -> float:
         self.t += 1e-6
@@ -78,12 +83,14 @@ class FakeTime:
 
     def sleep(self, d: float) -> None:
         assert d >= 0.0
-        self.t += d + self.oversleep_s
+        self.sleeps += 1
+        long = self.every and self.sleeps % self.every == 0
+        self.t += d + (self.long_s if long else self.oversleep_s)
 
 
-def _paced_flight(monkeypatch, margin: WakeMargin, oversleep_s: float):
+def _paced_flight(monkeypatch, margin: WakeMargin, oversleep_s: float, **fake_kw):
     import fc.runtime.loop as loop_mod
-    fake = FakeTime(oversleep_s)
+    fake = FakeTime(oversleep_s, **fake_kw)
     monkeypatch.setattr(loop_mod, "time", fake)
     fc = FlightController(ParamStore(), THESIS_AIRFRAME, PLUS, 500)
     loop = FlightLoop(fc, InProcessPlantPort(Plant("rigid_body")), [], speedup=1)
@@ -96,16 +103,30 @@ def test_paced_loop_spins_only_the_learnt_margin_and_keeps_its_deadlines(monkeyp
     """Sleeps that wake 80 µs late: the loop's margin settles at 80 µs + the guard (+1 µs
     of the clock read), every tick starts on its deadline, and the loop reads the clock
     (spins) a fraction of what a fixed 1 ms margin makes it read."""
-    timing, loop, reads = _paced_flight(monkeypatch, WakeMargin(window=25), 80e-6)
+    timing, loop, reads = _paced_flight(monkeypatch, WakeMargin(window=25, rank=2), 80e-6)
     assert timing.ticks == 500
     assert loop.margin.margin_s == pytest.approx(131e-6, abs=1e-6)
     assert loop.meter.max_late_s < 5e-6               # a 1 µs clock read past the deadline
-    _, _, reads_fixed = _paced_flight(monkeypatch, WakeMargin(min_s=1e-3, max_s=1e-3), 80e-6)
+    _, _, reads_fixed = _paced_flight(monkeypatch, WakeMargin(min_s=1e-3), 80e-6)
     assert reads < 0.2 * reads_fixed                  # ~50 µs of spin a tick against ~920
 
 
 def test_sleeps_later_than_the_margin_max_make_late_ticks_and_keep_the_max(monkeypatch):
-    timing, loop, _ = _paced_flight(monkeypatch, WakeMargin(window=25), 1.5e-3)
+    timing, loop, _ = _paced_flight(monkeypatch, WakeMargin(window=25, rank=2), 1.5e-3)
     assert loop.margin.margin_s == 1e-3
     assert loop.meter.max_late_s == pytest.approx(0.5e-3, abs=5e-6)
     assert timing.ticks == 500
+
+
+def test_a_rare_long_sleep_makes_its_tick_late_and_the_margin_stays_small(monkeypatch):
+    """One sleep in 100 wakes 600 µs late (1 %, fewer than the window's rank of 5 in
+    250): the margin stays at 131 µs, those ticks start ~470 µs late (no later deadline
+    moves: the loop does not drift), the others on time."""
+    timing, loop, _ = _paced_flight(monkeypatch, WakeMargin(), 80e-6, every=100,
+                                    long_s=600e-6)
+    assert timing.ticks == 500
+    assert loop.margin.margin_s == pytest.approx(131e-6, abs=1e-6)
+    assert loop.meter.max_late_s == pytest.approx(470e-6, abs=10e-6)
+    late = [x for x in loop.meter._late if x > 5e-6]
+    assert len(late) == 3         # the long sleeps after the first window: the 300th, 400th, 500th
+    assert timing.period_mean_s == pytest.approx(0.002, rel=1e-3)
