@@ -28,7 +28,7 @@ from fc.laws import tick as laws
 from fc.laws.controller import FlightMemory
 from fc.laws.layout import P_MASS, S_ALT, S_PITCH, S_ROLL
 from fc.params import ParamStore, controller_gains
-from fc.runtime.law_readout import _MEM_ARRAYS, _MEM_IDLE, _MEM_NONE, LawReadout
+from fc.runtime.law_readout import MEM_ARRAYS, MEM_IDLE, MEM_NONE, LawReadout
 from fc.status import FlightStatus, LoopTiming, SystemStatus
 from mixer import Mixer
 from mixer.kernel import M_F_MIN, M_L, M_W_MIN
@@ -92,7 +92,7 @@ class FlightController(LawReadout):
         self._params_arr = laws.pack_params(self._base_gains, model, self._max_thrust_n,
                                             self.dt_s, geometry)
         self._mixer_arr = np.array(self.mixer._m)
-        self._mem_src = _MEM_NONE
+        self._mem_src = MEM_NONE
         self._mem_cache: FlightMemory | None = None
         self._idle_sample: SensorSample | None = None
         self._fb_idx = (S_ALT + 1, S_ROLL, S_PITCH)  # reference rate, angles
@@ -235,7 +235,7 @@ class FlightController(LawReadout):
         limits = last_cmd.limits
         if isinstance(demand, (MotorsOff, MotorsIdle)):
             self._idle_sample = sample       # initial_memory(sample), built only if read
-            self._mem_src = _MEM_IDLE
+            self._mem_src = MEM_IDLE
             w = 0.0 if isinstance(demand, MotorsOff) else self._idle_speed()
             omega = (w, w, w, w)
             if publish is not None:
@@ -261,7 +261,7 @@ class FlightController(LawReadout):
         if self.last_demand.__class__ in (MotorsOff, MotorsIdle) or cmd.achieved is None:
             return NO_FEEDBACK
         frac = cmd.achieved.thrust_n / self._max_thrust_n
-        if self._mem_src == _MEM_ARRAYS:
+        if self._mem_src == MEM_ARRAYS:
             st, (a, r, p) = self._state, self._fb_idx
             return _tuple_new(ControlFeedback, (frac, cmd.limits.thrust_low, float(st[a]),
                                                 float(st[r]), float(st[p])))
@@ -273,12 +273,12 @@ class FlightController(LawReadout):
         ``fly_position`` / ``fly_attitude`` (fc.laws.tick)."""
         state = self._state
         src = self._mem_src
-        if src != _MEM_ARRAYS:        # engage: filters on the state, estimates zero
-            s = sample if src == _MEM_NONE else self._idle_sample
+        if src != MEM_ARRAYS:        # engage: filters on the state, estimates zero
+            s = sample if src == MEM_NONE else self._idle_sample
             _, _, pd0 = s.pos_ned_m
             r0, p0, y0 = s.euler_rad
             laws.init_state(state, pd0, r0, p0, y0)
-            self._mem_src = _MEM_ARRAYS
+            self._mem_src = MEM_ARRAYS
         self._mem_cache = None
         pn, pe, pd = sample.pos_ned_m
         vn, ve, vd = sample.vel_ned_m_s

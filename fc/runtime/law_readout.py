@@ -13,7 +13,7 @@ from fc.laws.layout import (P_TAU_PITCH, P_TAU_ROLL, P_TAU_YAW, S_DIST_ROLL, S_D
                             S_SIG_ALT, S_SIG_YAW, S_TGT)
 
 # where the memory of the laws is (FlightController._mem_src)
-_MEM_NONE, _MEM_IDLE, _MEM_ARRAYS = 0, 1, 2
+MEM_NONE, MEM_IDLE, MEM_ARRAYS = 0, 1, 2
 
 
 class LawReadout:
@@ -24,12 +24,12 @@ class LawReadout:
     def memory(self) -> FlightMemory | None:
         """Everything the laws remember (None before the first flying tick)."""
         src = self._mem_src
-        if src == _MEM_ARRAYS:
+        if src == MEM_ARRAYS:
             m = self._mem_cache
             if m is None:
                 m = self._mem_cache = memory_from_state(self._state)
             return m
-        if src == _MEM_IDLE:
+        if src == MEM_IDLE:
             return initial_memory(self._idle_sample)
         return None
 
@@ -37,14 +37,14 @@ class LawReadout:
     def memory(self, mem: FlightMemory | None) -> None:
         self._mem_cache = None
         if mem is None:
-            self._mem_src = _MEM_NONE
+            self._mem_src = MEM_NONE
         else:
             memory_to_state(mem, self._state)
-            self._mem_src = _MEM_ARRAYS
+            self._mem_src = MEM_ARRAYS
 
     def estimates(self) -> AdaptiveEstimates:
         """memory.estimates without building the whole memory (status, every few ticks)."""
-        if self._mem_src == _MEM_ARRAYS:
+        if self._mem_src == MEM_ARRAYS:
             return AdaptiveEstimates(*(float(x) for x in self._state[:5]))
         return AdaptiveEstimates()
 
@@ -52,7 +52,7 @@ class LawReadout:
         """The effectiveness-adaptive extension's estimates (ABS_EFF 1; docs/control.md):
         σ̂ of the thrust, roll, pitch, yaw, then δ̂ of roll, pitch, yaw (1/s²); the model's
         (1, 1, 1, 1, 0, 0, 0) before the first flying tick or with the extension off."""
-        if self._mem_src != _MEM_ARRAYS:
+        if self._mem_src != MEM_ARRAYS:
             return (1.0, 1.0, 1.0, 1.0, 0.0, 0.0, 0.0)
         S = self._state
         return (*(1.0 + float(S[k]) for k in range(S_SIG_ALT, S_SIG_YAW + 1)),
@@ -62,7 +62,7 @@ class LawReadout:
         """The shaped targets of the last flying tick with their rates and accelerations:
         altitude (m up, m/s, m/s²), then roll, pitch, yaw (rad, rad/s, rad/s²); zeros
         before the first (the flight log)."""
-        if self._mem_src != _MEM_ARRAYS:
+        if self._mem_src != MEM_ARRAYS:
             return (0.0,) * 12
         S = self._state
         return tuple(float(S[S_TGT + j]) for j in range(12))
