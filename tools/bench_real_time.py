@@ -1,5 +1,5 @@
-"""Rows 3a-3e of tools/bench.py: real time (speedup 1), lateness and drift, fc-sim's wiring
-run in the bench process."""
+"""Rows 3a-3f of tools/bench.py: real time (speedup 1), lateness, drift and the loop's CPU,
+fc-sim's wiring run in the bench process."""
 from __future__ import annotations
 
 import time
@@ -28,8 +28,10 @@ def bench_real_time(b: Bench, sim_s: float) -> None:
         marks.append((time.perf_counter(), sim_t))
     loop = FlightLoop(fc, port, [scen], speedup=1.0, on_tick=on_tick)
     b.load("real time, start")
+    cpu0, wall0 = time.process_time(), time.perf_counter()
     try:
         timing = loop.run(sim_s)
+        cpu_s, wall_s = time.process_time() - cpu0, time.perf_counter() - wall0
     finally:
         port.bye()
         port.close()
@@ -61,3 +63,8 @@ def bench_real_time(b: Bench, sim_s: float) -> None:
           f"last tick against the first alone: {raw_us:+.1f} µs",
           "zero (|drift| ≤ 1 period)", met(abs(drift_us) <= DT * 1e6),
           how + "; wall = `perf_counter` after each tick (`on_tick`)")
+    b.row("3f", "real time: CPU of the loop's process",
+          f"{100.0 * cpu_s / wall_s:.1f} % of a core ({cpu_s:.2f} s of CPU in {wall_s:.2f} s; "
+          f"the spin margin learnt from the sleeps: {loop.margin.margin_s * 1e6:.0f} µs at the end; "
+          f"a fixed 1 ms margin spun about half of every 2 ms tick)", how=how
+          + "; `time.process_time()` of the bench process over `run` (the plant's CPU not counted)")
