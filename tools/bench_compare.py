@@ -126,18 +126,24 @@ def one(tree: Path, row: str, sim_s: float) -> float | None:
         return None
 
 
-# Row 4 (one scripted flight of ~0.6 s, launched afresh) is compared on the median of more
-# alternating flights: its best of 4 moved between 0.84x and 1.03x in single bench runs of
-# the same two trees (2026-12-25), while 10 alternating flights each gave medians 0.70 s
-# (this tree) against 0.74 s (e0155af) and bests 0.55 against 0.58 s.
-MEDIAN_OF = {"4": 8}    # row -> how many alternating runs of each tree its median takes
+# Each comparison is the median of the ratios of alternating pairs (the baseline's run,
+# then this tree's, right after): the host's speed moves by 2x within minutes, which a
+# pair shares and a best or a median of each tree's own runs does not (2026-12-25: row 4's
+# best of 4 moved between 0.84x and 1.03x across single bench runs of the same two trees;
+# row 1b's best of 4 said 0.91x where six pairs' ratios were 0.89-1.05, median 1.02).
+# Row 4 (one scripted flight of ~0.6 s, launched afresh) takes more pairs.
+PAIRS_OF = {"4": 8}    # row -> how many alternating pairs it takes (else ``repeat``)
+
+
+def pair_ratio(base: float, this: float, higher_is_better: bool) -> float:
+    """How much better this tree did than the baseline in one pair (> 1: better)."""
+    return this / base if higher_is_better else base / this
 
 
 def bench_compare(b: Bench, baseline: str, sim_s: float, repeat: int = 4) -> None:
-    """Rows C<row>: this tree against ``baseline`` (a git revision), best of ``repeat``
-    alternating runs of each (4: with 2, rows 2a and 4 moved by ±20 % between two runs of
-    the same trees on this shared machine, 2026-12-25); the rows of MEDIAN_OF the median
-    of as many alternating runs as it says."""
+    """Rows C<row>: this tree against ``baseline`` (a git revision), on the median of the
+    ratios of ``repeat`` alternating pairs of runs (PAIRS_OF: more for some rows); the row
+    also gives each tree's best run."""
     rev = subprocess.run(["git", "rev-parse", "--short", baseline], cwd=ROOT, check=True,
                          capture_output=True, text=True).stdout.strip()
     tmp = Path(tempfile.mkdtemp(prefix="fc-bench-base-")) / "tree"
@@ -145,30 +151,29 @@ def bench_compare(b: Bench, baseline: str, sim_s: float, repeat: int = 4) -> Non
                    check=True)
     try:
         for row in ROWS:
-            got = {"this": [], "base": []}
-            median = row in MEDIAN_OF
-            n = MEDIAN_OF.get(row, repeat)
+            n = PAIRS_OF.get(row, repeat)
+            hib = HIGHER_IS_BETTER[row]
+            pairs = []
             for _ in range(n):
-                for name, tree in (("base", tmp), ("this", ROOT)):
-                    v = one(tree, row, sim_s)
-                    if v is not None:
-                        got[name].append(v)
-            pick = statistics.median if median else max if HIGHER_IS_BETTER[row] else min
-            how = (f"median of {n} alternating flights each" if median
-                   else f"best of {n} alternating runs each")
-            this = pick(got["this"]) if got["this"] else None
-            base = pick(got["base"]) if got["base"] else None
-            if this is None or base is None:
+                base = one(tmp, row, sim_s)
+                this = one(ROOT, row, sim_s)
+                if base is not None and this is not None:
+                    pairs.append((base, this))
+            if not pairs:
                 b.row("C" + row, f"row {row} against {rev}: {WHAT[row]}",
-                      f"error (this tree {this}, {rev} {base})", "not worse", "error")
+                      f"error (no pair of runs of this tree and {rev} completed)",
+                      "not worse", "error")
                 b.errors.append(f"C{row}: a run failed")
                 continue
-            better = this / base if HIGHER_IS_BETTER[row] else base / this
+            better = statistics.median(pair_ratio(bs, th, hib) for bs, th in pairs)
+            best = max if hib else min
             b.row("C" + row, f"row {row} against {rev}: {WHAT[row]}",
-                  f"this tree {this:.3g}, {rev} {base:.3g}: {better:.2f}x as good ({how}"
-                  + (f"; best {min(got['this']):.3g} and {min(got['base']):.3g}"
-                     if median else "") + ")", "≥ 0.95x (no regression)",
-                  "met" if better >= 0.95 else "missed",
+                  f"{better:.2f}x as good (median of the ratios of {len(pairs)} alternating "
+                  f"pairs of runs; best run this tree {best(th for _, th in pairs):.3g}, "
+                  f"{rev} {best(bs for bs, _ in pairs):.3g}; medians "
+                  f"{statistics.median(th for _, th in pairs):.3g} and "
+                  f"{statistics.median(bs for bs, _ in pairs):.3g})",
+                  "≥ 0.95x (no regression)", "met" if better >= 0.95 else "missed",
                   f"`git worktree` of {rev}; the same measurement on both trees")
     finally:
         subprocess.run(["git", "worktree", "remove", "--force", str(tmp)], cwd=ROOT,

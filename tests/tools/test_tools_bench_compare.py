@@ -27,3 +27,29 @@ def test_a_tree_without_the_project_is_an_error_not_a_figure(tmp_path):
     r = _measure("5c", tmp_path)
     # (the editable install would otherwise measure this tree under the other's name)
     assert r.returncode != 0 and "holds no fc package" in r.stderr
+
+
+def test_comparison_is_the_median_of_paired_ratios(monkeypatch):
+    """The host's speed drifts between pairs: each pair's ratio cancels it. Best-of-each
+    would say 0.95x here (190 against 200), each tree's median 0.98x; the pairs say the
+    trees are alike (ratios 0.98, 1.04, 0.95, 1.02: median 1.00)."""
+    import types
+    sys.path.insert(0, str(ROOT / "tools"))
+    import bench_compare as bc
+    from bench_common import Bench
+
+    runs = {"1b": iter([100, 98, 50, 52, 200, 190, 80, 81.6])}   # base, this, base, this ...
+    monkeypatch.setattr(bc, "ROWS", ("1b",))
+    monkeypatch.setattr(bc, "one", lambda tree, row, sim_s: next(runs[row]))
+    monkeypatch.setattr(bc, "subprocess", types.SimpleNamespace(
+        run=lambda *a, **k: types.SimpleNamespace(stdout="abc1234\n")))
+    b = Bench(quick=True)
+    bc.bench_compare(b, "HEAD", 0.1, repeat=4)
+    r = b.rows["C1b"]
+    assert r.result.startswith("1.00x as good (median of the ratios of 4 alternating pairs")
+    assert "best run this tree 190, abc1234 200" in r.result
+    assert r.status == "met"
+    runs["1b"] = iter([100, 80, 100, 90, 100, 96, 100, 99])   # a real regression: 0.93x
+    b = Bench(quick=True)
+    bc.bench_compare(b, "HEAD", 0.1, repeat=4)
+    assert b.rows["C1b"].status == "missed"
