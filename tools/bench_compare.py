@@ -126,11 +126,13 @@ def one(tree: Path, row: str, sim_s: float) -> float | None:
         return None
 
 
-# Each comparison is the median of the ratios of alternating pairs (the baseline's run,
-# then this tree's, right after): the host's speed moves by 2x within minutes, which a
-# pair shares and a best or a median of each tree's own runs does not (2026-12-25: row 4's
+# Each comparison is the median of the ratios of alternating pairs (the two trees' runs
+# right after each other, the baseline first in every other pair, so that running first
+# or second biases no ratio the same way): the host's speed moves by 2x within minutes,
+# which a pair shares and a best or a median of each tree's own runs does not (row 4's
 # best of 4 moved between 0.84x and 1.03x across single bench runs of the same two trees;
-# row 1b's best of 4 said 0.91x where six pairs' ratios were 0.89-1.05, median 1.02).
+# row 1b's best of 4 said 0.91x where six pairs' ratios were 0.89-1.05, median 1.02;
+# 2026-12-25).
 # Row 4 (one scripted flight of ~0.6 s, launched afresh) takes more pairs.
 PAIRS_OF = {"4": 8}    # row -> how many alternating pairs it takes (else ``repeat``)
 
@@ -154,9 +156,13 @@ def bench_compare(b: Bench, baseline: str, sim_s: float, repeat: int = 4) -> Non
             n = PAIRS_OF.get(row, repeat)
             hib = HIGHER_IS_BETTER[row]
             pairs = []
-            for _ in range(n):
-                base = one(tmp, row, sim_s)
-                this = one(ROOT, row, sim_s)
+            for k in range(n):            # which tree runs first alternates pair by pair
+                if k % 2 == 0:
+                    base = one(tmp, row, sim_s)
+                    this = one(ROOT, row, sim_s)
+                else:
+                    this = one(ROOT, row, sim_s)
+                    base = one(tmp, row, sim_s)
                 if base is not None and this is not None:
                     pairs.append((base, this))
             if not pairs:

@@ -164,9 +164,14 @@ def compile_in_child(statements: str | tuple[str, ...], timeout_s: float = 900.0
     try:
         for statement in statements:      # output to files: no child stalls on a full pipe
             out = tempfile.TemporaryFile("w+")
-            children.append((subprocess.Popen(
-                [sys.executable, "-c", prologue + statement], env=env, stdout=out,
-                stderr=subprocess.STDOUT, text=True, stdin=subprocess.DEVNULL), out))
+            try:
+                child = subprocess.Popen([sys.executable, "-c", prologue + statement], env=env,
+                                         stdout=out, stderr=subprocess.STDOUT, text=True,
+                                         stdin=subprocess.DEVNULL)
+            except BaseException:
+                out.close()
+                raise
+            children.append((child, out))
         for child, out in children:
             try:
                 child.wait(timeout=max(0.0, deadline - time.monotonic()))

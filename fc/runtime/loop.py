@@ -53,7 +53,7 @@ from dataclasses import dataclass
 from typing import Callable, Protocol
 
 from fc.runtime.flight_controller import FlightController
-from fc.runtime.pacing import WakeMargin, tight_timer_slack
+from fc.runtime.pacing import WakeMargin, restore_timer_slack, tight_timer_slack
 from fc.runtime.plant_port import PlantLostError, PlantPort
 from fc.status import FlightStatus, LoopTiming, StatusText
 from vehicle.world import PUSHES, WORLD_PARAMS
@@ -150,7 +150,9 @@ class FlightLoop:
         self.speedup = speedup
         self.on_tick = on_tick
         self.meter = TimingMeter(fc.dt_s / speedup if speedup > 0 else fc.dt_s)
-        self.margin = WakeMargin()
+        # the loop learns the margin only from its sleeps: at most half a period, so that
+        # it still sleeps (and learns) when the period is 1 ms or less (speedup >= 2)
+        self.margin = WakeMargin.for_period(fc.dt_s / speedup if speedup > 0 else fc.dt_s)
         self.plant_ok = True
         self.stop_requested = False
         self._tick_count = 0
@@ -272,8 +274,8 @@ class FlightLoop:
                 frame_box[0] = next_frame[0]
         clock = time.perf_counter
         meter = self.meter
+        slack_before = tight_timer_slack() if paced else None
         if paced:
-            tight_timer_slack()
             woke = self.margin.woke
             margin_s = self.margin.margin_s
         t0 = clock()
@@ -338,6 +340,7 @@ class FlightLoop:
                     on_tick(sim_t, state, cmd)
                 self._serve_links(sim_t)
         finally:
+            restore_timer_slack(slack_before)
             # the port's own flag when it has one: a tick that raised after its publish
             # had sent the SERVO left the local flag unset
             outstanding = getattr(port, "pending", pending) if split else False

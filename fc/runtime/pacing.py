@@ -14,7 +14,9 @@ change, only its wall-clock alignment); the spin of every other tick is saved. P
 policy (no clock): the loop tells it what it measured.
 
 ``tight_timer_slack`` asks Linux for a 1 µs timer slack for this thread (the default
-is 50 µs), so a sleep wakes closer to its time and the margin can be smaller.
+is 50 µs), so a sleep wakes closer to its time and the margin can be smaller;
+``restore_timer_slack`` puts the previous one back when the loop ends (threads started
+meanwhile inherit the tight one). Elsewhere both do nothing.
 """
 from __future__ import annotations
 
@@ -23,7 +25,7 @@ MARGIN_MIN_S = 0.0001
 MARGIN_GUARD_S = 0.00005  # added to the window's oversleep quantile
 MARGIN_WINDOW = 250       # sleeps per window (0.5 s at 500 Hz)
 MARGIN_RANK = 5           # the 5th largest oversleep of a window: its 98th percentile
-PR_SET_TIMERSLACK = 29
+PR_SET_TIMERSLACK, PR_GET_TIMERSLACK = 29, 30
 
 
 class WakeMargin:
@@ -43,6 +45,13 @@ class WakeMargin:
         self.margin_s = max_s          # until a first window says otherwise
         self._seen: list[float] = []
 
+    @classmethod
+    def for_period(cls, period_s: float) -> "WakeMargin":
+        """The margin of a loop of ``period_s`` between ticks: at most half a period (a
+        margin as long as the period would leave no sleep to learn from)."""
+        hi = min(MARGIN_MAX_S, 0.5 * period_s)
+        return cls(min_s=min(MARGIN_MIN_S, hi), max_s=hi)
+
     def woke(self, oversleep_s: float) -> float:
         """Record that a sleep woke ``oversleep_s`` after the time it asked for (a
         non-finite or negative value counts as 0); return the margin for the next one."""
@@ -58,12 +67,33 @@ class WakeMargin:
         return self.margin_s
 
 
-def tight_timer_slack(slack_ns: int = 1000) -> bool:
-    """Set this thread's timer slack (Linux ``PR_SET_TIMERSLACK``); False where that is
-    not available (the margin then learns the larger oversleeps)."""
+def _prctl():
+    import sys
+    if not sys.platform.startswith("linux"):
+        return None
     try:
         import ctypes
-        libc = ctypes.CDLL(None, use_errno=True)
-        return libc.prctl(PR_SET_TIMERSLACK, int(slack_ns), 0, 0, 0) == 0
-    except (OSError, AttributeError):
-        return False
+        return ctypes.CDLL(None, use_errno=True).prctl
+    except (OSError, AttributeError, TypeError):
+        return None
+
+
+def tight_timer_slack(slack_ns: int = 1000) -> int | None:
+    """Set this thread's timer slack (Linux ``PR_SET_TIMERSLACK``) and return the previous
+    one (ns); None where that is not available (the margin then learns the larger
+    oversleeps)."""
+    prctl = _prctl()
+    if prctl is None:
+        return None
+    before = prctl(PR_GET_TIMERSLACK, 0, 0, 0, 0)
+    if before < 0 or prctl(PR_SET_TIMERSLACK, int(slack_ns), 0, 0, 0) != 0:
+        return None
+    return before
+
+
+def restore_timer_slack(slack_ns: int | None) -> None:
+    """Put back the slack ``tight_timer_slack`` returned (nothing for None)."""
+    if slack_ns is not None:
+        prctl = _prctl()
+        if prctl is not None:
+            prctl(PR_SET_TIMERSLACK, int(slack_ns), 0, 0, 0)

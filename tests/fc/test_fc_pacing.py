@@ -1,13 +1,14 @@
 """fc.runtime.pacing: the spin margin learnt from the sleeps' oversleeps, and a paced
 loop that uses it (fewer spun microseconds, deadlines still met)."""
 import math
+import sys
 
 import pytest
 
 from fc.params import ParamStore
 from fc.runtime.flight_controller import FlightController
 from fc.runtime.loop import FlightLoop
-from fc.runtime.pacing import WakeMargin, tight_timer_slack
+from fc.runtime.pacing import WakeMargin, restore_timer_slack, tight_timer_slack
 from fcsim.inprocess_port import InProcessPlantPort
 from sitl import Plant
 from vehicle.airframe import THESIS_AIRFRAME
@@ -54,18 +55,32 @@ def test_margin_stays_within_its_bounds_and_ignores_nonsense():
         WakeMargin(rank=0)
 
 
-def test_timer_slack_is_set_on_linux():
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="PR_SET_TIMERSLACK is Linux's")
+def test_timer_slack_is_set_and_put_back_on_linux():
     import ctypes
     import threading
     libc = ctypes.CDLL(None)
     got = []
 
     def in_a_thread():                               # the slack is the thread's own
-        got.append((tight_timer_slack(), libc.prctl(30, 0, 0, 0, 0)))   # PR_GET_TIMERSLACK
+        before = libc.prctl(30, 0, 0, 0, 0)          # PR_GET_TIMERSLACK
+        prev = tight_timer_slack()
+        tight = libc.prctl(30, 0, 0, 0, 0)
+        restore_timer_slack(prev)
+        got.append((prev == before, tight, libc.prctl(30, 0, 0, 0, 0) == before))
     t = threading.Thread(target=in_a_thread)
     t.start()
     t.join()
-    assert got == [(True, 1000)]
+    assert got == [(True, 1000, True)]
+    restore_timer_slack(None)                        # nothing to put back: no-op
+
+
+def test_margin_for_a_short_period_is_at_most_half_of_it():
+    assert WakeMargin.for_period(0.002).max_s == 1e-3        # speedup 1 at 500 Hz
+    m = WakeMargin.for_period(0.001)                          # speedup 2
+    assert (m.min_s, m.max_s, m.margin_s) == (1e-4, 5e-4, 5e-4)
+    m = WakeMargin.for_period(0.0001)                         # speedup 20
+    assert m.min_s == m.max_s == 5e-5
 
 
 class FakeTime:
@@ -88,13 +103,15 @@ class FakeTime:
         self.t += d + (self.long_s if long else self.oversleep_s)
 
 
-def _paced_flight(monkeypatch, margin: WakeMargin, oversleep_s: float, **fake_kw):
+def _paced_flight(monkeypatch, margin: WakeMargin | None, oversleep_s: float, speedup=1,
+                  **fake_kw):
     import fc.runtime.loop as loop_mod
     fake = FakeTime(oversleep_s, **fake_kw)
     monkeypatch.setattr(loop_mod, "time", fake)
     fc = FlightController(ParamStore(), THESIS_AIRFRAME, PLUS, 500)
-    loop = FlightLoop(fc, InProcessPlantPort(Plant("rigid_body")), [], speedup=1)
-    loop.margin = margin
+    loop = FlightLoop(fc, InProcessPlantPort(Plant("rigid_body")), [], speedup=speedup)
+    if margin is not None:
+        loop.margin = margin
     timing = loop.run(1.0)
     return timing, loop, fake.reads
 
@@ -130,3 +147,15 @@ def test_a_rare_long_sleep_makes_its_tick_late_and_the_margin_stays_small(monkey
     late = [x for x in loop.meter._late if x > 5e-6]
     assert len(late) == 3         # the long sleeps after the first window: the 300th, 400th, 500th
     assert timing.period_mean_s == pytest.approx(0.002, rel=1e-3)
+
+
+def test_a_loop_at_speedup_2_still_sleeps_and_learns(monkeypatch):
+    """A 1 ms period: a 1 ms margin would never sleep (nothing to learn from, the whole
+    period spun); the loop's own margin is at most half a period, so it sleeps and
+    settles on the oversleeps (80 µs + the guard + the clock read)."""
+    import fc.runtime.loop as loop_mod
+    timing, loop, _ = _paced_flight(monkeypatch, None, 80e-6, speedup=2)
+    assert timing.ticks == 500
+    assert loop_mod.time.sleeps > 400                    # ~every tick slept
+    assert loop.margin.margin_s == pytest.approx(131e-6, abs=1e-6)
+    assert loop.meter.max_late_s < 5e-6

@@ -32,24 +32,41 @@ def test_a_tree_without_the_project_is_an_error_not_a_figure(tmp_path):
 def test_comparison_is_the_median_of_paired_ratios(monkeypatch):
     """The host's speed drifts between pairs: each pair's ratio cancels it. Best-of-each
     would say 0.95x here (190 against 200), each tree's median 0.98x; the pairs say the
-    trees are alike (ratios 0.98, 1.04, 0.95, 1.02: median 1.00)."""
+    trees are alike (ratios 0.98, 1.04, 0.95, 1.02: median 1.00). Which tree runs first
+    alternates; a lower-is-better row (4, seconds) takes base / this."""
     import types
     sys.path.insert(0, str(ROOT / "tools"))
     import bench_compare as bc
     from bench_common import Bench
 
-    runs = {"1b": iter([100, 98, 50, 52, 200, 190, 80, 81.6])}   # base, this, base, this ...
-    monkeypatch.setattr(bc, "ROWS", ("1b",))
-    monkeypatch.setattr(bc, "one", lambda tree, row, sim_s: next(runs[row]))
+    order = []
+    runs = {}
+
+    def one(tree, row, sim_s):
+        who = "this" if tree == bc.ROOT else "base"
+        order.append(who)
+        return next(runs[who])
+
+    monkeypatch.setattr(bc, "one", one)
     monkeypatch.setattr(bc, "subprocess", types.SimpleNamespace(
         run=lambda *a, **k: types.SimpleNamespace(stdout="abc1234\n")))
-    b = Bench(quick=True)
-    bc.bench_compare(b, "HEAD", 0.1, repeat=4)
-    r = b.rows["C1b"]
+
+    def compare(row, base, this):
+        runs.update(base=iter(base), this=iter(this))
+        order.clear()
+        monkeypatch.setattr(bc, "ROWS", (row,))
+        b = Bench(quick=True)
+        bc.bench_compare(b, "HEAD", 0.1, repeat=4)
+        return b.rows["C" + row]
+
+    r = compare("1b", [100, 50, 200, 80], [98, 52, 190, 81.6])
     assert r.result.startswith("1.00x as good (median of the ratios of 4 alternating pairs")
     assert "best run this tree 190, abc1234 200" in r.result
     assert r.status == "met"
-    runs["1b"] = iter([100, 80, 100, 90, 100, 96, 100, 99])   # a real regression: 0.93x
-    b = Bench(quick=True)
-    bc.bench_compare(b, "HEAD", 0.1, repeat=4)
-    assert b.rows["C1b"].status == "missed"
+    assert order == ["base", "this", "this", "base", "base", "this", "this", "base"]
+    r = compare("1b", [100] * 4, [80, 90, 96, 99])           # a real regression: 0.93x
+    assert r.status == "missed" and r.result.startswith("0.93x")
+    r = compare("4", [0.70, 0.80, 0.60, 0.90, 0.7, 0.7, 0.7, 0.7],   # seconds: lower is better
+                [0.63, 0.72, 0.54, 0.81, 0.63, 0.63, 0.63, 0.63])   # 10 % faster each pair
+    assert r.result.startswith("1.11x as good (median of the ratios of 8 alternating pairs")
+    assert "best run this tree 0.54, abc1234 0.6" in r.result and r.status == "met"

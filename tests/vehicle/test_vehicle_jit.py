@@ -78,7 +78,7 @@ def test_a_failing_child_among_several_is_reported_after_all_ended(tmp_path, mon
 
 def test_one_deadline_bounds_all_the_children_and_kills_those_left(tmp_path, monkeypatch):
     """timeout_s is for the whole compile, not for each child in turn: three children
-    that would sleep 30 s each are stopped about 1 s after the start, all of them."""
+    that would sleep 30 s each are stopped about 3 s after the start, all of them."""
     import os
     import time
 
@@ -87,11 +87,12 @@ def test_one_deadline_bounds_all_the_children_and_kills_those_left(tmp_path, mon
     monkeypatch.setattr(jit, "cache_dir", lambda: tmp_path)
     sleeper = "import os, time; open(%r + str(os.getpid()), 'w'); time.sleep(30)"
     t0 = time.monotonic()
-    with pytest.raises(RuntimeError, match="longer than 1 s"):
+    with pytest.raises(RuntimeError, match="longer than 3 s"):
         jit.compile_in_child(tuple(sleeper % str(tmp_path / "pid") for _ in range(3)),
-                             timeout_s=1.0)
-    assert time.monotonic() - t0 < 10                 # 90 s with a bound per child in turn
+                             timeout_s=3.0)
+    assert time.monotonic() - t0 < 20                 # 90 s with a bound per child in turn
     pids = [int(p.name[3:]) for p in tmp_path.glob("pid*")]
+    assert len(pids) == 3                             # all three had started
     for pid in pids:                                  # every child is gone (reaped)
         assert not os.path.exists(f"/proc/{pid}")
 
