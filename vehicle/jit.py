@@ -192,21 +192,29 @@ def compile_in_child(statements: str | tuple[str, ...], timeout_s: float = 900.0
         raise RuntimeError(failed)
 
 
+def linux_prctl():
+    """libc's ``prctl`` on Linux, else None (``ctypes.CDLL(None)`` itself raises TypeError
+    on Windows; macOS's libc has no prctl)."""
+    if not sys.platform.startswith("linux"):
+        return None
+    try:
+        import ctypes
+        return ctypes.CDLL(None, use_errno=True).prctl
+    except (OSError, AttributeError, TypeError):
+        return None
+
+
 def die_with_parent(parent_pid: int) -> None:
     """End this process when ``parent_pid`` (the process that started it) ends, however it
     ends: a compile child must not outlive an fc-sim or a plant stopped by its PID (it
     would compile on for seconds as an orphan). Linux: the kernel sends SIGKILL
     (``PR_SET_PDEATHSIG``); elsewhere a daemon thread looks at the parent every 0.2 s."""
     import signal
-    try:
-        import ctypes
-        libc = ctypes.CDLL(None, use_errno=True)
-        if libc.prctl(1, int(signal.SIGKILL), 0, 0, 0) == 0:    # PR_SET_PDEATHSIG
-            if os.getppid() != parent_pid:                    # it ended before the prctl
-                os._exit(1)
-            return
-    except (OSError, AttributeError):
-        pass
+    prctl = linux_prctl()
+    if prctl is not None and prctl(1, int(signal.SIGKILL), 0, 0, 0) == 0:   # PR_SET_PDEATHSIG
+        if os.getppid() != parent_pid:                    # it ended before the prctl
+            os._exit(1)
+        return
 
     def watch() -> None:
         import time

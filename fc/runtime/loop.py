@@ -149,10 +149,11 @@ class FlightLoop:
         self.links = links
         self.speedup = speedup
         self.on_tick = on_tick
-        self.meter = TimingMeter(fc.dt_s / speedup if speedup > 0 else fc.dt_s)
+        period_s = fc.dt_s / speedup if speedup > 0 else fc.dt_s
+        self.meter = TimingMeter(period_s)
         # the loop learns the margin only from its sleeps: at most half a period, so that
         # it still sleeps (and learns) when the period is 1 ms or less (speedup >= 2)
-        self.margin = WakeMargin.for_period(fc.dt_s / speedup if speedup > 0 else fc.dt_s)
+        self.margin = WakeMargin.for_period(period_s)
         self.plant_ok = True
         self.stop_requested = False
         self._tick_count = 0
@@ -274,8 +275,9 @@ class FlightLoop:
                 frame_box[0] = next_frame[0]
         clock = time.perf_counter
         meter = self.meter
-        slack_before = tight_timer_slack() if paced else None
+        slack_before = None
         if paced:
+            slack_before = tight_timer_slack()
             woke = self.margin.woke
             margin_s = self.margin.margin_s
         t0 = clock()

@@ -20,6 +20,8 @@ meanwhile inherit the tight one). Elsewhere both do nothing.
 """
 from __future__ import annotations
 
+from vehicle.jit import linux_prctl
+
 MARGIN_MAX_S = 0.001      # never spin longer than this (the former fixed margin)
 MARGIN_MIN_S = 0.0001
 MARGIN_GUARD_S = 0.00005  # added to the window's oversleep quantile
@@ -67,22 +69,11 @@ class WakeMargin:
         return self.margin_s
 
 
-def _prctl():
-    import sys
-    if not sys.platform.startswith("linux"):
-        return None
-    try:
-        import ctypes
-        return ctypes.CDLL(None, use_errno=True).prctl
-    except (OSError, AttributeError, TypeError):
-        return None
-
-
 def tight_timer_slack(slack_ns: int = 1000) -> int | None:
     """Set this thread's timer slack (Linux ``PR_SET_TIMERSLACK``) and return the previous
     one (ns); None where that is not available (the margin then learns the larger
     oversleeps)."""
-    prctl = _prctl()
+    prctl = linux_prctl()
     if prctl is None:
         return None
     before = prctl(PR_GET_TIMERSLACK, 0, 0, 0, 0)
@@ -94,6 +85,6 @@ def tight_timer_slack(slack_ns: int = 1000) -> int | None:
 def restore_timer_slack(slack_ns: int | None) -> None:
     """Put back the slack ``tight_timer_slack`` returned (nothing for None)."""
     if slack_ns is not None:
-        prctl = _prctl()
+        prctl = linux_prctl()
         if prctl is not None:
             prctl(PR_SET_TIMERSLACK, int(slack_ns), 0, 0, 0)
