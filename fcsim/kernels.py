@@ -13,13 +13,65 @@ import time
 from fc.backend import numba_available
 
 
+def _fc_exports():
+    from fc.runtime.kernels import aot_exports
+    return aot_exports()
+
+
+def _plant_exports():
+    from sitl.plant import aot_exports
+    return aot_exports()
+
+
+#: the modules built ahead of time (vehicle.aot): fc-sim's three entry points, its plant's
+AOT_MODULES = {"fc_kernels": _fc_exports, "plant_kernel": _plant_exports}
+#: a child's statement that builds one of them (build_aot)
+AOT_CHILD = "import fcsim.kernels as _k; _k.build_aot(({name!r},), wait={wait})"
+
+
+def build_aot(names: tuple[str, ...] | None = None, wait: bool = True) -> tuple[str, ...]:
+    """Build the missing modules of AOT_MODULES (``names``: those) in this process, under
+    the folder's lock (``vehicle.aot.build_locked``); the names built."""
+    from vehicle import aot
+    return aot.build_locked(AOT_MODULES, names, wait)
+
+
+def build_aot_in_children() -> tuple[str, ...]:
+    """Build the missing modules, one child each, at once (``vehicle.jit.compile_in_child``);
+    the names that were missing. RuntimeError if a build fails (no C compiler: then the
+    JIT path flies, as before)."""
+    from vehicle import aot
+    from vehicle.jit import compile_in_child
+    names = aot.missing(tuple(AOT_MODULES)) if aot.enabled() else ()
+    if names:
+        compile_in_child(tuple(AOT_CHILD.format(name=n, wait=True) for n in names))
+    return names
+
+
+def build_aot_in_background():
+    """fc-sim, paced, with its JIT kernels flying: one child at the lowest priority builds
+    the missing modules for the next start (``vehicle.aot.build_in_background``); the
+    child (Popen) or None."""
+    from vehicle import aot
+    names = tuple(AOT_MODULES)
+    return aot.build_in_background(
+        "import fcsim.kernels as _k; _k.build_aot(wait=False)\n", names)
+
+
 def warm_up() -> dict[str, float]:
-    """Compile or load every kernel; seconds per kernel group ({} without numba)."""
+    """Compile or load every kernel, and build the modules of AOT_MODULES ahead of time;
+    seconds per kernel group ({} without numba)."""
     if not numba_available():
         return {}
     out: dict[str, float] = {}
     t = time.perf_counter()
-    from fc.runtime.flight_controller import load_kernels
+    try:
+        if build_aot_in_children():
+            out["ahead-of-time modules (vehicle.aot, built)"] = time.perf_counter() - t
+    except (OSError, RuntimeError) as exc:
+        print(f"fcsim: no ahead-of-time modules ({exc}); the JIT path flies", flush=True)
+    t = time.perf_counter()
+    from fc.runtime.kernels import load_kernels
     load_kernels()
     out["control laws (fc.laws.tick, compiled)"] = time.perf_counter() - t
 

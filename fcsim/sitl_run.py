@@ -7,7 +7,8 @@ import time
 
 import click
 
-from fc.runtime.flight_controller import KERNEL_ENTRIES, FlightController
+from fc.runtime.flight_controller import FlightController
+from fc.runtime.kernels import AOT_MODULE, KERNEL_ENTRIES
 from fc.runtime.loop import FlightLoop
 from fc.params import ParamStore
 from fc.runtime.plant_port import PlantLostError, UdpPlantPort
@@ -16,6 +17,7 @@ from fcsim.startup import Ground, PlantStart
 from sitl import process as plant_process
 from vehicle.airframe import Airframe
 from vehicle.geometry import frame_by_name
+from vehicle import aot
 from vehicle.jit import kernel_cache_warm
 
 __version__ = (0, 1, 0)
@@ -73,7 +75,19 @@ def run_sitl(store: ParamStore, airframe: Airframe, plant: str, frame: str, rate
     bin_dir: the DataFlash logs' folder (``dataflash.logger.FlightLogger``; None: none);
     the bridge serves them to ground stations (LOG_REQUEST_LIST, ...).
     """
+    builder: list = []       # the child that builds the modules ahead of time, if any
+
+    def build_ahead() -> None:
+        # paced, the CPU is mostly idle: build what the next start loads in a millisecond
+        # (vehicle.aot) instead of importing numba. Not at speedup 0: the loop wants it all
+        if speedup > 0 and fc_backend == "numba":
+            from fcsim.kernels import build_aot_in_background
+            child = build_aot_in_background()
+            if child is not None:
+                builder.append(child)
+
     def compiled(seconds: float) -> None:
+        build_ahead()
         # only a compile says so: a load from the cache that was slow (a busy machine) is
         # not "the first run after an install", and must not print before the banner
         if cold:
@@ -90,7 +104,8 @@ def run_sitl(store: ParamStore, airframe: Airframe, plant: str, frame: str, rate
     # and so for the plant (pinned to one CPU with a spinning link, a plant still loading
     # halved the lockstep rate: docs/benchmarks.md, 2026-12-17)
     defer = speedup > 0
-    cold = fc_backend == "numba" and not kernel_cache_warm(KERNEL_ENTRIES)
+    cold = (fc_backend == "numba" and aot.load(AOT_MODULE) is None
+            and not kernel_cache_warm(KERNEL_ENTRIES))
     fc_started = time.perf_counter()
     # a plant process of our own that flies the compiled kernel: its compile is reported too
     own_compiled_plant = (plant_start.plant_addr is None and plant == "rigid_body"
@@ -101,6 +116,8 @@ def run_sitl(store: ParamStore, airframe: Airframe, plant: str, frame: str, rate
     try:
         fc = FlightController(store, airframe, frame_by_name(frame), rate_hz,
                               backend=fc_backend, defer_compile=True, on_compiled=compiled)
+        if fc.kernels == "aot":      # the plant's module may still be missing
+            build_ahead()
         if param_storage is not None:
             fc.commander.on_param_saved = param_storage.record
         logger = None
@@ -162,7 +179,8 @@ def run_sitl(store: ParamStore, airframe: Airframe, plant: str, frame: str, rate
         click.echo(f"fc-sim: {plant} plant {where}"
                    f"{f' (pid {proc.pid})' if proc else ''}, {rate_hz:g} Hz, speedup "
                    f"{speedup:g}, MAVLink on {gcs_where}{pinned}; backends: laws {fc.backend}, "
-                   f"plant {plant_backend if plant == 'rigid_body' else 'python'}; "
+                   f"plant {plant_backend if plant == 'rigid_body' else 'python'}"
+                   f"{' (laws built ahead of time)' if fc.kernels == 'aot' else ''}; "
                    + (airframe_banner(airframe, plant_airframe or airframe, plant_airframe_file)
                       if proc is not None else f"controller airframe mass {airframe.mass_kg:g} "
                       "kg (the plant at the address flies its own)"), err=True)
@@ -192,6 +210,10 @@ def run_sitl(store: ParamStore, airframe: Airframe, plant: str, frame: str, rate
         ground.close()              # the flight log
         if proc is not None:
             plant_process.stop(proc)
+        for child in builder:       # a build not finished is done again at the next start
+            if child.poll() is None:
+                child.kill()
+            child.wait()
     if timing is not None:
         s = fc.last_sample
         click.echo(

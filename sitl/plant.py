@@ -44,6 +44,7 @@ from typing import Sequence
 
 import numpy as np
 
+from vehicle import aot
 from vehicle.airframe import THESIS_AIRFRAME, Airframe
 from vehicle.geometry import PLUS, FrameGeometry
 from vehicle.jit import background_loader, compiled, entry_point, numba_importable
@@ -64,6 +65,7 @@ from sitl.uncertainty import Uncertainty
 #: deferred load compiles it on a cold cache: ``load_kernel`` in a child interpreter
 #: (vehicle.jit.background_loader)
 KERNEL_ENTRIES = ("plant_kernel.plant_tick",)
+AOT_MODULE = "plant_kernel"       # the same kernel built ahead of time (vehicle.aot)
 COMPILE_IN_CHILD = "from sitl.plant import load_kernel; load_kernel()"
 MODELS = ("rigid_body", "thesis")
 BACKENDS = ("auto", "python", "numba")
@@ -138,6 +140,7 @@ class Plant(PlantReadout, WorldInputs):
         self._lo, self._hi = airframe.omega_min_rad_s, airframe.omega_max_rad_s
         self._rigid = model == "rigid_body"
         self._numba = False
+        self.kernel = "python"     # what it steps on: "python", or numba's "jit" or "aot"
         if self._rigid:
             if not uncertainty.is_zero:
                 raise ValueError("uncertainty terms belong to the thesis model, not the rigid body")
@@ -145,13 +148,20 @@ class Plant(PlantReadout, WorldInputs):
             packed = K.pack_params(self.params, ground=True, ideal_actuator=self.ideal_actuator,
                                    substeps=substeps, battery=battery, sensors=sensors)
             self.backend = resolve_backend(backend)
-            self._numba = self.backend == "numba" and not defer_compile
-            if self.backend == "numba" and defer_compile:   # Python until the kernel is loaded
+            aot_tick = None
+            if self.backend == "numba":   # built ahead of time: loaded at once, no deferral
+                module = aot.load(AOT_MODULE)
+                aot_tick = module.plant_tick if module is not None else None
+            self.kernel = "python" if self.backend == "python" else (
+                "aot" if aot_tick is not None else "jit")
+            self._numba = self.backend == "numba" and (not defer_compile or aot_tick is not None)
+            if self.backend == "numba" and defer_compile and aot_tick is None:
+                # Python until the kernel is loaded
                 self._loader = background_loader(lambda: self._load_compiled(packed),
                                                  "plant-kernel", COMPILE_IN_CHILD,
                                                  KERNEL_ENTRIES)
             if self._numba:
-                self._tick = compiled(K.plant_tick)
+                self._tick = aot_tick if aot_tick is not None else compiled(K.plant_tick)
                 self._jit_params = packed
                 self._w = np.zeros(K.W_SIZE)
                 self._wire = state_template()
@@ -169,8 +179,8 @@ class Plant(PlantReadout, WorldInputs):
         self._battery = (Battery(battery, airframe.kd_nm_s2_rad2, airframe.rotor_kd_scale)
                          if battery is not None else None)
         self.reset(initial if initial is not None else VehicleState(time_s=0.0))
-        if self._numba:     # reset's call loaded the kernel: its entry, without dispatch
-            self._tick = self._entry(self._tick)
+        if self._numba and aot_tick is None:   # reset's call loaded the JIT kernel: its
+            self._tick = self._entry(self._tick)  # entry, without dispatch
         if getattr(self, "_loader", None) is not None:
             self._loader.start()
 
@@ -319,8 +329,20 @@ class Plant(PlantReadout, WorldInputs):
 
 def load_kernel() -> None:
     """Compile, or load from numba's cache, the kernel a numba Plant steps on
-    (KERNEL_ENTRIES): what fcsim.kernels.warm_up and a first run's child compile do."""
-    Plant("rigid_body", backend="numba").advance((0.0, 0.0, 0.0, 0.0), 0.002)
+    (KERNEL_ENTRIES): what fcsim.kernels.warm_up and a first run's child compile do (the
+    JIT path: not the module built ahead of time, ``vehicle.aot``)."""
+    with aot.jit_only():
+        Plant("rigid_body", backend="numba").advance((0.0, 0.0, 0.0, 0.0), 0.002)
+
+
+def aot_exports() -> list[tuple[str, object, tuple]]:
+    """The ahead-of-time module AOT_MODULE (``vehicle.aot.build``): ``plant_tick`` with the
+    argument types the JIT path flies (the observation a view into the STATE frame)."""
+    wire = state_template()
+    obs = np.frombuffer(wire, np.float64, STATE_VALUE_COUNT, STATE_VALUES_OFFSET)
+    packed = K.pack_params(rigid_body.RigidBodyParams(THESIS_AIRFRAME, PLUS), ground=True)
+    return [("plant_tick", K.plant_tick, (np.zeros(K.W_SIZE), obs, packed, -1.0, 0.0, 0.0,
+                                          0.0, 0.0))]
 
 
 _isfinite = math.isfinite

@@ -24,3 +24,15 @@ def pytest_sessionstart(session):
         return
     from fcsim.kernels import warm_up
     warm_up()
+
+
+import pytest  # noqa: E402
+
+
+@pytest.fixture
+def jit_path():
+    """The numba backend on numba's JIT in this test, not on the modules built ahead of
+    time (vehicle.aot): the deferred load, the dispatcher's entry points."""
+    from vehicle import aot
+    with aot.jit_only():
+        yield

@@ -153,11 +153,8 @@ def compile_in_child(statements: str | tuple[str, ...], timeout_s: float = 900.0
     import time
     if isinstance(statements, str):
         statements = (statements,)
-    env = dict(os.environ)
-    env["PYTHONPATH"] = os.pathsep.join(p for p in sys.path if p)
-    prologue = (f"import pathlib, vehicle.jit as _j; _j._cache_dir = "
-                f"pathlib.Path({str(cache_dir())!r})\n"                  # this cache folder
-                f"_j.lowest_priority(); _j.die_with_parent({os.getpid()})\n")
+    env = child_env()
+    prologue = child_prologue()
     deadline = time.monotonic() + timeout_s          # one bound for all of them
     children = []
     failed = None
@@ -190,6 +187,22 @@ def compile_in_child(statements: str | tuple[str, ...], timeout_s: float = 900.0
             out.close()
     if failed is not None:
         raise RuntimeError(failed)
+
+
+def child_env() -> dict:
+    """This process's environment with its import path, for a child interpreter."""
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join(p for p in sys.path if p)
+    return env
+
+
+def child_prologue() -> str:
+    """The first lines of a child's program that builds kernels: this cache folder, the
+    lowest priority (``lowest_priority``), and an end with this process
+    (``die_with_parent``)."""
+    return (f"import pathlib, vehicle.jit as _j; _j._cache_dir = "
+            f"pathlib.Path({str(cache_dir())!r})\n"
+            f"_j.lowest_priority(); _j.die_with_parent({os.getpid()})\n")
 
 
 def linux_prctl():

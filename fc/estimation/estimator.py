@@ -92,12 +92,21 @@ class Estimator:
         self._wind_t = -1.0
 
     # ------------------------------------------------------------------ backends
-    def load_compiled(self) -> None:
+    def example_call(self) -> tuple:
+        """Arguments of a tick on a fresh work array, of the types a flying tick passes
+        (what the JIT path is warmed with, the ahead-of-time signature)."""
+        return (np.array(ekf.new_work()), np.array(self._q), (0.0,) * N_SENSORS, 0.0)
+
+    def load_compiled(self, tick=None) -> None:
         """Compile (or load) the tick for a tuple of readings and take its entry point
-        (no per-call dispatch: ``vehicle.jit.entry_point``)."""
+        (no per-call dispatch: ``vehicle.jit.entry_point``); ``tick``: the tick built ahead
+        of time (``vehicle.aot``), taken as it is."""
+        if tick is not None:
+            self._compiled = tick
+            return
         from vehicle.jit import compiled, entry_point
         tick = compiled(ekf.ekf_tick)
-        args = (np.array(ekf.new_work()), np.array(self._q), (0.0,) * N_SENSORS, 0.0)
+        args = self.example_call()
         tick(*args)
         self._compiled = entry_point(tick, args)
 
@@ -130,9 +139,16 @@ class Estimator:
         t = sample.time_s
         # finite: one sum on the common path, exact when it overflows
         if _isfinite(sum(raw)) or all(map(_isfinite, raw)):
+            # the compiled entries want a tuple of N_SENSORS floats: numba's JIT raises
+            # TypeError for anything else, the module built ahead of time does not check
+            # (vehicle.aot), so any other sequence is made one here, for both
+            if type(raw) is not tuple or len(raw) != N_SENSORS:
+                raw = tuple(map(float, raw))
+                if len(raw) != N_SENSORS:
+                    raise TypeError(f"{len(raw)} sensor readings, not {N_SENSORS}")
             try:
                 o = self._tick(e, self._q, raw, t)
-            except TypeError:        # the compiled entry wants N_SENSORS floats: ints, a list
+            except TypeError:        # ints among the readings, for the JIT's entry
                 o = self._tick(e, self._q, tuple(map(float, raw)), float(t))
             self._out = o
             self.ran = True

@@ -28,25 +28,17 @@ from fc.laws import tick as laws
 from fc.laws.controller import FlightMemory
 from fc.laws.layout import P_MASS, S_ALT, S_PITCH, S_ROLL
 from fc.params import ParamStore, controller_gains
+from fc.runtime.kernels import AOT_MODULE, COMPILE_IN_CHILD, KERNEL_ENTRIES, compiled_laws
 from fc.runtime.law_readout import MEM_ARRAYS, MEM_IDLE, MEM_NONE, LawReadout
 from fc.status import FlightStatus, LoopTiming, SystemStatus
 from mixer import Mixer
 from mixer.kernel import M_F_MIN, M_L, M_W_MIN
 from mixer.mix import limits_code
-from vehicle.airframe import THESIS_AIRFRAME, Airframe
+from vehicle.airframe import Airframe
 from vehicle.geometry import PLUS, FrameGeometry
-from vehicle.jit import background_loader, entry_point
+from vehicle import aot
+from vehicle.jit import background_loader
 from vehicle.types import ControlOutput, MotorCommand, NO_LIMITS, SensorSample, Vec4, ZERO3
-
-#: the compiled kernels a FlightController flies on (numba's cache index names)
-KERNEL_ENTRIES = ("tick.fly_position", "tick.fly_attitude", "ekf.ekf_tick")
-#: how a deferred load compiles them on a cold cache: the laws and the filter in two child
-#: interpreters at once (vehicle.jit.background_loader; about 6 s of CPU each, the plant's
-#: child beside them 8.5 s: on 3 free cores a first run's compile is done in ~9 s)
-COMPILE_IN_CHILD = (
-    "from fc.runtime.flight_controller import load_law_kernels; load_law_kernels()",
-    "from fc.runtime.flight_controller import load_estimator_kernel; load_estimator_kernel()")
-
 
 _isfinite = math.isfinite
 _tuple_new = tuple.__new__   # ControlFeedback from a tuple, without NamedTuple's __new__ (per tick)
@@ -106,9 +98,16 @@ class FlightController(LawReadout):
         self._compiled = None          # (fly_position, fly_attitude) loaded, not yet flying
         self.compiled_after_s: float | None = None   # seconds the deferred load took
         self._on_compiled = on_compiled
+        self.kernels = "python"        # what the ticks fly on: "python", "jit" or "aot"
         if self.backend == "numba":
             self._load_t0 = time.perf_counter()     # compiled_after_s counts a child's compile
-            if defer_compile:
+            aot_module = aot.load(AOT_MODULE)
+            if aot_module is not None:   # built ahead of time: loaded in a millisecond
+                self._compiled = (aot_module.fly_position, aot_module.fly_attitude)
+                self.estimator.load_compiled(aot_module.ekf_tick)
+                self.kernels, self.compiled_after_s = "aot", time.perf_counter() - self._load_t0
+                self._use_compiled()
+            elif defer_compile:
                 self._loader = background_loader(self._load_compiled, "fc-kernels",
                                                  COMPILE_IN_CHILD, KERNEL_ENTRIES)
                 self._loader.start()
@@ -126,12 +125,13 @@ class FlightController(LawReadout):
 
     def _load_compiled(self) -> None:
         """Compile the laws' two entry points and the filter's, or load them from numba's
-        cache (``_compiled_laws``, ``Estimator.load_compiled``); the switch to them happens
+        cache (``fc.runtime.kernels``); the switch to them happens
         between two ticks (``_use_compiled``)."""
         t0 = self._load_t0
-        entries = _compiled_laws(self._params_arr, self._mixer_arr)
+        entries = compiled_laws(self._params_arr, self._mixer_arr)
         self.estimator.load_compiled()
         self._compiled = entries
+        self.kernels = "jit"
         self.compiled_after_s = time.perf_counter() - t0
         if self._on_compiled is not None:
             self._on_compiled(self.compiled_after_s)
@@ -346,43 +346,3 @@ class FlightController(LawReadout):
             failsafe=",".join(name for name, on in (("gcs", c.failsafe.gcs_lost),
                                                      ("battery", c.failsafe.batt_low),
                                                      ("fence", c.failsafe.fence_breached)) if on))
-
-
-def _compiled_laws(params_arr, mixer_arr) -> tuple:
-    """The compiled entries of ``fly_position`` and ``fly_attitude`` for float64 arrays of
-    these parameters and mixer (``vehicle.jit.entry_point``: no per-call dispatch), each
-    compiled or loaded from numba's cache and flown once on a scratch state (the first call
-    is what loads it)."""
-    from vehicle.jit import compiled
-    fly_position = compiled(laws.fly_position)
-    fly_attitude = compiled(laws.fly_attitude)
-    S = laws.new_state()
-    P = np.array(params_arr)
-    M = np.array(mixer_arr)
-    laws.init_state(S, 1.0, 0.0, 0.0, 0.0)
-    args_p = (S, P, M, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
-              True, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, False, 0.0, 5.0, 1.0, 0)
-    args_a = (S, P, M, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
-              0.0, 0.0, 0.0, False, 0.0, True, 0.5, 0)
-    fly_position(*args_p)
-    fly_attitude(*args_a)
-    return entry_point(fly_position, args_p), entry_point(fly_attitude, args_a)
-
-
-def load_kernels() -> None:
-    """Compile, or load from numba's cache, the kernels a numba FlightController flies on
-    (KERNEL_ENTRIES): what fcsim.kernels.warm_up does."""
-    FlightController(ParamStore(), THESIS_AIRFRAME, backend="numba")
-
-
-def load_law_kernels() -> None:
-    """The laws' two kernels of ``load_kernels`` alone: one of a first run's two compiles in
-    a child (COMPILE_IN_CHILD), beside the filter's."""
-    fc = FlightController(ParamStore(), THESIS_AIRFRAME, backend="python")
-    _compiled_laws(fc._params_arr, fc._mixer_arr)
-
-
-def load_estimator_kernel() -> None:
-    """The filter's kernel of ``load_kernels`` alone (``fc.estimation.ekf.ekf_tick``): the
-    other compile in a child of a first run."""
-    Estimator(ParamStore(), THESIS_AIRFRAME.gravity_m_s2).load_compiled()

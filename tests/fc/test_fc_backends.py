@@ -404,7 +404,7 @@ def test_flying_tick_calls_the_compiled_entry_and_int_arguments_fly_as_floats():
 
 
 @needs_numba
-def test_deferred_compile_switches_between_ticks_and_the_flight_is_the_same(monkeypatch):
+def test_deferred_compile_switches_between_ticks_and_the_flight_is_the_same(monkeypatch, jit_path):
     """fc-sim's start: fly on the python path while a thread loads the compiled kernels,
     switch between two ticks (here: forced to happen mid-climb). Every motor command and
     the memory equal a python FlightController's, before and after the switch."""

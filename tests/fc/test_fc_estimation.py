@@ -151,15 +151,62 @@ def test_a_non_finite_reading_is_not_used_and_the_estimate_holds():
     assert est._e[E_T] == 499 * DT                       # the bad tick was skipped
 
 
-def test_the_compiled_kernel_gives_the_same_bits():
+@pytest.mark.parametrize("kind", ["jit", "aot"])
+def test_the_compiled_kernel_gives_the_same_bits(kind):
+    """numba's JIT and the module built ahead of time (vehicle.aot), the same bits."""
     pytest.importorskip("numba")
-    from vehicle.jit import compiled
-    tick = compiled(ekf.ekf_tick)
+    if kind == "jit":
+        from vehicle.jit import compiled
+        tick = compiled(ekf.ekf_tick)
+    else:
+        from aot_support import require_aot
+        from fc.runtime.kernels import AOT_MODULE
+        from vehicle import aot
+        module = aot.load(AOT_MODULE)
+        require_aot("aot" if module is not None else "jit")
+        tick = module.ekf_tick
     py, q = run(4.0, euler=(0.1, 0.05, 0.8), gyro_bias=(0.002, 0.0, -0.001))
     e = np.array(ekf.new_work())
     qa = np.array(q)
+    # the readings as the estimator passes them: a tuple (the module's one signature)
     for k in range(1, 2001):
         t = k * DT
-        tick(e, qa, np.array(reading(t, euler=(0.1, 0.05, 0.8), gyro_bias=(0.002, 0.0, -0.001))),
+        tick(e, qa, tuple(reading(t, euler=(0.1, 0.05, 0.8), gyro_bias=(0.002, 0.0, -0.001))),
              t)
     assert e.tolist() == py
+
+
+@pytest.mark.parametrize("kind", ["python", "jit", "aot"])
+def test_readings_as_a_list_or_an_array_fly_as_the_tuple(kind):
+    """The estimator takes its readings as any sequence of N_SENSORS numbers on every
+    backend (the module built ahead of time would crash on anything but a tuple: the
+    estimator makes one); a wrong count is a TypeError, not a crash."""
+    from vehicle import aot
+    if kind != "python":
+        pytest.importorskip("numba")
+
+    def make():
+        est = Estimator(ParamStore(), G)
+        if kind == "jit":
+            with aot.jit_only():
+                est.load_compiled()
+        elif kind == "aot":
+            from aot_support import require_aot
+            from fc.runtime.kernels import AOT_MODULE
+            module = aot.load(AOT_MODULE)
+            require_aot("aot" if module is not None else "jit")
+            est.load_compiled(module.ekf_tick)
+        est.use_compiled()
+        return est
+    outs = []
+    for as_type in (tuple, list, np.array):
+        est = make()
+        for k in range(1, 300):
+            out = est.update(SensorSample(k * DT, (0.0,) * 3, (0.0,) * 3, (0.0,) * 3,
+                                          (0.0,) * 3, sensors=as_type(reading(k * DT))))
+        outs.append([float(v).hex() for v in (*out.pos_ned_m, *out.vel_ned_m_s, *out.euler_rad,
+                                               *out.gyro_b_rad_s, *out.accel_b_m_s2)])
+    assert outs[0] == outs[1] == outs[2]
+    with pytest.raises(TypeError, match="sensor readings"):
+        est.update(SensorSample(1.0, (0.0,) * 3, (0.0,) * 3, (0.0,) * 3, (0.0,) * 3,
+                                sensors=tuple(reading(1.0))[:-1]))

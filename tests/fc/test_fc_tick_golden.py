@@ -11,16 +11,20 @@ and paste the new values, after checking the flights are still right.
 
 The scenarios the compiled control laws cover (``FlightController`` and
 ``position_tick``) run on both backends, "python" and "numba" (the same functions compiled),
-against the *same* digests: the numba backend is bit-identical. The numba variant is
-skipped only when numba is not importable.
+against the *same* digests: the numba backend is bit-identical. The flight controller's
+scenarios fly numba's two forms, its JIT and the module built ahead of time
+(``vehicle.aot``). The numba variants are skipped only when numba is not importable (the
+ahead-of-time one also without a C compiler, which pycc needs).
 """
 from __future__ import annotations
 
 import hashlib
+import shutil
 
 import pytest
 
 from fc.backend import numba_available
+from vehicle import aot
 from fc.commands import (Arm, AttitudeTarget, FlightMode, GuidedTarget, LoadMission,
                          ManualControl, SetMode, Takeoff)
 from fc.runtime.flight_controller import FlightController
@@ -61,12 +65,36 @@ BACKENDS = [
     pytest.param("numba", marks=pytest.mark.skipif(not numba_available(),
                                                    reason="numba is not installed")),
 ]
+# the flight controller's compiled kernels come from numba's JIT or from the module built
+# ahead of time (vehicle.aot, built by the session's warm-up): both against the digests
+FC_BACKENDS = [
+    "python",
+    pytest.param("numba-jit", marks=pytest.mark.skipif(not numba_available(),
+                                                       reason="numba is not installed")),
+    pytest.param("numba-aot", marks=pytest.mark.skipif(not numba_available(),
+                                                       reason="numba is not installed")),
+]
+
+
+def _controller(backend: str) -> FlightController:
+    """A FlightController on ``backend``: "python", "numba-jit" or "numba-aot"."""
+    if backend == "python":
+        return FlightController(truth_params(), THESIS_AIRFRAME, backend="python")
+    if backend == "numba-jit":
+        with aot.jit_only():
+            fc = FlightController(truth_params(), THESIS_AIRFRAME, backend="numba")
+        assert fc.kernels == "jit"
+        return fc
+    fc = FlightController(truth_params(), THESIS_AIRFRAME, backend="numba")
+    if fc.kernels != "aot" and shutil.which("cc") is None:
+        pytest.skip("no C compiler: no module built ahead of time")
+    assert fc.kernels == "aot", "the session's warm-up did not build the module"
+    return fc
 
 
 def _fly_fc(commands, duration_s: float, every=(), backend: str = "python") -> str:
     """Fly FlightController through FlightLoop(speedup=0); digest of every tick and the end."""
-    fc = FlightController(truth_params(), THESIS_AIRFRAME, backend=backend)
-    assert fc.backend == backend
+    fc = _controller(backend)
     port = InProcessPlantPort(Plant("rigid_body"),
                               SensorNoise(0.01, 0.01, 0.001, 0.002, 0.02), seed=7)
     scen = ScenarioLink([TimedCommand(t, c) for t, c in commands], fc.commander.handle)
@@ -161,12 +189,12 @@ DIGESTS = {
 }
 
 
-@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("backend", FC_BACKENDS)
 def test_fc_modes_golden(backend):
     assert digest_fc_modes(backend) == GOLDEN["fc_modes"]
 
 
-@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("backend", FC_BACKENDS)
 def test_fc_attitude_modes_golden(backend):
     assert digest_fc_attitude_modes(backend) == GOLDEN["fc_attitude_modes"]
 

@@ -1,5 +1,6 @@
 """Helpers for tests that start fc-sim as a real process and talk MAVLink to it over 127.0.0.1."""
 import os
+from pathlib import Path
 import re
 import signal
 import subprocess
@@ -85,6 +86,22 @@ def sitl_factory():
     yield start
     for s in started:
         s.stop()
+
+
+def child_pids(pid: int) -> list[int]:
+    """The children of process ``pid`` (every thread's, /proc)."""
+    out = []
+    for task in Path(f"/proc/{pid}/task").iterdir():
+        out += [int(c) for c in (task / "children").read_text().split()]
+    return out
+
+
+def cmdline(pid: int) -> str:
+    """Process ``pid``'s command line, "" once it is gone (and reaped)."""
+    try:
+        return Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode()
+    except (FileNotFoundError, ProcessLookupError):
+        return ""
 
 
 def client(port: int) -> "mavutil.mavfile":

@@ -2,7 +2,9 @@
 import os
 import time
 
-from conftest import client, free_udp_port, mavutil
+import shutil
+
+from conftest import child_pids, client, cmdline, free_udp_port, mavutil
 
 MAV = mavutil.mavlink
 
@@ -13,7 +15,7 @@ def test_first_run_flies_at_once_and_compiles_beside_it(tmp_path, sitl_factory):
     then it says the compiled laws took over and the plant's kernel is compiled too; the
     cache holds every kernel afterwards."""
     import vehicle.jit as jit
-    from fc.runtime.flight_controller import KERNEL_ENTRIES
+    from fc.runtime.kernels import KERNEL_ENTRIES
     from sitl.plant import KERNEL_ENTRIES as PLANT_ENTRIES
     port = free_udp_port()
     env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "numba"))
@@ -31,8 +33,12 @@ def test_first_run_flies_at_once_and_compiles_beside_it(tmp_path, sitl_factory):
         while line not in sitl.stderr_so_far():     # flying (answering) all along
             assert time.monotonic() - t0 < 300, sitl.stderr_so_far()
             assert m.recv_match(type="HEARTBEAT", blocking=True, timeout=2.0) is not None
+    # the JIT flies: a child builds the modules for the next start ahead of time (vehicle.aot)
+    builders = [c for c in child_pids(sitl.proc.pid) if "build_aot" in cmdline(c)]
     err = sitl.stop()
     assert sitl.proc.returncode == 0, err
+    if shutil.which("cc") or shutil.which("gcc"):          # pycc needs a C compiler
+        assert len(builders) == 1 and cmdline(builders[0]) == ""   # stopped with fc-sim
     folder = next((tmp_path / "numba").iterdir())          # the kernels' hashed folder
     jit_dir = jit._cache_dir
     try:

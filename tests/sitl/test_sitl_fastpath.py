@@ -398,7 +398,7 @@ def test_fc_golden_flight_with_the_numba_plant(monkeypatch):
 
 
 @pytest.mark.skipif(importlib.util.find_spec("numba") is None, reason="numba is not installed")
-def test_deferred_compile_plant_switches_between_steps_bit_identically(monkeypatch):
+def test_deferred_compile_plant_switches_between_steps_bit_identically(monkeypatch, jit_path):
     """The plant server's start: step on the python path while a thread loads the compiled
     kernel, then switch between two steps (forced here after step 300). Every STATE
     datagram equals the python plant's, before and after the switch."""

@@ -10,6 +10,9 @@ import pytest
 
 pytest.importorskip("numba")
 
+from aot_support import KINDS, require_aot  # noqa: E402
+from vehicle import aot  # noqa: E402
+
 import numpy as np  # noqa: E402
 
 from fc.runtime.plant_port import UdpPlantPort  # noqa: E402
@@ -70,10 +73,19 @@ def test_backend_selection():
         Plant(backend="fortran")
 
 
+@pytest.mark.parametrize("kind", KINDS)
 @pytest.mark.parametrize("kw", CONFIGS, ids=["default", "sub3", "ideal", "x-sub2", "airborne"])
-def test_compiled_and_interpreted_agree_over_5s_manoeuvre(kw):
+def test_compiled_and_interpreted_agree_over_5s_manoeuvre(kw, kind):
+    """Both compiled forms: numba's JIT and the module built ahead of time (vehicle.aot)."""
     ref = fly(Plant(backend="python", **kw))
-    got = fly(Plant(backend="numba", **kw))
+    if kind == "jit":
+        with aot.jit_only():
+            plant = Plant(backend="numba", **kw)
+        assert plant.kernel == "jit"
+    else:
+        plant = Plant(backend="numba", **kw)
+        require_aot(plant.kernel)
+    got = fly(plant)
     grounded = [g for _, g, _, _ in ref]
     assert any(grounded) and not all(grounded)          # contact and lift-off both happen
     assert any(a and not b for a, b in zip(grounded, grounded[1:]))  # lift-off

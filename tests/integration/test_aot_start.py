@@ -1,0 +1,77 @@
+"""fc-sim's start on the modules built ahead of time (vehicle.aot): neither process loads
+numba; where they are missing, a paced fc-sim builds them in a child it stops with itself."""
+import os
+import shutil
+import time
+from pathlib import Path
+
+import pytest
+
+from conftest import child_pids, client, cmdline, free_udp_port, mavutil
+
+pytest.importorskip("numba")
+if shutil.which("cc") is None and shutil.which("gcc") is None:
+    pytest.skip("no C compiler: no module is built ahead of time", allow_module_level=True)
+
+MAV = mavutil.mavlink
+
+
+def _maps_llvm(pid: int) -> bool:
+    """Whether process ``pid`` has numba's LLVM (llvmlite's library) mapped."""
+    return "llvmlite" in Path(f"/proc/{pid}/maps").read_text()
+
+
+def _own_vehicle(m, sitl, timeout_s=30.0):
+    t0 = time.monotonic()
+    while True:
+        hb = m.recv_match(type="HEARTBEAT", blocking=True, timeout=1.0)
+        if hb is not None and hb.system_status != MAV.MAV_STATE_BOOT:
+            return
+        assert time.monotonic() - t0 < timeout_s, sitl.stderr_so_far()
+
+
+def test_with_the_modules_built_neither_process_loads_numba(sitl_factory):
+    """The session's warm-up built them: fc-sim says so, flies, and neither it nor its plant
+    maps llvmlite (numba's LLVM) while the vehicle is up."""
+    from fcsim.kernels import AOT_MODULES
+    from vehicle import aot
+    assert not aot.missing(tuple(AOT_MODULES)), "the session's warm-up built no module"
+    port = free_udp_port()
+    sitl = sitl_factory("--gcs", f"udpout:127.0.0.1:{port}")
+    assert "(laws built ahead of time)" in sitl.banner, sitl.banner
+    m = client(port)
+    _own_vehicle(m, sitl)
+    assert m.recv_match(type="ATTITUDE", blocking=True, timeout=5.0) is not None
+    assert sitl.plant_pid is not None
+    assert not _maps_llvm(sitl.proc.pid) and not _maps_llvm(sitl.plant_pid)
+    assert not [c for c in child_pids(sitl.proc.pid) if "build_aot" in cmdline(c)]
+    sitl.stop()
+    assert sitl.proc.returncode == 0
+
+
+def test_missing_modules_are_built_beside_the_flight_and_stopped_with_it(tmp_path,
+                                                                         sitl_factory):
+    """numba's JIT cache warm, no module built (a cache folder of its own holding only the
+    JIT's entries): fc-sim flies the JIT kernels, starts one builder child at the lowest
+    priority, and stops it when it stops itself (the builder does not outlive it)."""
+    import vehicle.jit as jit
+    own = tmp_path / "numba"
+    shutil.copytree(jit.cache_dir(), own / jit.cache_dir().name,
+                    ignore=shutil.ignore_patterns("aot-*"))
+    port = free_udp_port()
+    sitl = sitl_factory("--gcs", f"udpout:127.0.0.1:{port}",
+                        env=dict(os.environ, NUMBA_CACHE_DIR=str(own)))
+    assert "(laws built ahead of time)" not in sitl.banner, sitl.banner
+    m = client(port)
+    _own_vehicle(m, sitl)
+    t0, builders = time.monotonic(), []
+    while not builders:
+        builders = [c for c in child_pids(sitl.proc.pid) if "build_aot" in cmdline(c)]
+        assert time.monotonic() - t0 < 30, sitl.stderr_so_far()
+        time.sleep(0.1)
+    assert len(builders) == 1
+    assert os.sched_getscheduler(builders[0]) == os.SCHED_IDLE
+    assert _maps_llvm(sitl.proc.pid)           # the JIT flies in fc-sim meanwhile
+    sitl.stop()
+    assert sitl.proc.returncode == 0
+    assert cmdline(builders[0]) == ""          # stopped and reaped with fc-sim

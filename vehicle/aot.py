@@ -1,0 +1,189 @@
+"""Ahead-of-time builds of the compiled entry points: the same source, loaded without numba.
+
+The ``numba`` backend of an entry point is normally numba's JIT (``vehicle.jit.compiled``):
+a process that flies it imports numba and loads the machine code from numba's on-disk
+cache at every start, about 0.2 s of each of fc-sim's and its plant's starts (import
+numba 0.15 s, the load 0.05-0.07 s: docs/benchmarks.md row 4c), on the way to the
+vehicle's first flying tick. Here the same ``jitable`` functions are compiled once by
+numba's ahead-of-time compiler (``numba.pycc``) into a CPython extension module that needs
+numba neither to load nor to run (numpy only): it loads in about a millisecond.
+
+One source still: the module is built from the very functions the python backend calls
+and the JIT compiles (``vehicle.jit``: ``fastmath=False``, only IEEE-exact operations),
+with the argument types of the same example call the JIT path is warmed with, and the
+tests fly both against the same digests (tests/fc/test_fc_tick_golden.py, ...). The code
+is generic x86-64 (pycc's default), not tuned to this CPU as the JIT's is: portable across
+the machines that share a home folder, and measured 5 % slower per call of the laws
+(1.18 against 1.13 µs), nothing beside 0.2 s of start.
+
+A module's functions convert and check float, int and bool arguments as the JIT's entry
+points do (TypeError), but not arrays and tuples: a list where a tuple or an array is
+declared crashes the process instead of raising. The callers pass arrays of their own, and
+a tuple that comes from outside (the estimator's readings) is checked before the call.
+
+Where: ``<vehicle.jit.cache_dir()>/aot-<FORMAT>-<python tag>-numpy<version>/<name><ext
+suffix>``. The cache folder is keyed on the kernels' sources, so an edited kernel never
+loads a stale module; the subfolder on this module's way of building them, and the
+interpreter and numpy the module was built against.
+
+When: ``fcsim.kernels.warm_up`` builds every module (the test suite's session start, and
+``python -m fcsim.kernels``); ``fc-sim``, paced, builds the missing ones in a child at the
+lowest priority once its JIT kernels are flying (``build_in_background``), so that the
+next start loads them. Which modules exist, and what each exports, is fcsim's wiring
+(``fcsim.kernels.AOT_MODULES``). Without a C compiler (pycc needs one) or with ``FCSIM_AOT=0`` the
+modules are never built or loaded, and the JIT path flies as before.
+"""
+from __future__ import annotations
+
+import contextlib
+import importlib.util
+import os
+import sys
+import sysconfig
+from pathlib import Path
+
+from vehicle.jit import cache_dir
+
+FORMAT = 1        # how modules are built here (signatures, exports); a change: new folder
+ENV = "FCSIM_AOT"                      # "0": neither load nor build (the JIT path only)
+_enabled: bool | None = None
+_LOADED: dict[str, object] = {}
+
+
+def enabled() -> bool:
+    """Whether modules are loaded and built in this process (``FCSIM_AOT`` unless
+    ``use`` said otherwise)."""
+    if _enabled is None:
+        return os.environ.get(ENV, "1").strip() not in ("0", "no", "false", "off")
+    return _enabled
+
+
+def use(on: bool | None) -> bool | None:
+    """Turn loading and building on or off in this process (None: back to ``FCSIM_AOT``);
+    returns the previous setting. For tests that fly the JIT path on purpose."""
+    global _enabled
+    previous, _enabled = _enabled, on
+    return previous
+
+
+@contextlib.contextmanager
+def jit_only():
+    """While the block runs, nothing loads from a module: what flies there is numba's JIT
+    (warming its cache, the tests of that path)."""
+    previous = use(False)
+    try:
+        yield
+    finally:
+        use(previous)
+
+
+def folder() -> Path:
+    """The folder of this checkout's modules, for this interpreter and numpy."""
+    import numpy
+    tag = f"{FORMAT}-{sys.implementation.cache_tag}-numpy{numpy.__version__}"
+    return cache_dir() / f"aot-{tag}"
+
+
+def module_path(name: str) -> Path:
+    return folder() / f"{name}{sysconfig.get_config_var('EXT_SUFFIX') or '.so'}"
+
+
+def load(name: str):
+    """The built module ``name``, or None (not built, turned off, or not loadable: then
+    the caller flies the JIT path). Loaded once per process."""
+    if not enabled():
+        return None
+    got = _LOADED.get(name)
+    if got is not None:
+        return got
+    path = module_path(name)
+    if not path.is_file():
+        return None
+    try:
+        spec = importlib.util.spec_from_file_location(name, path)
+        module = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(module)
+    except (ImportError, OSError) as exc:
+        print(f"fcsim: ahead-of-time module {path} does not load ({exc}); flying the JIT "
+              "path", file=sys.stderr)
+        return None
+    _LOADED[name] = module
+    return module
+
+
+def missing(names: tuple[str, ...]) -> tuple[str, ...]:
+    """Those of ``names`` not built yet (all of them when turned off: nothing to build)."""
+    return tuple(n for n in names if not module_path(n).is_file())
+
+
+def build(name: str, exports: list[tuple[str, object, tuple]]) -> Path:
+    """Compile ``exports`` — (exported name, ``jitable`` function, an example call's
+    arguments) — into module ``name`` and put it in place atomically (a loader never sees
+    half a file); returns its path. Needs numba and a C compiler; raises what pycc raises
+    otherwise. Each function gets the argument types of its example call (``numba.typeof``:
+    float64 arrays, floats, bools, ints, tuples), the return type inferred."""
+    import shutil
+    import tempfile
+
+    from vehicle.jit import _register_all, import_numba
+    numba = import_numba()
+    _register_all(numba)
+    import warnings
+    with warnings.catch_warnings():     # "pending deprecation", since numba 0.57 (docs/control.md)
+        warnings.simplefilter("ignore")
+        from numba.pycc import CC
+    out = folder()
+    out.mkdir(parents=True, exist_ok=True)
+    work = Path(tempfile.mkdtemp(prefix=f".{name}-", dir=out))
+    try:
+        cc = CC(name)
+        cc.output_dir = str(work)
+        cc.verbose = False
+        for export_name, fn, args in exports:
+            cc.export(export_name, tuple(numba.typeof(a) for a in args))(fn)
+        cc.compile()
+        built = work / cc.output_file
+        final = module_path(name)
+        os.replace(built, final)
+        return final
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
+
+
+def build_locked(registry: dict, names: tuple[str, ...] | None = None,
+                 wait: bool = True) -> tuple[str, ...]:
+    """Build those modules of ``registry`` (name -> a function returning the exports of
+    ``build``; ``names``: those only) that are missing, under the folder's lock; returns
+    the names built. ``wait=False``: give up at once if another process holds the lock
+    (it is building them)."""
+    import fcntl
+    names = tuple(registry) if names is None else names
+    if not enabled() or not missing(names):
+        return ()
+    out = folder()
+    out.mkdir(parents=True, exist_ok=True)
+    with open(out / ".build.lock", "w") as lock:
+        try:
+            fcntl.flock(lock, fcntl.LOCK_EX | (0 if wait else fcntl.LOCK_NB))
+        except BlockingIOError:
+            return ()
+        done = []
+        for name in missing(names):          # again: a builder before us may have made them
+            build(name, registry[name]())
+            done.append(name)
+        return tuple(done)
+
+
+def build_in_background(statement: str, names: tuple[str, ...]):
+    """Start a child that runs ``statement`` (Python that builds modules ``names``, e.g.
+    ``fcsim.kernels.build_aot(wait=False)``) at the lowest priority, dying with this
+    process; returns it (``subprocess.Popen``), or None when none of ``names`` is missing,
+    building is off, or numba is not installed. Its output is discarded: a failed build
+    leaves the JIT path flying, as before."""
+    import subprocess
+    from vehicle.jit import child_env, child_prologue, numba_importable
+    if not enabled() or not missing(names) or not numba_importable():
+        return None
+    return subprocess.Popen([sys.executable, "-c", child_prologue() + statement],
+                            env=child_env(), stdin=subprocess.DEVNULL,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
