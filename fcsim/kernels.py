@@ -31,7 +31,7 @@ AOT_CHILD = "import fcsim.kernels as _k; _k.build_aot(({name!r},), wait={wait})"
 
 def build_aot(names: tuple[str, ...] | None = None, wait: bool = True) -> tuple[str, ...]:
     """Build the missing modules of AOT_MODULES (``names``: those) in this process, under
-    the folder's lock (``vehicle.aot.build_locked``); the names built."""
+    a lock per module (``vehicle.aot.build_locked``); the names built."""
     from vehicle import aot
     return aot.build_locked(AOT_MODULES, names, wait)
 

@@ -19,7 +19,8 @@ def bench_kernels(b: Bench) -> None:
     b.row("0a", "numba kernels: cached load (import numba + load every kernel)",
           f"{total:.2f} s (" + "; ".join(f"{k} {v:.2f} s" for k, v in parts.items()) + ")",
           how="`fcsim.kernels.warm_up()` in the bench process, numba's on-disk cache warm; "
-              "fc-sim pays the laws' share at start, its plant the plant's")
+              "on the JIT fc-sim pays the laws' share at start, its plant the plant's; with "
+              "the modules built ahead of time neither imports numba (row 4c)")
     if b.quick:
         b.row("0b", "numba kernels: cold compile (first run after an install)",
               "skipped (--quick)", status="skipped")
@@ -27,10 +28,14 @@ def bench_kernels(b: Bench) -> None:
     with tempfile.TemporaryDirectory(prefix="fc-bench-numba-") as cache:
         env = dict(os.environ, NUMBA_CACHE_DIR=cache)
         t0 = time.perf_counter()
-        subprocess.run([sys.executable, "-m", "fcsim.kernels"], cwd=ROOT, env=env, check=True,
-                       capture_output=True, text=True)
+        out = subprocess.run([sys.executable, "-m", "fcsim.kernels"], cwd=ROOT, env=env,
+                             check=True, capture_output=True, text=True).stdout
         cold = time.perf_counter() - t0
+    aot = [line.rpartition(":")[2].strip() for line in out.splitlines()
+           if line.startswith("ahead-of-time modules")]
     b.row("0b", "numba kernels: cold compile (first run after an install)",
-          f"{cold:.1f} s, once; cached afterwards (row 0a)",
+          f"{cold:.1f} s, once; cached afterwards (row 0a)"
+          + (f"; of which the two modules built ahead of time (vehicle.aot, side by side) "
+             f"{aot[0]}, the JIT's kernels the rest" if aot else ""),
           how="`NUMBA_CACHE_DIR=<empty dir> python -m fcsim.kernels` (includes interpreter "
               "start-up)")

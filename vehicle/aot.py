@@ -153,25 +153,26 @@ def build(name: str, exports: list[tuple[str, object, tuple]]) -> Path:
 def build_locked(registry: dict, names: tuple[str, ...] | None = None,
                  wait: bool = True) -> tuple[str, ...]:
     """Build those modules of ``registry`` (name -> a function returning the exports of
-    ``build``; ``names``: those only) that are missing, under the folder's lock; returns
-    the names built. ``wait=False``: give up at once if another process holds the lock
-    (it is building them)."""
+    ``build``; ``names``: those only) that are missing, each under a lock of its own (two
+    processes never build the same module; two modules build side by side); returns the
+    names built. ``wait=False``: skip a module another process is building."""
     import fcntl
     names = tuple(registry) if names is None else names
     if not enabled() or not missing(names):
         return ()
     out = folder()
     out.mkdir(parents=True, exist_ok=True)
-    with open(out / ".build.lock", "w") as lock:
-        try:
-            fcntl.flock(lock, fcntl.LOCK_EX | (0 if wait else fcntl.LOCK_NB))
-        except BlockingIOError:
-            return ()
-        done = []
-        for name in missing(names):          # again: a builder before us may have made them
-            build(name, registry[name]())
-            done.append(name)
-        return tuple(done)
+    done = []
+    for name in missing(names):
+        with open(out / f".{name}.lock", "w") as lock:
+            try:
+                fcntl.flock(lock, fcntl.LOCK_EX | (0 if wait else fcntl.LOCK_NB))
+            except BlockingIOError:
+                continue
+            if missing((name,)):         # again: a builder before us may have made it
+                build(name, registry[name]())
+                done.append(name)
+    return tuple(done)
 
 
 def build_in_background(statement: str, names: tuple[str, ...]):

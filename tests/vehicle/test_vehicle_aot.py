@@ -101,7 +101,7 @@ def test_a_second_builder_gives_way_and_a_waiting_one_builds_what_is_left(folder
         calls.append(1)
         return [("kernel", kernel, (np.zeros(2), 0.5, -0.25, True, 3))]
     aot.folder().mkdir(parents=True)
-    with open(aot.folder() / ".build.lock", "w") as held:
+    with open(aot.folder() / ".aot_two.lock", "w") as held:
         fcntl.flock(held, fcntl.LOCK_EX)         # another process is building
         assert aot.build_locked({"aot_two": exports}, wait=False) == ()
         assert calls == [] and aot.missing(("aot_two",)) == ("aot_two",)
