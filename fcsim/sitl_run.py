@@ -81,10 +81,19 @@ def run_sitl(store: ParamStore, airframe: Airframe, plant: str, frame: str, rate
         # paced, the CPU is mostly idle: build what the next start loads in a millisecond
         # (vehicle.aot) instead of importing numba. Not at speedup 0: the loop wants it all
         if speedup > 0 and fc_backend == "numba":
-            from fcsim.kernels import build_aot_in_background
+            from fcsim.kernels import AOT_MODULES, build_aot_in_background
             child = build_aot_in_background()
-            if child is not None:
-                builder.append(child)
+            if child is None:
+                return
+            builder.append(child)
+            t0 = time.perf_counter()
+
+            def report() -> None:   # not when fc-sim stopped it (killed: returncode -9)
+                if child.wait() == 0 and not aot.missing(tuple(AOT_MODULES)):
+                    click.echo(f"fc-sim: kernels built ahead of time in "
+                               f"{time.perf_counter() - t0:.0f} s, beside the flight; the "
+                               "next starts load them without numba", err=True)
+            threading.Thread(target=report, daemon=True, name="aot-build-report").start()
 
     def compiled(seconds: float) -> None:
         build_ahead()

@@ -11,6 +11,16 @@ from typing import Callable, Iterator
 READY_PREFIX = "sitl-plant listening on "
 
 
+def alive(pid: int) -> bool:
+    """Process ``pid`` exists and is not a zombie (a zombie runs nothing: it waits to be
+    reaped). Linux (/proc); False where /proc is missing."""
+    try:
+        with open(f"/proc/{pid}/stat") as fh:
+            return fh.read().rpartition(")")[2].split()[0] != "Z"
+    except (OSError, IndexError):
+        return False
+
+
 def _launch(argv: list[str], cpu: int | None, on_spawn: Callable | None = None
             ) -> tuple[subprocess.Popen, str]:
     """Start ``python -m sitl.server ARGV`` (pinned to ``cpu`` if given); (process, what it

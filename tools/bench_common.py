@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from fcsim.scenarios import Leg
+from sitl.process import alive
 from vehicle.types import PositionSetpoint
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -116,15 +117,6 @@ def vm_hwm_kb(pid: int) -> int | None:
     except OSError:
         return None
     return int(m.group(1)) if m else None
-
-
-def _running(pid: int) -> bool:
-    """The process exists and is not a zombie (a zombie holds no CPU)."""
-    try:
-        with open(f"/proc/{pid}/stat") as fh:
-            return fh.read().rpartition(")")[2].split()[0] != "Z"
-    except (OSError, IndexError):
-        return False
 
 
 def children_of(pid: int) -> list[int]:
@@ -233,15 +225,15 @@ class FcSimRun:
         self._reader.join(5)
         self._drop_logs()
         for pid in kids:                 # fc-sim stops its plant; make sure, by its PID
-            if _running(pid):
+            if alive(pid):
                 time.sleep(0.5)
-            if _running(pid):
+            if alive(pid):
                 try:
                     os.kill(pid, 9)
                 except (ProcessLookupError, PermissionError):
                     pass
             deadline = time.monotonic() + 5.0
-            while _running(pid) and time.monotonic() < deadline:
+            while alive(pid) and time.monotonic() < deadline:
                 time.sleep(0.01)
 
     def exit_line(self) -> re.Match | None:

@@ -104,7 +104,7 @@ def bench_lockstep(b: Bench, sim_s: float, n_rtt: int) -> None:
     how = "`/proc/PID/status` polled every 50 ms while row 2a runs"
     b.row("6a", "peak RSS (VmHWM), FC process of row 2a",
           f"{hwm['fc'] / 1024:.1f} MiB" if "fc" in hwm else "not read",
-          how=how + " (numba and LLVM account for most of it: the pure-Python FC is ~34 MiB)")
+          how=how + " (with the kernels built ahead of time neither process loads numba or LLVM, ~90 MiB each on the JIT: FCSIM_AOT=0; the pure-Python FC is ~34 MiB)")
     b.row("6b", "peak RSS (VmHWM), plant process of row 2a",
           f"{hwm['plant'] / 1024:.1f} MiB" if "plant" in hwm else "not read",
           how=how + " (plant PID from fc-sim's banner or `/proc/PID/task/*/children`)")

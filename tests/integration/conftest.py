@@ -97,7 +97,7 @@ def child_pids(pid: int) -> list[int]:
 
 
 def cmdline(pid: int) -> str:
-    """Process ``pid``'s command line, "" once it is gone (and reaped)."""
+    """Process ``pid``'s command line ("" once it has ended)."""
     try:
         return Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode()
     except (FileNotFoundError, ProcessLookupError):

@@ -8,6 +8,7 @@ from pathlib import Path
 import pytest
 
 from conftest import child_pids, client, cmdline, free_udp_port, mavutil
+from sitl.process import alive
 
 pytest.importorskip("numba")
 if shutil.which("cc") is None and shutil.which("gcc") is None:
@@ -74,4 +75,35 @@ def test_missing_modules_are_built_beside_the_flight_and_stopped_with_it(tmp_pat
     assert _maps_llvm(sitl.proc.pid)           # the JIT flies in fc-sim meanwhile
     sitl.stop()
     assert sitl.proc.returncode == 0
-    assert cmdline(builders[0]) == ""          # stopped and reaped with fc-sim
+    assert not alive(builders[0])               # stopped with fc-sim
+
+
+def test_a_missing_module_is_built_during_a_flight_and_the_next_start_loads_it(
+        tmp_path, sitl_factory):
+    """The laws' module built, the plant's not: fc-sim flies the laws' module, builds the
+    plant's beside the flight (its plant flies numba's JIT meanwhile), says so when it is
+    done; the next start's plant then loads it and maps no llvmlite either."""
+    import vehicle.jit as jit
+    from vehicle import aot
+    own = tmp_path / "numba"
+    folder = own / jit.cache_dir().name
+    shutil.copytree(jit.cache_dir(), folder)
+    plant_module = folder / aot.folder().name / aot.module_path("plant_kernel").name
+    plant_module.unlink()
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(own))
+    port = free_udp_port()
+    sitl = sitl_factory("--gcs", f"udpout:127.0.0.1:{port}", env=env)
+    assert "(laws built ahead of time)" in sitl.banner, sitl.banner
+    m = client(port)
+    _own_vehicle(m, sitl)
+    assert not _maps_llvm(sitl.proc.pid) and _maps_llvm(sitl.plant_pid)
+    t0 = time.monotonic()
+    while "kernels built ahead of time in" not in sitl.stderr_so_far():
+        assert time.monotonic() - t0 < 240, sitl.stderr_so_far()
+        assert m.recv_match(type="HEARTBEAT", blocking=True, timeout=2.0) is not None
+    assert plant_module.is_file()
+    sitl.stop()
+    again = sitl_factory("--gcs", f"udpout:127.0.0.1:{port}", env=env)
+    _own_vehicle(client(port), again)
+    assert not _maps_llvm(again.proc.pid) and not _maps_llvm(again.plant_pid)
+    assert "kernels built ahead of time in" not in again.stop()

@@ -5,6 +5,7 @@ import time
 import shutil
 
 from conftest import child_pids, client, cmdline, free_udp_port, mavutil
+from sitl.process import alive
 
 MAV = mavutil.mavlink
 
@@ -38,7 +39,7 @@ def test_first_run_flies_at_once_and_compiles_beside_it(tmp_path, sitl_factory):
     err = sitl.stop()
     assert sitl.proc.returncode == 0, err
     if shutil.which("cc") or shutil.which("gcc"):          # pycc needs a C compiler
-        assert len(builders) == 1 and cmdline(builders[0]) == ""   # stopped with fc-sim
+        assert len(builders) == 1 and not alive(builders[0])    # stopped with fc-sim
     folder = next((tmp_path / "numba").iterdir())          # the kernels' hashed folder
     jit_dir = jit._cache_dir
     try:

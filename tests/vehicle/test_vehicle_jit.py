@@ -119,6 +119,8 @@ def test_a_compile_child_ends_with_the_process_that_started_it(tmp_path):
     import subprocess
     import sys
     import time
+
+    from sitl.process import alive
     root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
     pid_file = tmp_path / "child.pid"
     child = (f"import os, time; open({str(pid_file)!r}, 'w').write(str(os.getpid())); "
@@ -138,11 +140,7 @@ def test_a_compile_child_ends_with_the_process_that_started_it(tmp_path):
         parent.wait(10)
         deadline = time.monotonic() + 10
         while time.monotonic() < deadline:
-            try:       # gone, or a zombie waiting for whoever adopted it to reap it
-                with open(f"/proc/{child_pid}/stat") as f:
-                    if f.read().rpartition(")")[2].split()[0] == "Z":
-                        break
-            except FileNotFoundError:
+            if not alive(child_pid):   # gone, or a zombie waiting for whoever adopted it
                 break
             time.sleep(0.05)
         else:
