@@ -8,6 +8,8 @@ once per session (tests/conftest.py), ``tools/bench.py`` reports both costs.
 """
 from __future__ import annotations
 
+# numba: ahead-of-time signatures (vehicle.aot: an edit of this file builds them afresh)
+
 import time
 
 from fc.backend import numba_available

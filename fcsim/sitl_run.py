@@ -79,21 +79,25 @@ def run_sitl(store: ParamStore, airframe: Airframe, plant: str, frame: str, rate
 
     def build_ahead() -> None:
         # paced, the CPU is mostly idle: build what the next start loads in a millisecond
-        # (vehicle.aot) instead of importing numba. Not at speedup 0: the loop wants it all
-        if speedup > 0 and fc_backend == "numba":
-            from fcsim.kernels import AOT_MODULES, build_aot_in_background
-            child = build_aot_in_background()
-            if child is None:
-                return
-            builder.append(child)
-            t0 = time.perf_counter()
+        # (vehicle.aot) instead of importing numba. Not at speedup 0: the loop wants it all.
+        # From a thread of its own that waits for the child: Linux ends the child with the
+        # thread that started it (vehicle.procs.die_with_parent), not the loader's thread
+        if speedup > 0 and fc_backend == "numba" and not builder:
+            builder.append(None)
+            threading.Thread(target=build_and_report, daemon=True, name="aot-build").start()
 
-            def report() -> None:   # not when fc-sim stopped it (killed: returncode -9)
-                if child.wait() == 0 and not aot.missing(tuple(AOT_MODULES)):
-                    click.echo(f"fc-sim: kernels built ahead of time in "
-                               f"{time.perf_counter() - t0:.0f} s, beside the flight; the "
-                               "next starts load them without numba", err=True)
-            threading.Thread(target=report, daemon=True, name="aot-build-report").start()
+    def build_and_report() -> None:
+        from fcsim.kernels import AOT_MODULES, build_aot_in_background
+        t0 = time.perf_counter()
+        child = build_aot_in_background()
+        if child is None:
+            return
+        builder.append(child)
+        # not when fc-sim stopped it (killed: returncode -9)
+        if child.wait() == 0 and not aot.missing(tuple(AOT_MODULES)):
+            click.echo(f"fc-sim: kernels built ahead of time in {time.perf_counter() - t0:.0f}"
+                       " s, beside the flight; the next starts load them without numba",
+                       err=True)
 
     def compiled(seconds: float) -> None:
         build_ahead()
@@ -220,9 +224,8 @@ def run_sitl(store: ParamStore, airframe: Airframe, plant: str, frame: str, rate
         if proc is not None:
             plant_process.stop(proc)
         for child in builder:       # a build not finished is done again at the next start
-            if child.poll() is None:
-                child.kill()
-            child.wait()
+            if child is not None:
+                aot.stop_builder(child)
     if timing is not None:
         s = fc.last_sample
         click.echo(

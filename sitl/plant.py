@@ -39,6 +39,8 @@ writing the datagram's values in place.
 """
 from __future__ import annotations
 
+# numba: ahead-of-time signatures (vehicle.aot: an edit of this file builds them afresh)
+
 import math
 from typing import Sequence
 

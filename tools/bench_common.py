@@ -18,7 +18,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from fcsim.scenarios import Leg
-from sitl.process import alive
 from vehicle.types import PositionSetpoint
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -224,6 +223,9 @@ class FcSimRun:
                 self.proc.wait()
         self._reader.join(5)
         self._drop_logs()
+        # imported here, not with this module: bench_compare imports this module under an
+        # older tree's path too (rows C*), whose sitl.process may lack it
+        from sitl.process import alive
         for pid in kids:                 # fc-sim stops its plant; make sure, by its PID
             if alive(pid):
                 time.sleep(0.5)

@@ -17,14 +17,17 @@ the machines that share a home folder, and measured 5 % slower per call of the l
 (1.18 against 1.13 µs), nothing beside 0.2 s of start.
 
 A module's functions convert and check float, int and bool arguments as the JIT's entry
-points do (TypeError), but not arrays and tuples: a list where a tuple or an array is
-declared crashes the process instead of raising. The callers pass arrays of their own, and
-a tuple that comes from outside (the estimator's readings) is checked before the call.
+points do (TypeError), but a list where a tuple or an array is declared crashes the process
+instead of raising TypeError as the JIT's entry does (measured, numba 0.68); neither form
+checks an array's dtype or dimensions. The callers pass float64 arrays of their own, and a
+tuple that comes from outside (the estimator's readings) is made one before the call.
 
-Where: ``<vehicle.jit.cache_dir()>/aot-<FORMAT>-<python tag>-numpy<version>/<name><ext
-suffix>``. The cache folder is keyed on the kernels' sources, so an edited kernel never
-loads a stale module; the subfolder on this module's way of building them, and the
-interpreter and numpy the module was built against.
+Where: ``<vehicle.jit.cache_dir()>/aot-<FORMAT>-<signatures>-<python tag>-numpy<version>/
+<name><ext suffix>``. The cache folder is keyed on the kernels' sources, so an edited kernel
+never loads a stale module; the subfolder on this module's way of building them (FORMAT,
+and this file: it carries the signatures mark), a hash of the files that give the
+signatures (``vehicle.jit.SIGNATURES_MARK``), and the interpreter and numpy the module was
+built against.
 
 When: ``fcsim.kernels.warm_up`` builds every module (the test suite's session start, and
 ``python -m fcsim.kernels``); ``fc-sim``, paced, builds the missing ones in a child at the
@@ -44,6 +47,7 @@ from pathlib import Path
 
 from vehicle.jit import cache_dir
 
+# numba: ahead-of-time signatures (this file builds the modules: an edit builds them afresh)
 FORMAT = 1        # how modules are built here (signatures, exports); a change: new folder
 ENV = "FCSIM_AOT"                      # "0": neither load nor build (the JIT path only)
 _enabled: bool | None = None
@@ -77,11 +81,22 @@ def jit_only():
         use(previous)
 
 
+_folder: Path | None = None
+
+
 def folder() -> Path:
-    """The folder of this checkout's modules, for this interpreter and numpy."""
-    import numpy
-    tag = f"{FORMAT}-{sys.implementation.cache_tag}-numpy{numpy.__version__}"
-    return cache_dir() / f"aot-{tag}"
+    """The folder of this checkout's modules: inside the kernels' cache folder (keyed on
+    their sources), named after FORMAT, a hash of the files that carry
+    ``vehicle.jit.SIGNATURES_MARK`` (the example calls and the registry: an edited example
+    call never loads a module of the former signatures), this interpreter and numpy."""
+    global _folder
+    if _folder is None or _folder.parent != cache_dir():
+        import numpy
+        from vehicle.jit import signatures_digest
+        tag = (f"{FORMAT}-{signatures_digest()}-{sys.implementation.cache_tag}"
+               f"-numpy{numpy.__version__}")
+        _folder = cache_dir() / f"aot-{tag}"
+    return _folder
 
 
 def module_path(name: str) -> Path:
@@ -135,6 +150,8 @@ def build(name: str, exports: list[tuple[str, object, tuple]]) -> Path:
     out = folder()
     out.mkdir(parents=True, exist_ok=True)
     work = Path(tempfile.mkdtemp(prefix=f".{name}-", dir=out))
+    old_tempdir = tempfile.tempdir
+    tempfile.tempdir = str(work)       # pycc's own build folder inside ours: one to remove
     try:
         cc = CC(name)
         cc.output_dir = str(work)
@@ -147,7 +164,16 @@ def build(name: str, exports: list[tuple[str, object, tuple]]) -> Path:
         os.replace(built, final)
         return final
     finally:
+        tempfile.tempdir = old_tempdir
         shutil.rmtree(work, ignore_errors=True)
+
+
+def _remove_leftovers(name: str) -> None:
+    """The work folders of builds of ``name`` that were killed (SIGKILL runs no cleanup);
+    called under the module's lock, so no build of it is running."""
+    import shutil
+    for path in folder().glob(f".{name}-*"):
+        shutil.rmtree(path, ignore_errors=True)
 
 
 def build_locked(registry: dict, names: tuple[str, ...] | None = None,
@@ -170,6 +196,7 @@ def build_locked(registry: dict, names: tuple[str, ...] | None = None,
             except BlockingIOError:
                 continue
             if missing((name,)):         # again: a builder before us may have made it
+                _remove_leftovers(name)
                 build(name, registry[name]())
                 done.append(name)
     return tuple(done)
@@ -181,10 +208,27 @@ def build_in_background(statement: str, names: tuple[str, ...]):
     process; returns it (``subprocess.Popen``), or None when none of ``names`` is missing,
     building is off, or numba is not installed. Its output is discarded: a failed build
     leaves the JIT path flying, as before."""
+    import shutil
     import subprocess
     from vehicle.jit import child_env, child_prologue, numba_importable
-    if not enabled() or not missing(names) or not numba_importable():
+    if not enabled() or not missing(names) or not numba_importable() or not (
+            shutil.which("cc") or shutil.which("gcc")):
         return None
-    return subprocess.Popen([sys.executable, "-c", child_prologue() + statement],
-                            env=child_env(), stdin=subprocess.DEVNULL,
+    # the child finds the cache folder from the sources as they are when it builds (an
+    # edit since this process started builds into the edited sources' folder, not ours);
+    # a session of its own, so that stop_builder ends the compiler it runs too
+    return subprocess.Popen([sys.executable, "-c", child_prologue(pin_cache=False) + statement],
+                            env=child_env(), stdin=subprocess.DEVNULL, start_new_session=True,
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+
+
+def stop_builder(child) -> None:
+    """End a ``build_in_background`` child and what it runs (its process group: pycc's C
+    compiler and linker), and reap it. Its work folder is removed by the next build."""
+    import signal
+    if child.poll() is None:
+        try:
+            os.killpg(child.pid, signal.SIGKILL)
+        except (ProcessLookupError, PermissionError):
+            child.kill()
+    child.wait()

@@ -104,6 +104,22 @@ _cache_dir: Path | None = None
 
 
 CONSTANTS_MARK = "# numba: kernel constants"
+SIGNATURES_MARK = "# numba: ahead-of-time signatures"   # vehicle.aot's example calls
+_signatures: str | None = None
+
+
+def _marked() -> dict[str, list[Path]]:
+    """The project's source files, read once: "kernel" those that hold a @jitable function
+    or carry CONSTANTS_MARK, "signatures" those that carry SIGNATURES_MARK."""
+    out: dict[str, list[Path]] = {"kernel": [], "signatures": []}
+    for pkg in _PACKAGES:
+        for path in sorted((_ROOT / pkg).rglob("*.py")):
+            text = path.read_text(encoding="utf-8")
+            if "@jitable" in text or CONSTANTS_MARK in text:
+                out["kernel"].append(path)
+            if SIGNATURES_MARK in text:
+                out["signatures"].append(path)
+    return out
 
 
 def kernel_sources() -> list[Path]:
@@ -112,27 +128,34 @@ def kernel_sources() -> list[Path]:
     machine code, so an edit there must start a fresh cache too); found by reading them,
     so the answer does not depend on what was imported. A function handed to ``compiled``
     is marked @jitable too, so its file is among them."""
-    out = []
-    for pkg in _PACKAGES:
-        for path in sorted((_ROOT / pkg).rglob("*.py")):
-            text = path.read_text(encoding="utf-8")
-            if "@jitable" in text or CONSTANTS_MARK in text:
-                out.append(path)
-    return out
+    return _marked()["kernel"]
+
+
+def _digest(paths: list[Path], seed: bytes = b"") -> str:
+    h = hashlib.sha256(seed)
+    for path in paths:
+        h.update(path.relative_to(_ROOT).as_posix().encode())
+        h.update(path.read_bytes())
+    return h.hexdigest()
 
 
 def cache_dir() -> Path:
     """numba's cache folder for the kernels as they are now (see the module doc)."""
-    global _cache_dir
+    global _cache_dir, _signatures
     if _cache_dir is None:
-        h = hashlib.sha256(str(_ROOT).encode())   # numba keys its entries by source path too
-        for path in kernel_sources():
-            h.update(path.relative_to(_ROOT).as_posix().encode())
-            h.update(path.read_bytes())
+        marked = _marked()    # numba keys its entries by source path too: the root is hashed
+        digest = _digest(marked["kernel"], str(_ROOT).encode())
+        _signatures = _digest(marked["signatures"])[:8]
         base = os.environ.get("NUMBA_CACHE_DIR") or os.path.join(
             os.environ.get("XDG_CACHE_HOME") or os.path.expanduser("~/.cache"), "fcsim-numba")
-        _cache_dir = Path(base) / h.hexdigest()[:16]
+        _cache_dir = Path(base) / digest[:16]
     return _cache_dir
+
+
+def signatures_digest() -> str:
+    """A hash of the files carrying SIGNATURES_MARK, read with ``cache_dir``'s sources."""
+    cache_dir()
+    return _signatures or _digest(_marked()["signatures"])[:8]
 
 
 LOAD_SWITCH_INTERVAL_S = 0.0002   # the interpreter's thread switch interval during a load
@@ -144,8 +167,8 @@ def compile_in_child(statements: str | tuple[str, ...], timeout_s: float = 900.0
     them. A compile is mostly Python (numba's typing and lowering): in a thread it holds the
     GIL for most of its 10-20 s and the loop beside it falls seconds behind real time
     (measured 2026-12-25: lateness p99 4.7 s on a first run); a child has its own, and runs
-    at the lowest priority (``lowest_priority``), and children side by side use the cores a
-    machine has free. RuntimeError with a failed child's last output lines (the others are
+    at the lowest priority (``vehicle.procs.lowest_priority``), and children side by side
+    use the cores a machine has free. RuntimeError with a failed child's last output lines (the others are
     still waited for: what they compiled is cached), or when ``timeout_s`` (one bound for
     all the children) ends first: the children still compiling are killed."""
     import subprocess
@@ -196,59 +219,14 @@ def child_env() -> dict:
     return env
 
 
-def child_prologue() -> str:
-    """The first lines of a child's program that builds kernels: this cache folder, the
-    lowest priority (``lowest_priority``), and an end with this process
-    (``die_with_parent``)."""
-    return (f"import pathlib, vehicle.jit as _j; _j._cache_dir = "
-            f"pathlib.Path({str(cache_dir())!r})\n"
-            f"_j.lowest_priority(); _j.die_with_parent({os.getpid()})\n")
-
-
-def linux_prctl():
-    """libc's ``prctl`` on Linux, else None (``ctypes.CDLL(None)`` itself raises TypeError
-    on Windows; macOS's libc has no prctl)."""
-    if not sys.platform.startswith("linux"):
-        return None
-    try:
-        import ctypes
-        return ctypes.CDLL(None, use_errno=True).prctl
-    except (OSError, AttributeError, TypeError):
-        return None
-
-
-def die_with_parent(parent_pid: int) -> None:
-    """End this process when ``parent_pid`` (the process that started it) ends, however it
-    ends: a compile child must not outlive an fc-sim or a plant stopped by its PID (it
-    would compile on for seconds as an orphan). Linux: the kernel sends SIGKILL
-    (``PR_SET_PDEATHSIG``); elsewhere a daemon thread looks at the parent every 0.2 s."""
-    import signal
-    prctl = linux_prctl()
-    if prctl is not None and prctl(1, int(signal.SIGKILL), 0, 0, 0) == 0:   # PR_SET_PDEATHSIG
-        if os.getppid() != parent_pid:                    # it ended before the prctl
-            os._exit(1)
-        return
-
-    def watch() -> None:
-        import time
-        while os.getppid() == parent_pid:
-            time.sleep(0.2)
-        os._exit(1)
-    threading.Thread(target=watch, daemon=True, name="parent-watch").start()
-
-
-def lowest_priority() -> None:
-    """This process gets a CPU only when nothing else wants it (Linux SCHED_IDLE; else
-    nice 19): a compile beside a paced loop must not delay its wake-ups (measured: a
-    compile at normal priority on each of 2 cores made the loop's period 2.2-2.5 ms
-    instead of 2 ms, seconds behind real time within 10 s)."""
-    try:
-        os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))
-    except (AttributeError, OSError):
-        try:
-            os.nice(19)
-        except OSError:
-            pass
+def child_prologue(pin_cache: bool = True) -> str:
+    """The first lines of a child's program that builds kernels: this process's cache
+    folder (``pin_cache``), the lowest priority (``vehicle.procs.lowest_priority``), and
+    an end with this process (``vehicle.procs.die_with_parent``: with the thread that
+    starts the child, on Linux)."""
+    pin = f"_j._cache_dir = pathlib.Path({str(cache_dir())!r})\n" if pin_cache else ""
+    return (f"import pathlib, vehicle.jit as _j, vehicle.procs as _p\n{pin}"
+            f"_p.lowest_priority(); _p.die_with_parent({os.getpid()})\n")
 
 
 def background_loader(target, name: str, child: str | tuple[str, ...] | None = None,

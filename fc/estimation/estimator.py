@@ -11,6 +11,8 @@ with 10 they see the simulator's truth as ArduPilot's SITL AHRS does.
 """
 from __future__ import annotations
 
+# numba: ahead-of-time signatures (vehicle.aot: an edit of this file builds them afresh)
+
 import math
 from dataclasses import dataclass
 

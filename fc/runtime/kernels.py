@@ -8,6 +8,8 @@ example calls (``example_calls``), so they get the same argument types.
 """
 from __future__ import annotations
 
+# numba: ahead-of-time signatures (vehicle.aot: an edit of this file builds them afresh)
+
 import numpy as np
 
 from fc.estimation import ekf

@@ -20,7 +20,7 @@ meanwhile inherit the tight one). Elsewhere both do nothing.
 """
 from __future__ import annotations
 
-from vehicle.jit import linux_prctl
+from vehicle.procs import linux_prctl
 
 MARGIN_MAX_S = 0.001      # never spin longer than this (the former fixed margin)
 MARGIN_MIN_S = 0.0001

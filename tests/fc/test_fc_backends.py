@@ -387,20 +387,35 @@ def test_kernel_cache_folder_follows_every_kernel_source(tmp_path, monkeypatch):
 
 
 @needs_numba
-def test_flying_tick_calls_the_compiled_entry_and_int_arguments_fly_as_floats():
-    """FlightController calls the kernels' compiled entry (no per-call dispatch); integer
-    setpoints and speeds (converted to float64 as they are passed) fly as in Python."""
-    fc = FlightController(ParamStore(), THESIS_AIRFRAME, backend="numba")
+@pytest.mark.parametrize("kind", ["jit", "aot"])
+def test_flying_tick_calls_the_compiled_entry_and_int_arguments_fly_as_floats(kind):
+    """FlightController calls the kernels' compiled entry (numba's JIT: its entry point, no
+    per-call dispatch; or the module built ahead of time); integer setpoints and speeds
+    (converted to float64 as they are passed) fly as in Python."""
+    import contextlib
+
+    from aot_support import require_aot
     from fc.laws import tick as laws
+    from vehicle import aot
     from vehicle.jit import compiled
-    assert fc._fly_position is not compiled(laws.fly_position)
-    assert fc._fly_attitude_k is not compiled(laws.fly_attitude)
-    e = {_tick(0.1): [_cmd(SetMode(FlightMode.GUIDED))], _tick(0.2): [_cmd(Arm())],
-         _tick(0.3): [_cmd(Takeoff(3))],
-         _tick(2.0): [_cmd(GuidedTarget(pos_ned_m=(4, -2, -4), yaw_rad=1))],
-         _tick(2.5): [_param("WPNAV_SPEED", 250)]}
-    _, jit, _, kinds = _twin(e, [], _tick(4.0))
-    assert "FlyPosition" in kinds and jit._fly_position is not compiled(laws.fly_position)
+    with aot.jit_only() if kind == "jit" else contextlib.nullcontext():
+        fc = FlightController(ParamStore(), THESIS_AIRFRAME, backend="numba")
+        if kind == "jit":
+            assert fc.kernels == "jit"
+            assert fc._fly_position is not compiled(laws.fly_position)
+            assert fc._fly_attitude_k is not compiled(laws.fly_attitude)
+            assert type(fc._fly_position).__name__ == "builtin_function_or_method"
+        else:
+            require_aot(fc.kernels)
+            module = aot.load("fc_kernels")
+            assert fc._fly_position is module.fly_position
+            assert fc._fly_attitude_k is module.fly_attitude
+        e = {_tick(0.1): [_cmd(SetMode(FlightMode.GUIDED))], _tick(0.2): [_cmd(Arm())],
+             _tick(0.3): [_cmd(Takeoff(3))],
+             _tick(2.0): [_cmd(GuidedTarget(pos_ned_m=(4, -2, -4), yaw_rad=1))],
+             _tick(2.5): [_param("WPNAV_SPEED", 250)]}
+        _, twin, _, kinds = _twin(e, [], _tick(4.0))
+    assert "FlyPosition" in kinds and twin.kernels == fc.kernels
 
 
 @needs_numba

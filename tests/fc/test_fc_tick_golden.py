@@ -19,11 +19,11 @@ ahead-of-time one also without a C compiler, which pycc needs).
 from __future__ import annotations
 
 import hashlib
-import shutil
 
 import pytest
 
 from fc.backend import numba_available
+from aot_support import require_aot
 from vehicle import aot
 from fc.commands import (Arm, AttitudeTarget, FlightMode, GuidedTarget, LoadMission,
                          ManualControl, SetMode, Takeoff)
@@ -86,9 +86,7 @@ def _controller(backend: str) -> FlightController:
         assert fc.kernels == "jit"
         return fc
     fc = FlightController(truth_params(), THESIS_AIRFRAME, backend="numba")
-    if fc.kernels != "aot" and shutil.which("cc") is None:
-        pytest.skip("no C compiler: no module built ahead of time")
-    assert fc.kernels == "aot", "the session's warm-up did not build the module"
+    require_aot(fc.kernels)
     return fc
 
 

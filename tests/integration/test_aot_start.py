@@ -11,8 +11,11 @@ from conftest import child_pids, client, cmdline, free_udp_port, mavutil
 from sitl.process import alive
 
 pytest.importorskip("numba")
-if shutil.which("cc") is None and shutil.which("gcc") is None:
-    pytest.skip("no C compiler: no module is built ahead of time", allow_module_level=True)
+from aot_support import aot_buildable  # noqa: E402
+
+if not aot_buildable():
+    pytest.skip("FCSIM_AOT=0 or no compilers: no module is built ahead of time",
+                allow_module_level=True)
 
 MAV = mavutil.mavlink
 
@@ -71,7 +74,9 @@ def test_missing_modules_are_built_beside_the_flight_and_stopped_with_it(tmp_pat
         assert time.monotonic() - t0 < 30, sitl.stderr_so_far()
         time.sleep(0.1)
     assert len(builders) == 1
-    assert os.sched_getscheduler(builders[0]) == os.SCHED_IDLE
+    while os.sched_getscheduler(builders[0]) != os.SCHED_IDLE:   # set once it has started
+        assert time.monotonic() - t0 < 30
+        time.sleep(0.05)
     assert _maps_llvm(sitl.proc.pid)           # the JIT flies in fc-sim meanwhile
     sitl.stop()
     assert sitl.proc.returncode == 0

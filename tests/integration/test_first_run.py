@@ -2,8 +2,7 @@
 import os
 import time
 
-import shutil
-
+from aot_support import aot_buildable
 from conftest import child_pids, client, cmdline, free_udp_port, mavutil
 from sitl.process import alive
 
@@ -38,7 +37,7 @@ def test_first_run_flies_at_once_and_compiles_beside_it(tmp_path, sitl_factory):
     builders = [c for c in child_pids(sitl.proc.pid) if "build_aot" in cmdline(c)]
     err = sitl.stop()
     assert sitl.proc.returncode == 0, err
-    if shutil.which("cc") or shutil.which("gcc"):          # pycc needs a C compiler
+    if aot_buildable():                                     # pycc needs compilers
         assert len(builders) == 1 and not alive(builders[0])    # stopped with fc-sim
     folder = next((tmp_path / "numba").iterdir())          # the kernels' hashed folder
     jit_dir = jit._cache_dir

@@ -5,15 +5,16 @@ from __future__ import annotations
 import fcntl
 import math
 import random
-import shutil
 import subprocess
 import sys
 
 import pytest
 
 pytest.importorskip("numba")
-if shutil.which("cc") is None and shutil.which("gcc") is None:
-    pytest.skip("no C compiler: pycc builds nothing", allow_module_level=True)
+from aot_support import aot_buildable  # noqa: E402
+
+if not aot_buildable():
+    pytest.skip("FCSIM_AOT=0 or no compilers: pycc builds nothing", allow_module_level=True)
 
 import numpy as np  # noqa: E402
 
