@@ -105,7 +105,10 @@ def test_a_missing_module_is_built_during_a_flight_and_the_next_start_loads_it(
     t0 = time.monotonic()
     while "kernels built ahead of time in" not in sitl.stderr_so_far():
         assert time.monotonic() - t0 < 240, sitl.stderr_so_far()
-        assert m.recv_match(type="HEARTBEAT", blocking=True, timeout=2.0) is not None
+        # HEARTBEAT is 1 Hz: 5 s of silence is a vehicle down, a shorter gap can be the
+        # shared host stalling every process at once (seen in CI: 2 s, both tests)
+        assert m.recv_match(type="HEARTBEAT", blocking=True, timeout=5.0) is not None, \
+            sitl.stderr_so_far()
     assert plant_module.is_file()
     sitl.stop()
     again = sitl_factory("--gcs", f"udpout:127.0.0.1:{port}", env=env)

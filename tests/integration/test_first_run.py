@@ -32,7 +32,10 @@ def test_first_run_flies_at_once_and_compiles_beside_it(tmp_path, sitl_factory):
     for line in ("control-law kernels compiled in", "plant kernel compiled"):
         while line not in sitl.stderr_so_far():     # flying (answering) all along
             assert time.monotonic() - t0 < 300, sitl.stderr_so_far()
-            assert m.recv_match(type="HEARTBEAT", blocking=True, timeout=2.0) is not None
+            # HEARTBEAT is 1 Hz: 5 s of silence is a vehicle down, a shorter gap can be the
+            # shared host stalling every process at once (seen in CI: 2 s, both tests)
+            assert m.recv_match(type="HEARTBEAT", blocking=True, timeout=5.0) is not None, \
+                sitl.stderr_so_far()
     # the JIT flies: a child builds the modules for the next start ahead of time (vehicle.aot)
     builders = [c for c in child_pids(sitl.proc.pid) if "build_aot" in cmdline(c)]
     err = sitl.stop()
