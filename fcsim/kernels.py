@@ -27,8 +27,8 @@ def _plant_exports():
 
 #: the modules built ahead of time (vehicle.aot): fc-sim's three entry points, its plant's
 AOT_MODULES = {"fc_kernels": _fc_exports, "plant_kernel": _plant_exports}
-#: a child's statement that builds one of them (build_aot)
-AOT_CHILD = "import fcsim.kernels as _k; _k.build_aot(({name!r},), wait={wait})"
+#: a child's statement that builds some of them (build_aot)
+AOT_CHILD = "import fcsim.kernels as _k; _k.build_aot({names!r}, wait={wait})\n"
 
 
 def build_aot(names: tuple[str, ...] | None = None, wait: bool = True) -> tuple[str, ...]:
@@ -46,7 +46,7 @@ def build_aot_in_children() -> tuple[str, ...]:
     from vehicle.jit import compile_in_child
     names = aot.missing(tuple(AOT_MODULES)) if aot.enabled() else ()
     if names:
-        compile_in_child(tuple(AOT_CHILD.format(name=n, wait=True) for n in names))
+        compile_in_child(tuple(AOT_CHILD.format(names=(n,), wait=True) for n in names))
     return names
 
 
@@ -56,8 +56,7 @@ def build_aot_in_background():
     child (Popen) or None."""
     from vehicle import aot
     names = tuple(AOT_MODULES)
-    return aot.build_in_background(
-        "import fcsim.kernels as _k; _k.build_aot(wait=False)\n", names)
+    return aot.build_in_background(AOT_CHILD.format(names=names, wait=False), names)
 
 
 def warm_up() -> dict[str, float]:

@@ -18,6 +18,7 @@ import sys
 from bench_common import TREE, Bench, child_env
 
 # each part: (key, what, code run after the previous parts in the same interpreter)
+NUMBA_IMPORT = "import vehicle.jit as j\nj.lean_numba_import()\nj.import_numba()"   # as fc-sim
 FC_PARTS = (
     ("cli", "fc-sim's command line and the plant's launch (click, airframes)",
      "import fcsim.cli, fcsim.startup"),
@@ -40,14 +41,14 @@ PLANT_PARTS = (
 JIT_PARTS = (
     ("jit_pre", None, "import fcsim.sitl_run, mavlink_bridge.bridge, dataflash.logger"),
     ("numba", "import numba (without scipy and PyYAML, as fc-sim: vehicle.jit.import_numba)",
-     "import vehicle.jit as j\nj.lean_numba_import()\nj.import_numba()"),
+     NUMBA_IMPORT),
     ("jit_kernels", "the FC's three kernels from numba's cache",
      "from fc.runtime.kernels import load_kernels\nload_kernels()"),
 )
 JIT_PLANT_PARTS = (
     ("jit_plant_pre", None, "import sitl.server"),
     ("plant_numba", "import numba (as fc-sim)",
-     "import vehicle.jit as j\nj.lean_numba_import()\nj.import_numba()"),
+     NUMBA_IMPORT),
     ("jit_plant_kernel", "the plant kernel from numba's cache",
      "from sitl.plant import load_kernel\nload_kernel()"),
 )

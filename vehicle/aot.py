@@ -22,12 +22,11 @@ instead of raising TypeError as the JIT's entry does (measured, numba 0.68); nei
 checks an array's dtype or dimensions. The callers pass float64 arrays of their own, and a
 tuple that comes from outside (the estimator's readings) is made one before the call.
 
-Where: ``<vehicle.jit.cache_dir()>/aot-<FORMAT>-<signatures>-<python tag>-numpy<version>/
-<name><ext suffix>``. The cache folder is keyed on the kernels' sources, so an edited kernel
-never loads a stale module; the subfolder on this module's way of building them (FORMAT,
-and this file: it carries the signatures mark), a hash of the files that give the
-signatures (``vehicle.jit.SIGNATURES_MARK``), and the interpreter and numpy the module was
-built against.
+Where: ``<vehicle.jit.cache_dir()>/aot-<signatures>-<python tag>-numpy<version>/<name><ext
+suffix>``. The cache folder is keyed on the kernels' sources, so an edited kernel never
+loads a stale module; the subfolder on a hash of the files that give the signatures and
+build the modules (they carry ``vehicle.jit.SIGNATURES_MARK``: the example calls, the
+registry, this file), and on the interpreter and numpy the module was built against.
 
 When: ``fcsim.kernels.warm_up`` builds every module (the test suite's session start, and
 ``python -m fcsim.kernels``); ``fc-sim``, paced, builds the missing ones in a child at the
@@ -48,7 +47,6 @@ from pathlib import Path
 from vehicle.jit import cache_dir
 
 # numba: ahead-of-time signatures (this file builds the modules: an edit builds them afresh)
-FORMAT = 1        # how modules are built here (signatures, exports); a change: new folder
 ENV = "FCSIM_AOT"                      # "0": neither load nor build (the JIT path only)
 _enabled: bool | None = None
 _LOADED: dict[str, object] = {}
@@ -86,15 +84,15 @@ _folder: Path | None = None
 
 def folder() -> Path:
     """The folder of this checkout's modules: inside the kernels' cache folder (keyed on
-    their sources), named after FORMAT, a hash of the files that carry
-    ``vehicle.jit.SIGNATURES_MARK`` (the example calls and the registry: an edited example
-    call never loads a module of the former signatures), this interpreter and numpy."""
+    their sources), named after a hash of the files that carry
+    ``vehicle.jit.SIGNATURES_MARK`` (the example calls, the registry, this file: an edited
+    example call never loads a module of the former signatures), this interpreter and
+    numpy."""
     global _folder
     if _folder is None or _folder.parent != cache_dir():
         import numpy
         from vehicle.jit import signatures_digest
-        tag = (f"{FORMAT}-{signatures_digest()}-{sys.implementation.cache_tag}"
-               f"-numpy{numpy.__version__}")
+        tag = f"{signatures_digest()}-{sys.implementation.cache_tag}-numpy{numpy.__version__}"
         _folder = cache_dir() / f"aot-{tag}"
     return _folder
 
@@ -127,7 +125,7 @@ def load(name: str):
 
 
 def missing(names: tuple[str, ...]) -> tuple[str, ...]:
-    """Those of ``names`` not built yet (all of them when turned off: nothing to build)."""
+    """Those of ``names`` not built yet (whether or not loading is turned on)."""
     return tuple(n for n in names if not module_path(n).is_file())
 
 
