@@ -50,6 +50,32 @@ def build_aot_in_children() -> tuple[str, ...]:
     return names
 
 
+INSTALL_CHILD = ("from vehicle import aot; import fcsim.kernels as _k\n"
+                 "aot.build({name!r}, _k.AOT_MODULES[{name!r}](), aot.installed_folder({root!r}))\n")
+
+
+def build_installed(root: str) -> tuple[str, ...]:
+    """``pip install`` (setup.py): build the modules of AOT_MODULES that
+    ``vehicle.aot.installed_folder(root)`` lacks, one child each, at once, and remove the
+    folders of earlier sources beside it (an editable install's source tree would keep
+    them all); the names built. RuntimeError if a build fails (then setup.py says so and
+    the install goes on without them: fc-sim compiles on its first run, as without a C
+    compiler)."""
+    import shutil
+
+    from vehicle import aot
+    from vehicle.jit import compile_in_child
+    target = aot.installed_folder(root)
+    if target.parent.is_dir():
+        for old in target.parent.glob("aot-*"):
+            if old != target:
+                shutil.rmtree(old, ignore_errors=True)
+    names = tuple(n for n in AOT_MODULES if not aot.module_path(n, target).is_file())
+    if names:
+        compile_in_child(tuple(INSTALL_CHILD.format(name=n, root=str(root)) for n in names))
+    return names
+
+
 def build_aot_in_background():
     """fc-sim, paced, with its JIT kernels flying: one child at the lowest priority builds
     the missing modules for the next start (``vehicle.aot.build_in_background``); the

@@ -33,7 +33,8 @@ and profiles (cProfile) one in-process run and the FC tick of the two-process pa
 ``--quick`` shortens every run (for the smoke test); its figures are not the ones
 to publish.
 
-Each group of rows is a module beside this one: bench_kernels.py (0), bench_in_process.py
+Each group of rows is a module beside this one: bench_kernels.py (0a-b), bench_first_run.py
+(0c), bench_in_process.py
 (1), bench_lockstep.py (2, 6a-b), bench_real_time.py (3), bench_flight.py (4, 6c-d),
 bench_start.py (4c), bench_batch.py (5), bench_rotorpy.py (7), bench_tick_parts.py (8)
 and bench_profiles.py; what they share is in bench_common.py, the markdown in bench_report.py.
@@ -62,6 +63,7 @@ from bench_compare import ROWS as COMPARED  # noqa: E402
 from bench_compare import bench_compare  # noqa: E402
 from bench_flight import bench_scripted_flights  # noqa: E402
 from bench_in_process import bench_in_process  # noqa: E402
+from bench_first_run import bench_first_run  # noqa: E402
 from bench_kernels import bench_kernels  # noqa: E402
 from bench_lockstep import bench_lockstep  # noqa: E402
 from bench_profiles import bench_profiles  # noqa: E402
@@ -73,7 +75,7 @@ from bench_tick_parts import bench_components  # noqa: E402
 
 # Row keys, in table order (the smoke test checks that every one is in the markdown).
 ROWS = (
-    "0a", "0b",
+    "0a", "0b", "0c",
     "1a", "1b", "1c", "1d",
     "2a", "2p", "2b", "2c", "2l", "2m", "2d", "2e", "2f", "2g", "2h", "2i", "2j", "2n", "2o", "2k",
     "3a", "3b", "3c", "3d", "3e", "3f",
@@ -104,6 +106,7 @@ def main(argv: list[str] | None = None) -> int:
     b.load("start")
     sections = [
         ("0 numba kernels", lambda: bench_kernels(b)),
+        ("0c first run after an install", lambda: bench_first_run(b)),
         ("1 in-process", lambda: bench_in_process(b, 5.0 if q else 60.0)),
         ("2 two-process lockstep + UDP ceiling + RSS",
          lambda: bench_lockstep(b, 5.0 if q else 60.0, 2000 if q else 20000)),

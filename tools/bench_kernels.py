@@ -22,7 +22,7 @@ def bench_kernels(b: Bench) -> None:
               "on the JIT fc-sim pays the laws' share at start, its plant the plant's; with "
               "the modules built ahead of time neither imports numba (row 4c)")
     if b.quick:
-        b.row("0b", "numba kernels: cold compile (first run after an install)",
+        b.row("0b", "numba kernels: cold compile of every kernel (the test suite's warm-up)",
               "skipped (--quick)", status="skipped")
         return
     with tempfile.TemporaryDirectory(prefix="fc-bench-numba-") as cache:
@@ -33,8 +33,9 @@ def bench_kernels(b: Bench) -> None:
         cold = time.perf_counter() - t0
     aot = [line.rpartition(":")[2].strip() for line in out.splitlines()
            if line.startswith("ahead-of-time modules")]
-    b.row("0b", "numba kernels: cold compile (first run after an install)",
-          f"{cold:.1f} s, once; cached afterwards (row 0a)"
+    b.row("0b", "numba kernels: cold compile of every kernel (the test suite's warm-up)",
+          f"{cold:.1f} s, once; cached afterwards (row 0a); fc-sim needs three of them, and "
+          "not even those when the install built its modules (row 0c)"
           + (f"; of which the two modules built ahead of time (vehicle.aot, side by side) "
              f"{aot[0]}, the JIT's kernels the rest" if aot else ""),
           how="`NUMBA_CACHE_DIR=<empty dir> python -m fcsim.kernels` (includes interpreter "

@@ -22,18 +22,24 @@ instead of raising TypeError as the JIT's entry does (measured, numba 0.68); nei
 checks an array's dtype or dimensions. The callers pass float64 arrays of their own, and a
 tuple that comes from outside (the estimator's readings) is made one before the call.
 
-Where: ``<vehicle.jit.cache_dir()>/aot-<signatures>-<python tag>-numpy<version>/<name><ext
-suffix>``. The cache folder is keyed on the kernels' sources, so an edited kernel never
-loads a stale module; the subfolder on a hash of the files that give the signatures and
+Where, looked at in this order (``find``): what ``pip install`` built (setup.py,
+``fcsim.kernels.build_installed``), ``vehicle/_aot/aot-<kernels>-<tag>/`` in the installed
+package (the source tree of an editable install), named after a hash of the kernels'
+sources that does not include where they are (``vehicle.jit.kernels_digest``), so an edited
+kernel never loads them and a wheel's match the checkout it was built from; then this
+checkout's own, ``<vehicle.jit.cache_dir()>/aot-<tag>/`` (the cache folder is keyed on the
+kernels' sources). The tag (``_tag``) is a hash of the files that give the signatures and
 build the modules (they carry ``vehicle.jit.SIGNATURES_MARK``: the example calls, the
-registry, this file), and on the interpreter and numpy the module was built against.
+registry, this file), the interpreter and numpy's major version.
 
-When: ``fcsim.kernels.warm_up`` builds every module (the test suite's session start, and
-``python -m fcsim.kernels``); ``fc-sim``, paced, builds the missing ones in a child at the
-lowest priority once its JIT kernels are flying (``build_in_background``), so that the
-next start loads them. Which modules exist, and what each exports, is fcsim's wiring
-(``fcsim.kernels.AOT_MODULES``). Without a C compiler (pycc needs one) or with ``FCSIM_AOT=0`` the
-modules are never built or loaded, and the JIT path flies as before.
+When: ``pip install`` builds them (a failed build leaves the install without them, and
+says so); where they are missing or stale, ``fcsim.kernels.warm_up`` builds them into the
+cache (the test suite's session start, and ``python -m fcsim.kernels``), and ``fc-sim``,
+paced, builds them in a child at the lowest priority once its JIT kernels are flying
+(``build_in_background``), so that the next start loads them. Which modules exist, and what
+each exports, is fcsim's wiring (``fcsim.kernels.AOT_MODULES``). Without a C compiler (pycc
+needs one) or with ``FCSIM_AOT=0`` the modules are never built or loaded, and the JIT path
+flies as before; ``FCSIM_AOT=cache`` ignores the install's.
 """
 from __future__ import annotations
 
@@ -47,7 +53,9 @@ from pathlib import Path
 from vehicle.jit import cache_dir
 
 # numba: ahead-of-time signatures (this file builds the modules: an edit builds them afresh)
-ENV = "FCSIM_AOT"                      # "0": neither load nor build (the JIT path only)
+ENV = "FCSIM_AOT"    # "0": neither load nor build (the JIT path only); "cache": not the install's
+INSTALLED = Path(__file__).resolve().parent / "_aot"   # what `pip install` built (setup.py)
+_OFF = ("0", "no", "false", "off")
 _enabled: bool | None = None
 _LOADED: dict[str, object] = {}
 
@@ -56,8 +64,14 @@ def enabled() -> bool:
     """Whether modules are loaded and built in this process (``FCSIM_AOT`` unless
     ``use`` said otherwise)."""
     if _enabled is None:
-        return os.environ.get(ENV, "1").strip() not in ("0", "no", "false", "off")
+        return os.environ.get(ENV, "1").strip().lower() not in _OFF
     return _enabled
+
+
+def installed_enabled() -> bool:
+    """Whether the modules the install built are looked at (not with ``FCSIM_AOT=cache``:
+    the tests of a first run without them, and a developer who wants the cache's only)."""
+    return enabled() and os.environ.get(ENV, "1").strip().lower() != "cache"
 
 
 def use(on: bool | None) -> bool | None:
@@ -82,35 +96,64 @@ def jit_only():
 _folder: Path | None = None
 
 
-def folder() -> Path:
-    """The folder of this checkout's modules: inside the kernels' cache folder (keyed on
-    their sources), named after a hash of the files that carry
+def _tag() -> str:
+    """The part of a modules' folder name that the files carrying
     ``vehicle.jit.SIGNATURES_MARK`` (the example calls, the registry, this file: an edited
-    example call never loads a module of the former signatures), this interpreter and
-    numpy."""
+    example call never loads a module of the former signatures), the interpreter and numpy's
+    major version fix. numpy's C API is the same across a major version, and a module built
+    against a newer one than the running numpy refuses to import (ImportError, numpy's own
+    check at ``import_array``): then the JIT flies."""
+    import numpy
+    from vehicle.jit import signatures_digest
+    major = numpy.__version__.split(".")[0]
+    return f"{signatures_digest()}-{sys.implementation.cache_tag}-numpy{major}"
+
+
+def folder() -> Path:
+    """The folder of the modules this checkout builds itself (the warm-up, fc-sim's
+    builder): inside the kernels' cache folder (keyed on their sources), named ``_tag``."""
     global _folder
     if _folder is None or _folder.parent != cache_dir():
-        import numpy
-        from vehicle.jit import signatures_digest
-        tag = f"{signatures_digest()}-{sys.implementation.cache_tag}-numpy{numpy.__version__}"
-        _folder = cache_dir() / f"aot-{tag}"
+        _folder = cache_dir() / f"aot-{_tag()}"
     return _folder
 
 
-def module_path(name: str) -> Path:
-    return folder() / f"{name}{sysconfig.get_config_var('EXT_SUFFIX') or '.so'}"
+def installed_folder(root: str | os.PathLike | None = None) -> Path:
+    """The folder of the modules ``pip install`` built (``setup.py``): in this package
+    (``INSTALLED``; under ``root``/vehicle/_aot for the build itself), named after a hash of
+    the kernels' sources (not of where they are: ``vehicle.jit.kernels_digest``) and
+    ``_tag``, so that an edited kernel in an editable install never loads them."""
+    from vehicle.jit import kernels_digest
+    base = INSTALLED if root is None else Path(root) / "vehicle" / "_aot"
+    return base / f"aot-{kernels_digest()}-{_tag()}"
+
+
+def module_path(name: str, where: Path | None = None) -> Path:
+    """Module ``name``'s file in ``where`` (by default this checkout's ``folder``)."""
+    return (where or folder()) / f"{name}{sysconfig.get_config_var('EXT_SUFFIX') or '.so'}"
+
+
+def find(name: str) -> Path | None:
+    """The file module ``name`` loads from: the install's if it built one (and
+    ``installed_enabled``), else this checkout's; None if neither exists."""
+    if installed_enabled():
+        path = module_path(name, installed_folder())
+        if path.is_file():
+            return path
+    path = module_path(name)
+    return path if path.is_file() else None
 
 
 def load(name: str):
-    """The built module ``name``, or None (not built, turned off, or not loadable: then
-    the caller flies the JIT path). Loaded once per process."""
+    """The built module ``name`` (``find``), or None (not built, turned off, or not
+    loadable: then the caller flies the JIT path). Loaded once per process."""
     if not enabled():
         return None
     got = _LOADED.get(name)
     if got is not None:
         return got
-    path = module_path(name)
-    if not path.is_file():
+    path = find(name)
+    if path is None:
         return None
     try:
         spec = importlib.util.spec_from_file_location(name, path)
@@ -125,14 +168,15 @@ def load(name: str):
 
 
 def missing(names: tuple[str, ...]) -> tuple[str, ...]:
-    """Those of ``names`` not built yet (whether or not loading is turned on)."""
-    return tuple(n for n in names if not module_path(n).is_file())
+    """Those of ``names`` that ``find`` finds nowhere (whether or not loading is on)."""
+    return tuple(n for n in names if find(n) is None)
 
 
-def build(name: str, exports: list[tuple[str, object, tuple]]) -> Path:
+def build(name: str, exports: list[tuple[str, object, tuple]],
+          out: Path | None = None) -> Path:
     """Compile ``exports`` — (exported name, ``jitable`` function, an example call's
-    arguments) — into module ``name`` and put it in place atomically (a loader never sees
-    half a file); returns its path. Needs numba and a C compiler; raises what pycc raises
+    arguments) — into module ``name`` in folder ``out`` (by default ``folder``) and put it
+    in place atomically (a loader never sees half a file); returns its path. Needs numba and a C compiler; raises what pycc raises
     otherwise. Each function gets the argument types of its example call (``numba.typeof``:
     float64 arrays, floats, bools, ints, tuples), the return type inferred."""
     import shutil
@@ -145,7 +189,7 @@ def build(name: str, exports: list[tuple[str, object, tuple]]) -> Path:
     with warnings.catch_warnings():     # "pending deprecation", since numba 0.57 (docs/control.md)
         warnings.simplefilter("ignore")
         from numba.pycc import CC
-    out = folder()
+    out = Path(out or folder())
     out.mkdir(parents=True, exist_ok=True)
     work = Path(tempfile.mkdtemp(prefix=f".{name}-", dir=out))
     old_tempdir = tempfile.tempdir
@@ -158,7 +202,7 @@ def build(name: str, exports: list[tuple[str, object, tuple]]) -> Path:
             cc.export(export_name, tuple(numba.typeof(a) for a in args))(fn)
         cc.compile()
         built = work / cc.output_file
-        final = module_path(name)
+        final = module_path(name, out)
         os.replace(built, final)
         return final
     finally:

@@ -101,6 +101,7 @@ def numba_importable() -> bool:
 _ROOT = Path(__file__).resolve().parent.parent
 _PACKAGES = ("vehicle", "mixer", "fc", "sitl", "fcsim")
 _cache_dir: Path | None = None
+_kernels_key: str | None = None
 
 
 CONSTANTS_MARK = "# numba: kernel constants"
@@ -141,15 +142,24 @@ def _digest(paths: list[Path], seed: bytes = b"") -> str:
 
 def cache_dir() -> Path:
     """numba's cache folder for the kernels as they are now (see the module doc)."""
-    global _cache_dir, _signatures
+    global _cache_dir, _signatures, _kernels_key
     if _cache_dir is None:
         marked = _marked()    # numba keys its entries by source path too: the root is hashed
         digest = _digest(marked["kernel"], str(_ROOT).encode())
         _signatures = _digest(marked["signatures"])[:8]
+        _kernels_key = _digest(marked["kernel"])[:16]
         base = os.environ.get("NUMBA_CACHE_DIR") or os.path.join(
             os.environ.get("XDG_CACHE_HOME") or os.path.expanduser("~/.cache"), "fcsim-numba")
         _cache_dir = Path(base) / digest[:16]
     return _cache_dir
+
+
+def kernels_digest() -> str:
+    """A hash of the kernels' sources alone (``cache_dir``'s without the checkout's path):
+    it names the modules an install builds ahead of time (``vehicle.aot.installed_folder``),
+    the same wherever the files are installed."""
+    cache_dir()
+    return _kernels_key or _digest(_marked()["kernel"])[:16]
 
 
 def signatures_digest() -> str:

@@ -27,12 +27,12 @@ def _drain(stream, into: list) -> None:
 class Sitl:
     """fc-sim started with its own plant; stopped by PID (terminate, then kill)."""
 
-    def __init__(self, *args: str, env: dict | None = None):
+    def __init__(self, *args: str, env: dict | None = None, cwd=None):
         if "--bin-dir" not in args:     # the DataFlash logs of a test go to a temporary folder
             args = (*args, "--bin-dir", tempfile.mkdtemp(prefix="fcsim-logs-"))
         self.proc = subprocess.Popen([sys.executable, "-m", "fcsim.cli", *args],
                                      stderr=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
-                                     env=env)
+                                     env=env, cwd=cwd)
         self.banner, m = "", None
         for _ in range(50):  # warnings may come before the banner line
             line = self.proc.stderr.readline()
@@ -79,8 +79,8 @@ class Sitl:
 def sitl_factory():
     started = []
 
-    def start(*args, env=None):
-        s = Sitl(*args, env=env)
+    def start(*args, env=None, cwd=None):
+        s = Sitl(*args, env=env, cwd=cwd)
         started.append(s)
         return s
     yield start

@@ -39,7 +39,7 @@ def test_with_the_modules_built_neither_process_loads_numba(sitl_factory):
     maps llvmlite (numba's LLVM) while the vehicle is up."""
     from fcsim.kernels import AOT_MODULES
     from vehicle import aot
-    assert not aot.missing(tuple(AOT_MODULES)), "the session's warm-up built no module"
+    assert not aot.missing(tuple(AOT_MODULES)), "neither the install nor the warm-up built them"
     port = free_udp_port()
     sitl = sitl_factory("--gcs", f"udpout:127.0.0.1:{port}")
     assert "(laws built ahead of time)" in sitl.banner, sitl.banner
@@ -56,7 +56,7 @@ def test_with_the_modules_built_neither_process_loads_numba(sitl_factory):
 def test_missing_modules_are_built_beside_the_flight_and_stopped_with_it(tmp_path,
                                                                          sitl_factory):
     """numba's JIT cache warm, no module built (a cache folder of its own holding only the
-    JIT's entries): fc-sim flies the JIT kernels, starts one builder child at the lowest
+    JIT's entries; FCSIM_AOT=cache: not the install's modules either): fc-sim flies the JIT kernels, starts one builder child at the lowest
     priority, and stops it when it stops itself (the builder does not outlive it)."""
     import vehicle.jit as jit
     own = tmp_path / "numba"
@@ -64,7 +64,7 @@ def test_missing_modules_are_built_beside_the_flight_and_stopped_with_it(tmp_pat
                     ignore=shutil.ignore_patterns("aot-*"))
     port = free_udp_port()
     sitl = sitl_factory("--gcs", f"udpout:127.0.0.1:{port}",
-                        env=dict(os.environ, NUMBA_CACHE_DIR=str(own)))
+                        env=dict(os.environ, NUMBA_CACHE_DIR=str(own), FCSIM_AOT="cache"))
     assert "(laws built ahead of time)" not in sitl.banner, sitl.banner
     m = client(port)
     _own_vehicle(m, sitl)
@@ -85,17 +85,20 @@ def test_missing_modules_are_built_beside_the_flight_and_stopped_with_it(tmp_pat
 
 def test_a_missing_module_is_built_during_a_flight_and_the_next_start_loads_it(
         tmp_path, sitl_factory):
-    """The laws' module built, the plant's not: fc-sim flies the laws' module, builds the
+    """The laws' module built, the plant's not (in a cache folder of its own; FCSIM_AOT=cache:
+    not the install's): fc-sim flies the laws' module, builds the
     plant's beside the flight (its plant flies numba's JIT meanwhile), says so when it is
     done; the next start's plant then loads it and maps no llvmlite either."""
     import vehicle.jit as jit
     from vehicle import aot
     own = tmp_path / "numba"
     folder = own / jit.cache_dir().name
-    shutil.copytree(jit.cache_dir(), folder)
-    plant_module = folder / aot.folder().name / aot.module_path("plant_kernel").name
-    plant_module.unlink()
-    env = dict(os.environ, NUMBA_CACHE_DIR=str(own))
+    shutil.copytree(jit.cache_dir(), folder, ignore=shutil.ignore_patterns("aot-*"))
+    own_modules = folder / aot.folder().name            # the laws' module, wherever it was
+    own_modules.mkdir()                                 # built (the install, the warm-up)
+    shutil.copy(aot.find("fc_kernels"), own_modules)
+    plant_module = own_modules / aot.module_path("plant_kernel").name
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(own), FCSIM_AOT="cache")
     port = free_udp_port()
     sitl = sitl_factory("--gcs", f"udpout:127.0.0.1:{port}", env=env)
     assert "(laws built ahead of time)" in sitl.banner, sitl.banner

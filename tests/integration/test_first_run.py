@@ -1,4 +1,6 @@
-"""The first run after an install: numba's cache is empty (a folder of its own here)."""
+"""The first run after an install that built no module ahead of time (no C compiler at
+install time, or an edited kernel): numba's cache is empty (a folder of its own here) and
+FCSIM_AOT=cache keeps the install's modules out."""
 import os
 import time
 
@@ -18,7 +20,7 @@ def test_first_run_flies_at_once_and_compiles_beside_it(tmp_path, sitl_factory):
     from fc.runtime.kernels import KERNEL_ENTRIES
     from sitl.plant import KERNEL_ENTRIES as PLANT_ENTRIES
     port = free_udp_port()
-    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "numba"))
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "numba"), FCSIM_AOT="cache")
     sitl = sitl_factory("--gcs", f"udpout:127.0.0.1:{port}", env=env)
     m = client(port)
     t0 = time.monotonic()

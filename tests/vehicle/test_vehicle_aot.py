@@ -87,6 +87,38 @@ def test_nothing_to_load_until_built_and_not_when_turned_off(built, monkeypatch)
     assert aot.load("aot_probe") is None
 
 
+def test_the_installs_modules_come_first_and_cache_mode_ignores_them(built, monkeypatch,
+                                                                      tmp_path):
+    """What ``pip install`` built (setup.py: ``installed_folder``) is loaded before this
+    checkout's own; ``FCSIM_AOT=cache`` looks at the checkout's only; the install's folder is
+    named after the kernels' sources, not after where they are installed."""
+    import shutil
+    monkeypatch.setattr(aot, "INSTALLED", tmp_path / "site" / "vehicle" / "_aot")
+    assert aot.installed_folder() == aot.installed_folder(tmp_path / "site")
+    assert aot.find("aot_probe") == built                     # nothing installed: the cache's
+    installed = aot.module_path("aot_probe", aot.installed_folder())
+    installed.parent.mkdir(parents=True)
+    shutil.copy(built, installed)
+    assert aot.find("aot_probe") == installed
+    assert aot.load("aot_probe").__file__ == str(installed)
+    built.unlink()
+    assert aot.missing(("aot_probe",)) == ()
+    monkeypatch.setenv(aot.ENV, "cache")
+    assert aot.enabled() and not aot.installed_enabled()
+    assert aot.find("aot_probe") is None and aot.missing(("aot_probe",)) == ("aot_probe",)
+    copy = tmp_path / "copy"                              # the same files, another root
+    for pkg in ("vehicle", "mixer", "fc", "sitl", "fcsim"):
+        shutil.copytree(jit._ROOT / pkg, copy / pkg,
+                        ignore=shutil.ignore_patterns("__pycache__", "_aot"))
+    code = "import vehicle.jit as j; print(j._ROOT, j.kernels_digest(), j.cache_dir().name)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         cwd=copy, env=dict(jit.child_env(), PYTHONPATH=str(copy)), timeout=60)
+    assert out.returncode == 0, out.stderr
+    root, key, cache_name = out.stdout.split()
+    assert root == str(copy) and key == jit.kernels_digest()
+    assert cache_name != jit.cache_dir().name                # numba's entries name the path
+
+
 def test_a_broken_file_is_refused_and_the_jit_flies(folder, capsys):
     path = aot.module_path("broken")
     path.parent.mkdir(parents=True)
