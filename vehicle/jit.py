@@ -101,12 +101,11 @@ def numba_importable() -> bool:
 _ROOT = Path(__file__).resolve().parent.parent
 _PACKAGES = ("vehicle", "mixer", "fc", "sitl", "fcsim")
 _cache_dir: Path | None = None
-_kernels_key: str | None = None
+_keys: tuple | None = None     # (the cache folder they were read with, kernels, signatures)
 
 
 CONSTANTS_MARK = "# numba: kernel constants"
 SIGNATURES_MARK = "# numba: ahead-of-time signatures"   # vehicle.aot's example calls
-_signatures: str | None = None
 
 
 def _marked() -> dict[str, list[Path]]:
@@ -142,30 +141,37 @@ def _digest(paths: list[Path], seed: bytes = b"") -> str:
 
 def cache_dir() -> Path:
     """numba's cache folder for the kernels as they are now (see the module doc)."""
-    global _cache_dir, _signatures, _kernels_key
+    global _cache_dir, _keys
     if _cache_dir is None:
         marked = _marked()    # numba keys its entries by source path too: the root is hashed
         digest = _digest(marked["kernel"], str(_ROOT).encode())
-        _signatures = _digest(marked["signatures"])[:8]
-        _kernels_key = _digest(marked["kernel"])[:16]
         base = os.environ.get("NUMBA_CACHE_DIR") or os.path.join(
             os.environ.get("XDG_CACHE_HOME") or os.path.expanduser("~/.cache"), "fcsim-numba")
         _cache_dir = Path(base) / digest[:16]
+        _keys = (_cache_dir, _digest(marked["kernel"])[:16], _digest(marked["signatures"])[:8])
     return _cache_dir
+
+
+def _read_keys() -> tuple:
+    """``_keys``, read again if the cache folder was set from outside since (a test's)."""
+    global _keys
+    folder = cache_dir()
+    if _keys is None or _keys[0] != folder:
+        marked = _marked()
+        _keys = (folder, _digest(marked["kernel"])[:16], _digest(marked["signatures"])[:8])
+    return _keys
 
 
 def kernels_digest() -> str:
     """A hash of the kernels' sources alone (``cache_dir``'s without the checkout's path):
     it names the modules an install builds ahead of time (``vehicle.aot.installed_folder``),
     the same wherever the files are installed."""
-    cache_dir()
-    return _kernels_key or _digest(_marked()["kernel"])[:16]
+    return _read_keys()[1]
 
 
 def signatures_digest() -> str:
     """A hash of the files carrying SIGNATURES_MARK, read with ``cache_dir``'s sources."""
-    cache_dir()
-    return _signatures or _digest(_marked()["signatures"])[:8]
+    return _read_keys()[2]
 
 
 LOAD_SWITCH_INTERVAL_S = 0.0002   # the interpreter's thread switch interval during a load
