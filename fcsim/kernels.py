@@ -51,7 +51,8 @@ def build_aot_in_children() -> tuple[str, ...]:
 
 
 INSTALL_CHILD = ("from vehicle import aot; import fcsim.kernels as _k\n"
-                 "aot.build({name!r}, _k.AOT_MODULES[{name!r}](), aot.installed_folder({root!r}))\n")
+                 "_to = aot.installed_folder({root!r}); aot._remove_leftovers({name!r}, _to)\n"
+                 "aot.build({name!r}, _k.AOT_MODULES[{name!r}](), _to)\n")
 
 
 def build_installed(root: str) -> tuple[str, ...]:

@@ -176,8 +176,8 @@ def build(name: str, exports: list[tuple[str, object, tuple]],
           out: Path | None = None) -> Path:
     """Compile ``exports`` — (exported name, ``jitable`` function, an example call's
     arguments) — into module ``name`` in folder ``out`` (by default ``folder``) and put it
-    in place atomically (a loader never sees half a file); returns its path. Needs numba and a C compiler; raises what pycc raises
-    otherwise. Each function gets the argument types of its example call (``numba.typeof``:
+    in place atomically (a loader never sees half a file); returns its path. Needs numba
+    and a C compiler; raises what pycc raises otherwise. Each function gets the argument types of its example call (``numba.typeof``:
     float64 arrays, floats, bools, ints, tuples), the return type inferred."""
     import shutil
     import tempfile
@@ -210,11 +210,12 @@ def build(name: str, exports: list[tuple[str, object, tuple]],
         shutil.rmtree(work, ignore_errors=True)
 
 
-def _remove_leftovers(name: str) -> None:
-    """The work folders of builds of ``name`` that were killed (SIGKILL runs no cleanup);
-    called under the module's lock, so no build of it is running."""
+def _remove_leftovers(name: str, where: Path | None = None) -> None:
+    """The work folders of builds of ``name`` in ``where`` (by default ``folder``) that
+    were killed (SIGKILL runs no cleanup); called where no build of it is running (under
+    the module's lock; the install's build)."""
     import shutil
-    for path in folder().glob(f".{name}-*"):
+    for path in (where or folder()).glob(f".{name}-*"):
         shutil.rmtree(path, ignore_errors=True)
 
 

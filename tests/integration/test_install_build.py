@@ -49,6 +49,7 @@ def test_the_install_builds_the_modules_and_the_first_run_flies_them(tmp_path, s
     names = zipfile.ZipFile(wheel).namelist()
     for name in AOT_MODULES:       # named after the sources' hash, as this checkout's would be
         assert folder + aot.module_path(name).name in names, names
+    assert not [n for n in names if "/_aot/" in n and "/." in n], names   # no work folder
     site = tmp_path / "site"
     zipfile.ZipFile(wheel).extractall(site)
 
