@@ -100,13 +100,17 @@ def _tag() -> str:
     """The part of a modules' folder name that the files carrying
     ``vehicle.jit.SIGNATURES_MARK`` (the example calls, the registry, this file: an edited
     example call never loads a module of the former signatures), the interpreter and numpy's
-    major version fix. numpy's C API is the same across a major version, and a module built
+    major version fix, with the machine's architecture (an extension's file name does not
+    always say it: macOS). numpy's C API is the same across a major version, and a module built
     against a newer one than the running numpy refuses to import (ImportError, numpy's own
     check at ``import_array``): then the JIT flies."""
+    import platform
+
     import numpy
     from vehicle.jit import signatures_digest
     major = numpy.__version__.split(".")[0]
-    return f"{signatures_digest()}-{sys.implementation.cache_tag}-numpy{major}"
+    return (f"{signatures_digest()}-{sys.implementation.cache_tag}-{platform.machine()}"
+            f"-numpy{major}")
 
 
 def folder() -> Path:
@@ -133,43 +137,58 @@ def module_path(name: str, where: Path | None = None) -> Path:
     return (where or folder()) / f"{name}{sysconfig.get_config_var('EXT_SUFFIX') or '.so'}"
 
 
+_REFUSED: set[Path] = set()       # files that did not import in this process
+
+
+def _candidates(name: str) -> list[Path]:
+    """The files module ``name`` may load from, in order: the install's (if
+    ``installed_enabled``), then this checkout's; those that exist and did not fail to
+    import here before."""
+    paths = [module_path(name, installed_folder())] if installed_enabled() else []
+    paths.append(module_path(name))
+    return [p for p in paths if p not in _REFUSED and p.is_file()]
+
+
 def find(name: str) -> Path | None:
-    """The file module ``name`` loads from: the install's if it built one (and
-    ``installed_enabled``), else this checkout's; None if neither exists."""
-    if installed_enabled():
-        path = module_path(name, installed_folder())
-        if path.is_file():
-            return path
-    path = module_path(name)
-    return path if path.is_file() else None
+    """The file module ``name`` loads from first (``_candidates``); None if there is none."""
+    found = _candidates(name)
+    return found[0] if found else None
+
+
+def _load_any(name: str):
+    """Module ``name`` from the first of its files that imports (one that does not is
+    reported, and the next is tried: a broken install's module falls back to this
+    checkout's), or None. Loaded once per process."""
+    found = _candidates(name)
+    got = _LOADED.get(name)
+    if got is not None and Path(got.__file__) in found:
+        return got
+    for path in found:
+        try:
+            spec = importlib.util.spec_from_file_location(name, path)
+            module = importlib.util.module_from_spec(spec)
+            spec.loader.exec_module(module)
+        except (ImportError, OSError) as exc:
+            _REFUSED.add(path)
+            print(f"fcsim: ahead-of-time module {path} does not load ({exc})",
+                  file=sys.stderr)
+            continue
+        _LOADED[name] = module
+        return module
+    return None
 
 
 def load(name: str):
-    """The built module ``name`` (``find``), or None (not built, turned off, or not
-    loadable: then the caller flies the JIT path). Loaded once per process."""
-    if not enabled():
-        return None
-    got = _LOADED.get(name)
-    if got is not None:
-        return got
-    path = find(name)
-    if path is None:
-        return None
-    try:
-        spec = importlib.util.spec_from_file_location(name, path)
-        module = importlib.util.module_from_spec(spec)
-        spec.loader.exec_module(module)
-    except (ImportError, OSError) as exc:
-        print(f"fcsim: ahead-of-time module {path} does not load ({exc}); flying the JIT "
-              "path", file=sys.stderr)
-        return None
-    _LOADED[name] = module
-    return module
+    """The built module ``name`` (``_load_any``), or None (not built, turned off, or not
+    loadable: then the caller flies the JIT path)."""
+    return _load_any(name) if enabled() else None
 
 
 def missing(names: tuple[str, ...]) -> tuple[str, ...]:
-    """Those of ``names`` that ``find`` finds nowhere (whether or not loading is on)."""
-    return tuple(n for n in names if find(n) is None)
+    """Those of ``names`` that no file gives (``_load_any``: a module that exists but does
+    not import counts as missing, so that a builder makes this checkout's), whether or not
+    loading is on."""
+    return tuple(n for n in names if _load_any(n) is None)
 
 
 def build(name: str, exports: list[tuple[str, object, tuple]],

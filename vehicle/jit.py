@@ -101,7 +101,7 @@ def numba_importable() -> bool:
 _ROOT = Path(__file__).resolve().parent.parent
 _PACKAGES = ("vehicle", "mixer", "fc", "sitl", "fcsim")
 _cache_dir: Path | None = None
-_keys: tuple | None = None     # (the cache folder they were read with, kernels, signatures)
+_keys: tuple | None = None     # ((root, cache folder) they were read with, kernels, signatures)
 
 
 CONSTANTS_MARK = "# numba: kernel constants"
@@ -148,17 +148,19 @@ def cache_dir() -> Path:
         base = os.environ.get("NUMBA_CACHE_DIR") or os.path.join(
             os.environ.get("XDG_CACHE_HOME") or os.path.expanduser("~/.cache"), "fcsim-numba")
         _cache_dir = Path(base) / digest[:16]
-        _keys = (_cache_dir, _digest(marked["kernel"])[:16], _digest(marked["signatures"])[:8])
+        _keys = ((_ROOT, _cache_dir), _digest(marked["kernel"])[:16],
+                 _digest(marked["signatures"])[:8])
     return _cache_dir
 
 
 def _read_keys() -> tuple:
-    """``_keys``, read again if the cache folder was set from outside since (a test's)."""
+    """``_keys``, read again if the root or the cache folder was set from outside since
+    (a test's)."""
     global _keys
-    folder = cache_dir()
-    if _keys is None or _keys[0] != folder:
+    read_with = (_ROOT, cache_dir())
+    if _keys is None or _keys[0] != read_with:
         marked = _marked()
-        _keys = (folder, _digest(marked["kernel"])[:16], _digest(marked["signatures"])[:8])
+        _keys = (read_with, _digest(marked["kernel"])[:16], _digest(marked["signatures"])[:8])
     return _keys
 
 

@@ -1,6 +1,7 @@
 """``pip install`` builds the kernels ahead of time (setup.py): a wheel of the project holds
 fc-sim's and its plant's modules, and the first fc-sim of that install, numba's cache empty,
-flies them at once without compiling anything or loading numba."""
+flies them at once without compiling anything or loading numba; a build that cannot be done
+leaves the install going."""
 import os
 import shutil
 import subprocess
@@ -15,10 +16,6 @@ from conftest import child_pids, client, cmdline, free_udp_port, mavutil
 
 pytest.importorskip("numba")
 from aot_support import aot_buildable  # noqa: E402
-
-if not aot_buildable():
-    pytest.skip("FCSIM_AOT=0 or no compilers: the install builds no module",
-                allow_module_level=True)
 
 ROOT = Path(__file__).resolve().parents[2]
 MAV = mavutil.mavlink
@@ -35,16 +32,26 @@ def _source_copy(dest: Path) -> Path:
     return dest
 
 
+def _wheel(tmp_path: Path, env: dict | None = None) -> tuple[Path, str]:
+    """A wheel of a copy of the sources, built as pip builds one (the build requirements
+    from this environment: no download); the wheel and pip's verbose output."""
+    src = _source_copy(tmp_path / "src")
+    built = subprocess.run(
+        [sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-v",
+         "-w", str(tmp_path / "wheel"), str(src)], capture_output=True, text=True,
+        timeout=600, env=env)
+    assert built.returncode == 0, built.stdout + built.stderr
+    return next((tmp_path / "wheel").glob("*.whl")), built.stdout + built.stderr
+
+
 @pytest.mark.slow
+@pytest.mark.skipif(not aot_buildable(), reason="FCSIM_AOT=0 or no compilers: no module built")
 def test_the_install_builds_the_modules_and_the_first_run_flies_them(tmp_path, sitl_factory):
     from fcsim.kernels import AOT_MODULES
     from vehicle import aot
-    src = _source_copy(tmp_path / "src")
-    built = subprocess.run(   # the build requirements are this environment's (no download)
-        [sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q",
-         "-w", str(tmp_path / "wheel"), str(src)], capture_output=True, text=True, timeout=600)
-    assert built.returncode == 0, built.stdout + built.stderr
-    wheel = next((tmp_path / "wheel").glob("*.whl"))
+    wheel, out = _wheel(tmp_path)
+    assert "fcsim: kernels built ahead of time (fc_kernels plant_kernel against numpy" in out
+    assert "-none-any" not in wheel.name and "linux" in wheel.name, wheel.name  # not pure
     folder = f"vehicle/_aot/{aot.installed_folder().name}/"
     names = zipfile.ZipFile(wheel).namelist()
     for name in AOT_MODULES:       # named after the sources' hash, as this checkout's would be
@@ -77,16 +84,41 @@ def test_the_install_builds_the_modules_and_the_first_run_flies_them(tmp_path, s
     assert not (tmp_path / "numba").exists() or not any((tmp_path / "numba").rglob("*.nbi"))
 
 
-def test_a_failed_build_says_so_and_leaves_the_install_going(tmp_path):
-    """setup.py's step never fails the install: a build that cannot be done (here: the
-    modules' folder is a file) is reported, and nothing is left half-built."""
+def _setup_py():
     import importlib.util
     spec = importlib.util.spec_from_file_location("fcsim_setup", ROOT / "setup.py")
     setup_py = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(setup_py)               # not __main__: setup() is not called
+    return setup_py
+
+
+def test_a_failed_build_says_why_and_leaves_the_install_going(tmp_path):
+    """setup.py's step never raises: a build that cannot be done (here: the modules'
+    folder is a file) is reported with its cause, and nothing is left half-built."""
     (tmp_path / "vehicle").mkdir()
     (tmp_path / "vehicle" / "_aot").write_text("not a folder")
-    ok, message = setup_py.build_kernels(tmp_path)
+    ok, message = _setup_py().build_kernels(tmp_path)
     assert not ok and "WARNING: the kernels were not built ahead of time" in message, message
+    assert "NotADirectoryError" in message or "FileExistsError" in message, message
     assert "fc-sim compiles them on its first run" in message
     assert (tmp_path / "vehicle" / "_aot").read_text() == "not a folder"
+
+
+def test_without_a_c_compiler_pip_still_builds_the_wheel(tmp_path):
+    """pip's own build with no working C compiler (CC=false: pycc refuses at once): the
+    wheel is built, without modules, and the build said why."""
+    wheel, out = _wheel(tmp_path, env=dict(os.environ, CC="false"))
+    assert "WARNING: the kernels were not built ahead of time" in out, out[-2000:]
+    assert not [n for n in zipfile.ZipFile(wheel).namelist() if "/_aot/" in n]
+
+
+def test_an_editable_install_puts_the_modules_in_the_source_tree(tmp_path):
+    """The root setup.py builds into: the source tree when setuptools builds an editable
+    install (it sets ``editable_mode`` on build_py), the wheel's build folder otherwise."""
+    from setuptools import Distribution
+    setup_py = _setup_py()
+    cmd = setup_py.build_py_and_kernels(Distribution())
+    cmd.build_lib = str(tmp_path / "build" / "lib")
+    assert cmd.kernels_root() == tmp_path / "build" / "lib"
+    cmd.editable_mode = True
+    assert cmd.kernels_root() == ROOT

@@ -36,6 +36,7 @@ def folder(tmp_path, monkeypatch):
     """A cache folder of this test's own (the session's modules are not touched)."""
     monkeypatch.setattr(jit, "_cache_dir", tmp_path / "kernels")
     monkeypatch.setattr(aot, "_LOADED", {})
+    monkeypatch.setattr(aot, "_REFUSED", set())
     return tmp_path / "kernels"
 
 
@@ -117,6 +118,33 @@ def test_the_installs_modules_come_first_and_cache_mode_ignores_them(built, monk
     root, key, cache_name = out.stdout.split()
     assert root == str(copy) and key == jit.kernels_digest()
     assert cache_name != jit.cache_dir().name                # numba's entries name the path
+    with open(copy / "fc" / "laws" / "altitude.py", "a", encoding="utf-8") as f:
+        f.write("\n# an edit of a kernel\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         cwd=copy, env=dict(jit.child_env(), PYTHONPATH=str(copy)), timeout=60)
+    assert out.returncode == 0 and out.stdout.split()[1] != key, out.stderr
+
+
+def test_an_installed_module_that_does_not_import_falls_back_to_the_checkouts(
+        built, monkeypatch, tmp_path, capsys):
+    """The install's file exists but does not import (another numpy, a broken file): it is
+    reported, this checkout's module loads instead, and where there is none the name counts
+    as missing, so that a builder makes it."""
+    monkeypatch.setattr(aot, "INSTALLED", tmp_path / "site" / "vehicle" / "_aot")
+    monkeypatch.setattr(aot, "_REFUSED", set())
+    broken = aot.module_path("aot_probe", aot.installed_folder())
+    broken.parent.mkdir(parents=True)
+    broken.write_bytes(b"\x7fELF not really")
+    assert aot.find("aot_probe") == broken
+    module = aot.load("aot_probe")
+    assert module is not None and module.__file__ == str(built)
+    assert "does not load" in capsys.readouterr().err
+    assert aot.find("aot_probe") == built and aot.missing(("aot_probe",)) == ()
+    monkeypatch.setattr(aot, "_REFUSED", set())
+    monkeypatch.setattr(aot, "_LOADED", {})
+    built.unlink()
+    assert aot.missing(("aot_probe",)) == ("aot_probe",)
+    assert aot.load("aot_probe") is None
 
 
 def test_a_broken_file_is_refused_and_the_jit_flies(folder, capsys):
