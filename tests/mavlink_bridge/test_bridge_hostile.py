@@ -306,33 +306,48 @@ def _flood_sender(port: int, rate: int, duration_s: float, ready) -> None:
 
 def _run_loop(b, seconds: float):
     """poll() + send_telemetry() at 500 Hz against a deadline schedule; (ticks, missed,
-    lateness, handled, CPU seconds of each poll)."""
+    lateness, handled, CPU seconds of each poll, the most messages one poll handled, the
+    most reads one poll made on the link)."""
     ticks = missed = handled = 0
     lateness, poll_cpu = [], []
+    most_handled = most_reads = 0
+    link = b._links[0]
+    reads = [0]
+    recv = link.conn.recv
+
+    def counted_recv(*args):
+        reads[0] += 1
+        return recv(*args)
+    link.conn.recv = counted_recv
     cpu = time.thread_time
     t0 = time.perf_counter()
     k = 0
-    while time.perf_counter() - t0 < seconds:
-        target = t0 + k * TICK_S
-        delay = target - time.perf_counter()
-        if delay > 0:
-            time.sleep(delay)
-        late = time.perf_counter() - target
-        lateness.append(late)
-        ticks += 1
-        if late > TICK_S:
-            missed += 1
-            k += int(late // TICK_S)          # skip the slots we cannot make, as a loop would
-        sim = k * TICK_S
-        st_ = fixed_status(sim)
-        c0 = cpu()
-        handled += b.poll(sim, st_)
-        poll_cpu.append(cpu() - c0)
-        b.send_telemetry(sim, st_)
-        k += 1
+    try:
+        while time.perf_counter() - t0 < seconds:
+            target = t0 + k * TICK_S
+            delay = target - time.perf_counter()
+            if delay > 0:
+                time.sleep(delay)
+            late = time.perf_counter() - target
+            lateness.append(late)
+            ticks += 1
+            if late > TICK_S:
+                missed += 1
+                k += int(late // TICK_S)      # skip the slots we cannot make, as a loop would
+            sim = k * TICK_S
+            st_ = fixed_status(sim)
+            c0, reads[0] = cpu(), 0
+            n = b.poll(sim, st_)
+            poll_cpu.append(cpu() - c0)
+            handled += n
+            most_handled, most_reads = max(most_handled, n), max(most_reads, reads[0])
+            b.send_telemetry(sim, st_)
+            k += 1
+    finally:
+        link.conn.recv = recv
     lateness.sort()
     poll_cpu.sort()
-    return ticks, missed, lateness, handled, poll_cpu
+    return ticks, missed, lateness, handled, poll_cpu, most_handled, most_reads
 
 
 def test_flood_does_not_stall_the_loop():
@@ -342,14 +357,15 @@ def test_flood_does_not_stall_the_loop():
                       handler=rec.handle)
     try:
         # the machine's own noise first (2 cores, maybe shared), then the flood
-        bt, bm, _, _, _ = _run_loop(b, 1.0)
+        bt, bm, *_ = _run_loop(b, 1.0)
         ctx = multiprocessing.get_context("fork")
         ready = ctx.Event()
         sender = ctx.Process(target=_flood_sender, args=(port, FLOOD_RATE, FLOOD_S, ready),
                              daemon=True)
         sender.start()
         assert ready.wait(10)
-        ticks, missed, lateness, handled, poll_cpu = _run_loop(b, FLOOD_S)
+        ticks, missed, lateness, handled, poll_cpu, most_handled, most_reads = _run_loop(
+            b, FLOOD_S)
         sender.join(10)
     finally:
         b.close()
@@ -364,12 +380,14 @@ def test_flood_does_not_stall_the_loop():
           f"{poll_cpu[int(len(poll_cpu) * 0.99)] * 1e6:.0f} us max {poll_cpu[-1] * 1e6:.0f} us")
     assert rec.violations == [] and b.stats["errors"] == 0
     assert handled > 1000, "the bridge stopped reading"
-    # The loop keeps its 500 Hz under the flood: a poll's own CPU time (which the other
-    # processes of this shared 2-core machine cannot inflate, unlike the wall-clock
-    # lateness printed above) stays inside the 2 ms tick (0.6 ms measured; 4.4 ms without the per-poll caps,
-    # which handle a whole backlog in one poll).
-    p99 = poll_cpu[int(len(poll_cpu) * 0.99)]
-    assert p99 < 1.5e-3, f"poll CPU time p99 {p99 * 1e6:.0f} us"
+    # The loop keeps its 500 Hz under the flood because a poll's work is bounded: at most
+    # MAX_MESSAGES_PER_POLL messages handled and MAX_READS_PER_POLL datagrams read per link
+    # and poll, whatever is waiting (counted, not timed: this shared machine's timing is
+    # not the bridge's; the poll's CPU time is printed above, ~0.6 ms p99 measured, 4.4 ms
+    # without the caps, which handle a whole backlog in one poll).
+    assert most_handled <= links_mod.MAX_MESSAGES_PER_POLL, most_handled
+    assert most_reads <= links_mod.MAX_READS_PER_POLL, most_reads
+    assert most_handled >= links_mod.MAX_MESSAGES_PER_POLL // 2, "the flood never filled a poll"
     # a loop that stalls outright would also show here (a bound loose enough for load)
     assert frac < 0.25 + 2 * base, f"{100 * frac:.1f} % of ticks late (idle {100 * base:.1f} %)"
 
