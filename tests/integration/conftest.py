@@ -131,6 +131,25 @@ def wait_for(conn, predicate, msg_type, timeout_s=30.0):
     raise AssertionError(f"no {msg_type} satisfying the condition within {timeout_s} s")
 
 
+def command_long(conn, cmd, *params, timeout_s=20.0, resend_s=1.5):
+    """COMMAND_LONG ``cmd`` to vehicle 1, resent with ``confirmation`` counting up every
+    ``resend_s`` until its COMMAND_ACK arrives, as the MAVLink command protocol has a
+    ground station do (a datagram can be lost: at --speedup 0 the vehicle's telemetry can
+    overrun this socket's buffer while the test waits); the ACK's result."""
+    args = list(params) + [0] * (7 - len(params))
+    deadline = time.time() + timeout_s
+    confirmation = 0
+    while time.time() < deadline:
+        conn.mav.command_long_send(1, 1, cmd, confirmation, *args)
+        resend = min(deadline, time.time() + resend_s)
+        while time.time() < resend:
+            msg = conn.recv_match(type="COMMAND_ACK", blocking=True, timeout=0.5)
+            if msg is not None and msg.command == cmd:
+                return msg.result
+        confirmation = min(confirmation + 1, 255)
+    raise AssertionError(f"no COMMAND_ACK for command {cmd} within {timeout_s} s")
+
+
 def upload_mission(conn, items, timeout_s=10.0):
     """Upload items (frame, command, p1, p2, p3, p4, x_degE7_or_m, y, z) with item 0 = home.
 

@@ -4,7 +4,7 @@ into it, and reads the parameters back."""
 import math
 import time
 
-from conftest import client, free_udp_port, mavutil, wait_for
+from conftest import client, command_long, free_udp_port, mavutil, wait_for
 
 MAV = mavutil.mavlink
 
@@ -14,22 +14,17 @@ def _set(conn, name, value):
     return wait_for(conn, lambda m: m.param_id == name, "PARAM_VALUE", 10)
 
 
-def _command(conn, cmd, *params):
-    conn.mav.command_long_send(1, 1, cmd, 0, *(list(params) + [0] * (7 - len(params))))
-    return wait_for(conn, lambda m: m.command == cmd, "COMMAND_ACK", 10).result
-
-
 def _hover_at_5_m(conn):
     """Wait for the vehicle's own HEARTBEAT, then GUIDED, arm (retried while it is not
     ready), take off to 5 m and wait until it is there."""
     wait_for(conn, lambda m: m.system_status == MAV.MAV_STATE_STANDBY, "HEARTBEAT", 60)
-    assert _command(conn, MAV.MAV_CMD_DO_SET_MODE, MAV.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+    assert command_long(conn, MAV.MAV_CMD_DO_SET_MODE, MAV.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
                     4) == MAV.MAV_RESULT_ACCEPTED       # GUIDED
     deadline = time.time() + 30
-    while _command(conn, MAV.MAV_CMD_COMPONENT_ARM_DISARM, 1) != MAV.MAV_RESULT_ACCEPTED:
+    while command_long(conn, MAV.MAV_CMD_COMPONENT_ARM_DISARM, 1) != MAV.MAV_RESULT_ACCEPTED:
         assert time.time() < deadline
         time.sleep(0.05)
-    assert _command(conn, MAV.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, 0, 0, 5.0) \
+    assert command_long(conn, MAV.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, 0, 0, 5.0) \
         == MAV.MAV_RESULT_ACCEPTED
     wait_for(conn, lambda m: m.z < -4.9, "LOCAL_POSITION_NED", 30)
 
