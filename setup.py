@@ -18,7 +18,6 @@ builds modules of its own beside the flight); ``pip install --no-build-isolation
 builds against the environment's numpy. The message of the build names the numpy it used.
 """
 import os
-import shutil
 import subprocess
 import sys
 import time
@@ -29,13 +28,6 @@ from setuptools.command.build_py import build_py
 
 HERE = Path(__file__).resolve().parent
 OFF = ("0", "no", "false", "off")
-
-
-def _remove_work_folders(root: Path) -> None:
-    """What a killed or failed build leaves in the modules' folders (pycc's work folders,
-    ``.<module>-*``): never shipped in a wheel."""
-    for work in (root / "vehicle" / "_aot").glob("aot-*/.*-*"):
-        shutil.rmtree(work, ignore_errors=True)
 
 
 def build_kernels(root: Path) -> tuple[bool, str]:
@@ -59,7 +51,6 @@ def build_kernels(root: Path) -> tuple[bool, str]:
         why = " | ".join((done.stdout + done.stderr).strip().splitlines()[-3:])
     except Exception as exc:  # noqa: BLE001 - the install goes on without the modules
         why = f"{type(exc).__name__}: {exc}"
-    _remove_work_folders(root)
     return False, (f"fcsim: WARNING: the kernels were not built ahead of time ({why}); "
                    "fc-sim compiles them on its first run instead")
 

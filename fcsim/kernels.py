@@ -73,7 +73,12 @@ def build_installed(root: str) -> tuple[str, ...]:
                 shutil.rmtree(old, ignore_errors=True)
     names = tuple(n for n in AOT_MODULES if not aot.module_path(n, target).is_file())
     if names:
-        compile_in_child(tuple(INSTALL_CHILD.format(name=n, root=str(root)) for n in names))
+        try:
+            compile_in_child(tuple(INSTALL_CHILD.format(name=n, root=str(root)) for n in names))
+        except BaseException:         # a child killed at the bound leaves its work folder:
+            for n in names:           # never shipped in a wheel
+                aot._remove_leftovers(n, target)
+            raise
     return names
 
 

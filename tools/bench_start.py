@@ -19,6 +19,7 @@ from bench_common import TREE, Bench, child_env
 
 # each part: (key, what, code run after the previous parts in the same interpreter)
 NUMBA_IMPORT = "import vehicle.jit as j\nj.lean_numba_import()\nj.import_numba()"   # as fc-sim
+AOT_LOAD = "from vehicle import aot\nassert aot.load({!r}) is not None, 'not built'"
 FC_PARTS = (
     ("cli", "fc-sim's command line and the plant's launch (click, airframes)",
      "import fcsim.cli, fcsim.startup"),
@@ -30,12 +31,12 @@ FC_PARTS = (
      "import mavlink_bridge.bridge, dataflash.logger"),
     ("kernels", "the FC's three kernels built ahead of time (vehicle.aot: fly_position, "
      "fly_attitude, ekf_tick; numba not imported)",
-     "from vehicle import aot\nassert aot.load('fc_kernels') is not None, 'not built'"),
+     AOT_LOAD.format("fc_kernels")),
 )
 PLANT_PARTS = (
     ("plant_imports", "the plant's modules (click, numpy, sitl)", "import sitl.server"),
     ("plant_kernel", "the plant kernel built ahead of time",
-     "from vehicle import aot\nassert aot.load('plant_kernel') is not None, 'not built'"),
+     AOT_LOAD.format("plant_kernel")),
 )
 # without the modules (FCSIM_AOT=0, or not built yet): numba's JIT, after the same imports
 JIT_PARTS = (
